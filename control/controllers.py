@@ -1,0 +1,148 @@
+"""Arm controllers behind one interface, picked by name from one registry.
+
+A controller turns a measurement and the world-frame reference window (plus, optionally, a
+forecast of the UAV pose) into a joint command. Adding one is one class plus one registry line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Protocol
+
+import numpy as np
+
+from control.frames import world_to_arm_base
+from control.kinematics import ARM, ArmModel
+from control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow
+
+__all__ = ["Controller", "ControlContext", "ControllerInfo", "JointHold", "CONTROLLERS", "make_controller",
+           "controller_names", "SafeRegion"]
+
+
+@dataclass(frozen=True)
+class SafeRegion:
+    """The arm's safe workspace as a convex polytope in F_Delta: A p <= b [m] is inside.
+
+    Each row of A is a unit outward normal, so b - A p is the distance [m] to that face.
+    """
+
+    A: np.ndarray
+    """Outward unit normals, shape (m, 3)."""
+    b: np.ndarray
+    """Offsets [m], shape (m,)."""
+
+    def distances(self, p: np.ndarray) -> np.ndarray:
+        """Signed distance [m] of point(s) p (..., 3) to each face, shape (..., m): positive inside."""
+        return self.b - np.asarray(p) @ self.A.T
+
+    def contains(self, p: np.ndarray, margin: float = 0.0) -> bool:
+        """True if p is inside with at least `margin` [m] to every face."""
+        return bool(np.all(self.distances(p) >= margin))
+
+
+@dataclass(frozen=True)
+class ControlContext:
+    """What every controller may know at construction: the control period, the nominal hover
+    pose, the arm model and the safe workspace."""
+
+    dt: float
+    """Control period [s]."""
+    hover_pos: np.ndarray
+    """Nominal UAV hover position, world frame [m], shape (3,)."""
+    hover_yaw: float
+    """Nominal hover yaw [rad]."""
+    arm: ArmModel = ARM
+    safe_region: SafeRegion | None = None
+    """Safe workspace in F_Delta (None: unconstrained, for tests)."""
+
+
+class Controller(Protocol):
+    """The interface every arm controller implements."""
+
+    name: str
+
+    def reset(self, meas: Measurement, ref: ReferenceWindow) -> None:
+        """Start (or restart) from the current measurement, without a jump in the command."""
+
+    def step(self, meas: Measurement, ref: ReferenceWindow, forecast: Forecast | None) -> ArmCommand:
+        """One control tick."""
+
+    def stats(self) -> dict[str, Any]:
+        """Counters for metrics.json (solves, failures, ...); empty if none."""
+
+
+@dataclass(frozen=True)
+class HoldConfig:
+    """Joint hold: no parameters beyond the nominal hover pose it solves for."""
+
+    tool_pitch: float | None = None
+    """Tool pitch q2+q3+q4 to solve for [rad]; None keeps the initial configuration's."""
+
+
+class JointHold:
+    """Holds the joint pose that puts the end-effector on the reference at *nominal* hover (the
+    UAV exactly at its setpoint, level). No feedback on the floating base: it shows the paper's
+    error amplification (Section III-C)."""
+
+    name = "hold"
+
+    def __init__(self, cfg: HoldConfig, ctx: ControlContext) -> None:
+        self.cfg = cfg
+        self.arm = ctx.arm
+        self.hover_pos = np.asarray(ctx.hover_pos, float)
+        c, s = np.cos(ctx.hover_yaw), np.sin(ctx.hover_yaw)
+        self.hover_rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        self._q = np.zeros(4)
+        self._target: np.ndarray | None = None
+
+    def reset(self, meas: Measurement, ref: ReferenceWindow) -> None:
+        self._q = np.array(meas.q, float)
+        self._target = None
+
+    def _solve(self, p_world: np.ndarray) -> np.ndarray:
+        p_delta = world_to_arm_base(p_world, self.hover_pos, self.hover_rot)
+        return self.arm.ik(p_delta, q_init=self._q, tool_pitch=self.cfg.tool_pitch)
+
+    def step(self, meas: Measurement, ref: ReferenceWindow, forecast: Forecast | None) -> ArmCommand:
+        target = ref.pos[0]
+        if self._target is None or not np.array_equal(target, self._target):
+            self._q = self._solve(target)
+            self._target = target.copy()
+        return ArmCommand(q=self._q.copy(), gripper=ref.gripper)
+
+    def stats(self) -> dict[str, Any]:
+        return {}
+
+
+@dataclass(frozen=True)
+class ControllerInfo:
+    """A registry entry: how to build a controller and what its config type is."""
+
+    name: str
+    description: str
+    config_type: type
+    build: Callable[[Any, ControlContext], Controller]
+    """Called as build(config, context)."""
+
+
+CONTROLLERS: dict[str, ControllerInfo] = {
+    "hold": ControllerInfo("hold", "joint hold at the nominal-hover IK pose (no compensation)", HoldConfig,
+                           JointHold),
+}
+
+
+def controller_names() -> list[str]:
+    """Registered controller names."""
+    return list(CONTROLLERS)
+
+
+def make_controller(name: str, params: Mapping[str, Any], ctx: ControlContext) -> Controller:
+    """Build a registered controller from its parameters (validated by its config type)."""
+    if name not in CONTROLLERS:
+        raise ControlConfigError("controller", name, f"must be one of {', '.join(CONTROLLERS)}")
+    info = CONTROLLERS[name]
+    try:
+        cfg = info.config_type(**dict(params))
+    except TypeError as exc:
+        raise ControlConfigError(f"controller.{name}", dict(params), f"unknown or missing parameter ({exc})") from exc
+    return info.build(cfg, ctx)

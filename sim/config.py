@@ -1,0 +1,281 @@
+"""Configuration of the simulated vehicle and lab: frozen dataclasses, validated on construction.
+
+Mission files (console/mission.py) map onto these types field by field, so the CLI, the UI and the
+files share one schema. Every field documents its unit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+__all__ = [
+    "SimConfigError",
+    "AutopilotGains",
+    "SensorConfig",
+    "RotorNoiseConfig",
+    "FanConfig",
+    "WindConfig",
+    "GainPhase",
+    "ServoConfig",
+    "LabConfig",
+]
+
+
+class SimConfigError(ValueError):
+    """A sim configuration value is out of its allowed range.
+
+    Attributes:
+        field: dotted name of the offending field.
+        value: the value given.
+        allowed: a human-readable description of what is allowed.
+    """
+
+    def __init__(self, field: str, value: object, allowed: str) -> None:
+        self.field = field
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f"{field} = {value!r}: {allowed}")
+
+
+def check_range(name: str, value: float, lo: float, hi: float) -> None:
+    """Raise SimConfigError unless lo <= value <= hi and value is finite."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SimConfigError(name, value, f"must be a number in [{lo:g}, {hi:g}]")
+    if not math.isfinite(value) or not lo <= value <= hi:
+        raise SimConfigError(name, value, f"must be a finite number in [{lo:g}, {hi:g}]")
+
+
+def check_vec(name: str, value: tuple[float, ...], n: int, lo: float, hi: float) -> None:
+    """Raise SimConfigError unless value is a length-n sequence of numbers in [lo, hi]."""
+    if not isinstance(value, (tuple, list)) or len(value) != n:
+        raise SimConfigError(name, value, f"must be a list of {n} numbers in [{lo:g}, {hi:g}]")
+    for i, v in enumerate(value):
+        check_range(f"{name}[{i}]", v, lo, hi)
+
+
+@dataclass(frozen=True)
+class AutopilotGains:
+    """Cascaded PID autopilot gains (paper Section VI-A: PD translational loop, PID attitude loop).
+
+    The translational loop outputs an acceleration [m/s^2] from position error [m]; the attitude
+    loop outputs an angular acceleration [rad/s^2] from angle error [rad], turned into torque with
+    the *nominal* inertia.
+    """
+
+    kp_xy: float = 4.0
+    """Horizontal position gain [1/s^2]."""
+    kd_xy: float = 4.0
+    """Horizontal velocity gain [1/s]."""
+    ki_xy: float = 0.3
+    """Horizontal integral gain [1/s^3] (small: trims the CoM-shift drift)."""
+    kp_z: float = 6.0
+    """Vertical position gain [1/s^2]."""
+    kd_z: float = 4.5
+    """Vertical velocity gain [1/s]."""
+    ki_z: float = 1.0
+    """Vertical integral gain [1/s^3] (takes up the nominal-mass error)."""
+    kp_att: float = 220.0
+    """Roll/pitch angle gain [1/s^2]."""
+    kd_att: float = 26.0
+    """Roll/pitch rate gain [1/s]."""
+    ki_att: float = 120.0
+    """Roll/pitch integral gain [1/s^3] (takes up the arm's CoM torque)."""
+    kp_yaw: float = 40.0
+    """Yaw angle gain [1/s^2]."""
+    kd_yaw: float = 12.0
+    """Yaw rate gain [1/s]."""
+    ki_yaw: float = 5.0
+    """Yaw integral gain [1/s^3]."""
+    max_tilt: float = 0.35
+    """Largest commanded roll or pitch [rad]."""
+
+    def __post_init__(self) -> None:
+        for name in ("kp_xy", "kd_xy", "kp_z", "kd_z", "kp_att", "kd_att", "kp_yaw", "kd_yaw"):
+            check_range(f"autopilot.{name}", getattr(self, name), 1e-3, 1e4)
+        for name in ("ki_xy", "ki_z", "ki_att", "ki_yaw"):
+            check_range(f"autopilot.{name}", getattr(self, name), 0.0, 1e4)
+        check_range("autopilot.max_tilt", self.max_tilt, 0.05, 0.8)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Sensors as the hardware has them. Noise values are standard deviations."""
+
+    mocap_pos_noise: float = 2.0e-4
+    """Motion-capture position noise [m] (OptiTrack: sub-millimetre)."""
+    mocap_yaw_noise: float = 1.0e-3
+    """Motion-capture yaw noise [rad]."""
+    gyro_noise: float = 3.0e-3
+    """Gyro white noise [rad/s] (MPU-9250 class at 500 Hz)."""
+    gyro_bias: float = 2.0e-3
+    """Per-axis constant gyro bias drawn once per run [rad/s]."""
+    accel_noise: float = 0.05
+    """Accelerometer white noise [m/s^2]."""
+    complementary_tau: float = 0.5
+    """Complementary-filter time constant for roll/pitch [s] (gyro above, accelerometer below)."""
+    encoder_resolution: float = math.radians(0.088)
+    """Joint encoder quantum [rad] (XM430: 0.088 deg)."""
+    encoder_velocity_resolution: float = 0.229 * 2.0 * math.pi / 60.0
+    """Joint velocity quantum [rad/s] (XM430: 0.229 rpm)."""
+    enabled: bool = True
+    """False makes every sensor exact (analysis only)."""
+
+    def __post_init__(self) -> None:
+        check_range("sensors.mocap_pos_noise", self.mocap_pos_noise, 0.0, 0.05)
+        check_range("sensors.mocap_yaw_noise", self.mocap_yaw_noise, 0.0, 0.2)
+        check_range("sensors.gyro_noise", self.gyro_noise, 0.0, 1.0)
+        check_range("sensors.gyro_bias", self.gyro_bias, 0.0, 0.5)
+        check_range("sensors.accel_noise", self.accel_noise, 0.0, 5.0)
+        check_range("sensors.complementary_tau", self.complementary_tau, 0.01, 10.0)
+        check_range("sensors.encoder_resolution", self.encoder_resolution, 0.0, 0.1)
+        check_range("sensors.encoder_velocity_resolution", self.encoder_velocity_resolution, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class RotorNoiseConfig:
+    """Coloured per-rotor thrust noise: white noise through a first-order low-pass."""
+
+    enabled: bool = True
+    relative_std: float = 0.03
+    """Standard deviation as a fraction of the hover thrust per rotor [-]."""
+    corner_hz: float = 2.0
+    """Low-pass corner frequency [Hz]."""
+
+    def __post_init__(self) -> None:
+        check_range("rotor_noise.relative_std", self.relative_std, 0.0, 0.3)
+        check_range("rotor_noise.corner_hz", self.corner_hz, 0.01, 100.0)
+
+
+@dataclass(frozen=True)
+class FanConfig:
+    """A fan blowing a turbulent jet (paper Experiment II: two 380 W fans, up to 6 m/s)."""
+
+    position: tuple[float, float, float] = (0.0, -1.0, 1.0)
+    """Fan centre in the world frame [m]."""
+    target: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    """Point the fan aims at, world frame [m]; the jet axis runs from position to target."""
+    speed: float = 6.0
+    """Centre-line wind speed at the target point [m/s]."""
+    radius: float = 0.22
+    """Fan radius [m]; the jet widens from it and the vehicle must stay outside it."""
+    turbulence: float = 0.25
+    """Turbulence intensity: standard deviation of the gusts relative to the local mean speed [-]."""
+    gust_corner_hz: float = 1.5
+    """Corner frequency of the gusts [Hz]."""
+    enabled: bool = True
+
+    def __post_init__(self) -> None:
+        check_vec("fan.position", self.position, 3, -20.0, 20.0)
+        check_vec("fan.target", self.target, 3, -20.0, 20.0)
+        check_range("fan.speed", self.speed, 0.0, 15.0)
+        check_range("fan.radius", self.radius, 0.02, 1.0)
+        check_range("fan.turbulence", self.turbulence, 0.0, 1.0)
+        check_range("fan.gust_corner_hz", self.gust_corner_hz, 0.01, 50.0)
+        d = math.dist(self.position, self.target)
+        if d < self.radius + 0.05:
+            raise SimConfigError(
+                "fan.target", self.target, f"must be at least {self.radius + 0.05:g} m from fan.position"
+            )
+
+
+@dataclass(frozen=True)
+class WindConfig:
+    """Ambient air: a steady wind plus the fans. Drag acts on the airframe."""
+
+    steady: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Steady wind velocity in the world frame [m/s]."""
+    fans: tuple[FanConfig, ...] = ()
+    drag_area_xy: float = 0.04
+    """Drag coefficient times area for horizontal airflow [m^2] (frame, guards, battery)."""
+    drag_area_z: float = 0.10
+    """Drag coefficient times area for vertical airflow [m^2] (props and guards seen from above)."""
+    air_density: float = 1.2
+    """[kg/m^3]."""
+
+    def __post_init__(self) -> None:
+        check_vec("wind.steady", self.steady, 3, -15.0, 15.0)
+        check_range("wind.drag_area_xy", self.drag_area_xy, 0.0, 1.0)
+        check_range("wind.drag_area_z", self.drag_area_z, 0.0, 1.0)
+        check_range("wind.air_density", self.air_density, 0.5, 2.0)
+
+
+@dataclass(frozen=True)
+class GainPhase:
+    """From time `start`, the autopilot gains are the nominal ones scaled (paper Experiment III)."""
+
+    start: float
+    """Phase start time [s]."""
+    translational: float = 1.0
+    """Scale of the translational (position) loop gains [-]."""
+    rotational: float = 1.0
+    """Scale of the rotational (attitude) loop gains [-]."""
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        check_range("gain_schedule.start", self.start, 0.0, 1e6)
+        check_range("gain_schedule.translational", self.translational, 0.3, 2.0)
+        check_range("gain_schedule.rotational", self.rotational, 0.5, 1.5)
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """The servo bus (DYNAMIXEL protocol over a 500 Hz bus) in front of MuJoCo's position loop."""
+
+    bus_latency_ticks: int = 1
+    """Commands reach the servos this many control ticks after they are sent [-]."""
+    profile_velocity: float = 4.8
+    """Largest joint speed the servo's profile generator allows [rad/s] (XM430 no-load 46 rpm)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.bus_latency_ticks, int) or not 0 <= self.bus_latency_ticks <= 10:
+            raise SimConfigError("servo.bus_latency_ticks", self.bus_latency_ticks, "must be an integer in [0, 10]")
+        check_range("servo.profile_velocity", self.profile_velocity, 0.1, 20.0)
+
+
+@dataclass(frozen=True)
+class LabConfig:
+    """Everything the simulated world needs for one run."""
+
+    hover: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    """Hover setpoint of the UAV in the world frame [m]."""
+    yaw: float = 0.0
+    """Hover yaw setpoint [rad]."""
+    q0: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    """Initial joint positions [rad]."""
+    seed: int = 0
+    control_rate: float = 500.0
+    """Rate of the companion computer's control tick and of the sensors [Hz]."""
+    substeps: int = 2
+    """Physics steps per control tick (MJCF timestep 1 ms: 2 substeps at 500 Hz)."""
+    autopilot: AutopilotGains = field(default_factory=AutopilotGains)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    rotor_noise: RotorNoiseConfig = field(default_factory=RotorNoiseConfig)
+    wind: WindConfig = field(default_factory=WindConfig)
+    gain_schedule: tuple[GainPhase, ...] = ()
+    servo: ServoConfig = field(default_factory=ServoConfig)
+    nominal_mass_error: float = 0.0
+    """Relative error of the autopilot's nominal mass [-] (the real vehicle is never weighed exactly)."""
+
+    def __post_init__(self) -> None:
+        check_vec("hover", self.hover, 3, -20.0, 20.0)
+        if self.hover[2] < 0.6:
+            raise SimConfigError("hover", self.hover, "hover height (z) must be at least 0.6 m (the legs and arm hang below)")
+        check_range("yaw", self.yaw, -math.pi, math.pi)
+        check_vec("q0", self.q0, 4, -math.pi, math.pi)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
+            raise SimConfigError("seed", self.seed, "must be an integer in [0, 2^32)")
+        check_range("control_rate", self.control_rate, 100.0, 2000.0)
+        if not isinstance(self.substeps, int) or not 1 <= self.substeps <= 20:
+            raise SimConfigError("substeps", self.substeps, "must be an integer in [1, 20]")
+        check_range("nominal_mass_error", self.nominal_mass_error, -0.3, 0.3)
+        starts = [p.start for p in self.gain_schedule]
+        if starts != sorted(starts):
+            raise SimConfigError("gain_schedule", starts, "phase start times must be increasing")
+        for i, fan in enumerate(self.wind.fans):
+            if math.dist(fan.position, self.hover) < fan.radius + 0.6:
+                raise SimConfigError(
+                    f"wind.fans[{i}].position",
+                    fan.position,
+                    f"must be at least {fan.radius + 0.6:g} m from the hover point {self.hover} (a fan inside the vehicle)",
+                )

@@ -1,0 +1,277 @@
+"""The simulated vehicle in its lab: MuJoCo model and stepping, rotors with thrust noise, the
+servo bus, the autopilot, the sensors and the wind.
+
+One `Lab.step` is one control tick of the companion computer (2 ms at 500 Hz): the autopilot's
+attitude loop runs once (its position loop every fifth tick), the arm command goes on the servo
+bus, and the physics advances `substeps` MJCF timesteps. The arm and the UAV are coupled only
+through MuJoCo's multibody dynamics: nothing here adds a term that knows what the arm does.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from assets import LAB_XML
+from sim.autopilot import GRAVITY, Autopilot, NominalVehicle
+from sim.config import LabConfig
+from sim.disturbances import GainSchedule, WindField
+from sim.noise import ColouredNoise
+from sim.sensors import Readings, SensorSuite
+
+__all__ = ["Lab", "ModelIndex", "JOINTS", "ROTORS"]
+
+JOINTS = ("joint1", "joint2", "joint3", "joint4")
+ROTORS = ("rotor_fr", "rotor_fl", "rotor_rl", "rotor_rr")
+SERVOS = ("servo1", "servo2", "servo3", "servo4")
+FINGERS = ("finger_right", "finger_left")
+
+
+@dataclass(frozen=True)
+class ModelIndex:
+    """Ids and address ranges looked up once from the compiled model."""
+
+    uav: int
+    ee_site: int
+    arm_base_site: int
+    qpos_joints: np.ndarray
+    dof_joints: np.ndarray
+    qpos_fingers: np.ndarray
+    act_rotors: np.ndarray
+    act_servos: np.ndarray
+    act_fingers: np.ndarray
+    gyro_adr: int
+    accel_adr: int
+    joint_range: np.ndarray
+    """Joint limits [rad], shape (4, 2)."""
+    rotor_max: float
+    """Largest rotor thrust [N]."""
+
+    @staticmethod
+    def of(m: mujoco.MjModel) -> "ModelIndex":
+        def jid(name: str) -> int:
+            return m.joint(name).id
+
+        return ModelIndex(
+            uav=m.body("uav").id,
+            ee_site=m.site("ee").id,
+            arm_base_site=m.site("arm_base").id,
+            qpos_joints=np.array([m.jnt_qposadr[jid(j)] for j in JOINTS]),
+            dof_joints=np.array([m.jnt_dofadr[jid(j)] for j in JOINTS]),
+            qpos_fingers=np.array([m.jnt_qposadr[jid(j)] for j in FINGERS]),
+            act_rotors=np.array([m.actuator(a).id for a in ROTORS]),
+            act_servos=np.array([m.actuator(a).id for a in SERVOS]),
+            act_fingers=np.array([m.actuator(a).id for a in FINGERS]),
+            gyro_adr=int(m.sensor_adr[m.sensor("gyro").id]),
+            accel_adr=int(m.sensor_adr[m.sensor("accel").id]),
+            joint_range=np.array([m.jnt_range[jid(j)] for j in JOINTS]),
+            rotor_max=float(m.actuator_ctrlrange[m.actuator(ROTORS[0]).id][1]),
+        )
+
+
+def nominal_vehicle(m: mujoco.MjModel, idx: ModelIndex, mass_error: float) -> NominalVehicle:
+    """What the autopilot's designer knows: the weighed total mass, the bare airframe's inertia
+    about its reference point (no arm), the rotor layout and yaw coefficients."""
+    b = idx.uav
+    mass = float(m.body_subtreemass[b]) * (1.0 + mass_error)
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, m.body_iquat[b])
+    rot = rot.reshape(3, 3)
+    c = m.body_ipos[b]
+    inertia = rot @ np.diag(m.body_inertia[b]) @ rot.T + m.body_mass[b] * (c @ c * np.eye(3) - np.outer(c, c))
+    rotor_xy = []
+    yaw = []
+    for a in ROTORS:
+        act = m.actuator(a)
+        site = m.site(int(act.trnid[0]))
+        rotor_xy.append((float(site.pos[0]), float(site.pos[1])))
+        yaw.append(float(act.gear[5]))
+    return NominalVehicle(
+        mass=mass,
+        inertia=(float(inertia[0, 0]), float(inertia[1, 1]), float(inertia[2, 2])),
+        rotor_xy=tuple(rotor_xy),
+        yaw_coeff=tuple(yaw),
+        max_thrust=idx.rotor_max,
+    )
+
+
+class Lab:
+    """The simulated world for one run.
+
+    Args:
+        cfg: the run's configuration (validated by its constructor).
+        model_path: MJCF scene to load (default: the shipped lab).
+    """
+
+    def __init__(self, cfg: LabConfig, model_path: Path | str = LAB_XML) -> None:
+        self.cfg = cfg
+        self.model = mujoco.MjModel.from_xml_path(str(model_path))
+        self.data = mujoco.MjData(self.model)
+        self.idx = ModelIndex.of(self.model)
+        self.dt = 1.0 / cfg.control_rate
+        self.model.opt.timestep = self.dt / cfg.substeps
+        self.nominal = nominal_vehicle(self.model, self.idx, cfg.nominal_mass_error)
+        self.autopilot = Autopilot(self.nominal, cfg.autopilot, attitude_rate=cfg.control_rate)
+        self.reset()
+
+    # ------------------------------------------------------------------ set-up
+    def reset(self, seed: int | None = None) -> None:
+        """Put the vehicle at its hover setpoint with the arm at q0 and restart every noise
+        source from the seed (the config's, unless given)."""
+        cfg = self.cfg
+        m, d, idx = self.model, self.data, self.idx
+        seed = cfg.seed if seed is None else seed
+        root = np.random.SeedSequence(seed)
+        rng_sensors, rng_rotors, rng_wind = (np.random.default_rng(s) for s in root.spawn(3))
+        mujoco.mj_resetData(m, d)
+        d.qpos[0:3] = cfg.hover
+        half = 0.5 * cfg.yaw
+        d.qpos[3:7] = (math.cos(half), 0.0, 0.0, math.sin(half))
+        d.qpos[idx.qpos_joints] = cfg.q0
+        d.ctrl[idx.act_servos] = cfg.q0
+        hover_each = float(m.body_subtreemass[idx.uav]) * GRAVITY / 4.0
+        d.act[:] = 0.0
+        d.act[m.actuator_actadr[idx.act_rotors]] = hover_each
+        d.ctrl[idx.act_rotors] = hover_each
+        d.ctrl[idx.act_fingers] = 0.02
+        d.qpos[idx.qpos_fingers] = 0.02
+        mujoco.mj_forward(m, d)
+        self.t = 0.0
+        self.ticks = 0
+        self.hover_thrust = hover_each
+        self.autopilot.gains = cfg.autopilot
+        self.autopilot.reset(cfg.hover, cfg.yaw)
+        self.autopilot.set_gain_scale(1.0, 1.0)
+        self.sensors = SensorSuite(cfg.sensors, rng_sensors, self.dt)
+        rn = cfg.rotor_noise
+        self.rotor_noise = ColouredNoise(rng_rotors, 4, rn.relative_std * hover_each if rn.enabled else 0.0,
+                                         rn.corner_hz, self.dt)
+        self.wind = WindField(cfg.wind, rng_wind, self.dt)
+        self.schedule = GainSchedule(cfg.gain_schedule)
+        self.gain_phase = -1
+        self._bus: deque[np.ndarray] = deque([np.array(cfg.q0, float)] * cfg.servo.bus_latency_ticks)
+        self._servo_target = np.array(cfg.q0, float)
+        self._max_step = cfg.servo.profile_velocity * self.dt
+        self.rotor_thrust_cmd = np.full(4, hover_each)
+        self.drag_force = np.zeros(3)
+        self.diverged: str | None = None
+        self.readings = self._measure()
+
+    # ------------------------------------------------------------------ truth
+    @property
+    def uav_pos(self) -> np.ndarray:
+        """True position of the UAV reference point in the world frame [m], shape (3,) (a view)."""
+        return self.data.xpos[self.idx.uav]
+
+    @property
+    def uav_quat(self) -> np.ndarray:
+        """True world-from-body quaternion (w, x, y, z), shape (4,) (a view)."""
+        return self.data.xquat[self.idx.uav]
+
+    @property
+    def uav_vel(self) -> np.ndarray:
+        """True linear velocity of the UAV reference point, world frame [m/s], shape (3,)."""
+        return self.data.qvel[0:3]
+
+    @property
+    def ee_pos(self) -> np.ndarray:
+        """True end-effector position in the world frame [m], shape (3,) (a view)."""
+        return self.data.site_xpos[self.idx.ee_site]
+
+    @property
+    def q(self) -> np.ndarray:
+        """True joint positions [rad], shape (4,)."""
+        return self.data.qpos[self.idx.qpos_joints]
+
+    @property
+    def qd(self) -> np.ndarray:
+        """True joint velocities [rad/s], shape (4,)."""
+        return self.data.qvel[self.idx.dof_joints]
+
+    @property
+    def servo_target(self) -> np.ndarray:
+        """Joint positions the servos are currently driving to [rad], shape (4,)."""
+        return self._servo_target
+
+    @property
+    def gripper_opening(self) -> float:
+        """Finger-to-finger opening [m]."""
+        f = self.data.qpos[self.idx.qpos_fingers]
+        return float(f[0] + f[1])
+
+    # ------------------------------------------------------------------ stepping
+    def set_gain_scale(self, translational: float, rotational: float) -> None:
+        """Retune the autopilot in flight (scales of the nominal gains)."""
+        self.autopilot.set_gain_scale(translational, rotational)
+
+    def _measure(self) -> Readings:
+        d, idx = self.data, self.idx
+        gyro = d.sensordata[idx.gyro_adr: idx.gyro_adr + 3]
+        accel = d.sensordata[idx.accel_adr: idx.accel_adr + 3]
+        return self.sensors.sample(self.t, self.uav_pos.copy(), self.uav_quat, gyro, accel,
+                                   self.q.copy(), self.qd.copy(), self.gripper_opening)
+
+    def step(self, q_cmd: np.ndarray, gripper_cmd: float = 0.02) -> Readings:
+        """Advance one control tick.
+
+        Args:
+            q_cmd: joint position command sent on the servo bus [rad], shape (4,).
+            gripper_cmd: gripper opening command, finger to finger [m] (0 closes fully).
+        Returns:
+            The sensor readings at the end of the tick.
+        """
+        m, d, idx = self.model, self.data, self.idx
+        # scheduled retunes (paper Experiment III)
+        if self.schedule.phases:
+            ts, rs, k = self.schedule.at(self.t)
+            if k != self.gain_phase:
+                self.gain_phase = k
+                self.autopilot.set_gain_scale(ts, rs)
+        r = self.readings
+        thrust = self.autopilot.tick((float(r.mocap_pos[0]), float(r.mocap_pos[1]), float(r.mocap_pos[2])),
+                                     r.roll, r.pitch, r.mocap_yaw,
+                                     (float(r.gyro[0]), float(r.gyro[1]), float(r.gyro[2])))
+        self.rotor_thrust_cmd[:] = thrust
+        noisy = self.rotor_thrust_cmd + self.rotor_noise.step()
+        np.clip(noisy, 0.0, idx.rotor_max, out=noisy)
+        d.ctrl[idx.act_rotors] = noisy
+        # servo bus: latency, then the servo's profile generator limits the speed
+        if self._bus:
+            self._bus.append(np.asarray(q_cmd, float).copy())
+            target = self._bus.popleft()
+        else:
+            target = np.asarray(q_cmd, float)
+        delta = np.clip(target - self._servo_target, -self._max_step, self._max_step)
+        self._servo_target += delta
+        d.ctrl[idx.act_servos] = self._servo_target
+        half = 0.5 * min(max(float(gripper_cmd), 0.0), 0.044)
+        d.ctrl[idx.act_fingers] = half
+        # aerodynamic drag of the airframe from the local wind
+        self.drag_force = self.wind.drag(self.uav_pos, self.uav_vel)
+        d.xfrc_applied[idx.uav, 0:3] = self.drag_force
+        mujoco.mj_step(m, d, self.cfg.substeps)
+        self.ticks += 1
+        self.t = self.ticks * self.dt
+        self._check()
+        self.readings = self._measure()
+        return self.readings
+
+    def _check(self) -> None:
+        d = self.data
+        z = float(d.qpos[2])
+        if not math.isfinite(z) or not math.isfinite(float(d.qvel[0] + d.qvel[3] + d.qvel[6])):
+            self.diverged = "simulation diverged: non-finite state"
+        elif d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            self.diverged = "simulation diverged: MuJoCo reported a bad acceleration"
+        elif z < 0.3:
+            self.diverged = f"vehicle below the floor clearance: UAV height {z:.3f} m < 0.3 m"
+        else:
+            w, x, y, _ = self.uav_quat
+            cos_tilt = 1.0 - 2.0 * (x * x + y * y)
+            if cos_tilt < 0.2:
+                self.diverged = f"vehicle tilted {math.degrees(math.acos(max(-1.0, cos_tilt))):.0f} deg (crash)"

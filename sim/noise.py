@@ -1,0 +1,44 @@
+"""Seeded coloured noise: white noise through a first-order low-pass (an Ornstein-Uhlenbeck
+process sampled exactly), with a stationary standard deviation that does not depend on the rate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["ColouredNoise"]
+
+
+class ColouredNoise:
+    """`n` independent first-order low-pass noise channels.
+
+    Args:
+        rng: the generator this channel draws from (one per noise source keeps runs reproducible
+            when sources are switched on and off).
+        n: number of channels.
+        std: stationary standard deviation [unit of the signal].
+        corner_hz: low-pass corner frequency [Hz].
+        dt: sample period [s].
+    """
+
+    def __init__(self, rng: np.random.Generator, n: int, std: float, corner_hz: float, dt: float) -> None:
+        self.rng = rng
+        self.n = n
+        self.std = float(std)
+        self.a = math.exp(-2.0 * math.pi * corner_hz * dt)
+        self.b = self.std * math.sqrt(1.0 - self.a * self.a)
+        # start in the stationary distribution, so there is no warm-up transient
+        self.value = rng.standard_normal(n) * self.std
+        self._block = np.empty((0, n))
+        self._k = 0
+
+    def step(self) -> np.ndarray:
+        """Advance one sample and return the current values, shape (n,)."""
+        if self._k >= len(self._block):
+            # draw in blocks: one generator call per 1000 samples, not per tick
+            self._block = self.rng.standard_normal((1000, self.n))
+            self._k = 0
+        self.value = self.a * self.value + self.b * self._block[self._k]
+        self._k += 1
+        return self.value

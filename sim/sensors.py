@@ -1,0 +1,139 @@
+"""Sensors as the hardware has them (paper Section V-B):
+
+- motion capture (OptiTrack): position of the marker frame and yaw, sub-millimetre noise;
+- IMU (MPU-9250 on an STM32F4): gyro with a constant per-run bias and white noise, accelerometer
+  with white noise; roll and pitch come from a complementary filter fusing the two;
+- joint encoders (DYNAMIXEL XM430): position quantised to 0.088 deg, velocity to 0.229 rpm.
+
+All noise is drawn from one seeded generator in blocks, so a run is reproducible bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.config import SensorConfig
+
+__all__ = ["Readings", "SensorSuite", "quat_to_euler"]
+
+
+@dataclass(frozen=True)
+class Readings:
+    """One sample of every sensor, at the control rate. World frame is MuJoCo's (z up), body
+    frame FLU; see control/frames.py for the conventions."""
+
+    t: float
+    """Sample time [s]."""
+    mocap_pos: np.ndarray
+    """Marker-frame position in the world frame [m], shape (3,)."""
+    mocap_yaw: float
+    """Yaw from motion capture [rad]."""
+    roll: float
+    """Roll from the complementary filter [rad]."""
+    pitch: float
+    """Pitch from the complementary filter [rad]."""
+    gyro: np.ndarray
+    """Body angular rate [rad/s], shape (3,)."""
+    accel: np.ndarray
+    """Specific force in the body frame [m/s^2], shape (3,)."""
+    q: np.ndarray
+    """Joint positions from the encoders [rad], shape (4,)."""
+    qd: np.ndarray
+    """Joint velocities from the encoders [rad/s], shape (4,)."""
+    gripper: float
+    """Gripper opening, finger to finger [m]."""
+
+
+def quat_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """ZYX Euler angles (roll, pitch, yaw) [rad] of a world-from-body quaternion (w, x, y, z)."""
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    s = 2.0 * (w * y - z * x)
+    pitch = math.asin(1.0 if s > 1.0 else (-1.0 if s < -1.0 else s))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def _quantise(v: np.ndarray, step: float) -> np.ndarray:
+    if step <= 0.0:
+        return v.copy()
+    return np.round(v / step) * step
+
+
+class SensorSuite:
+    """Turns the true state into what the robot measures.
+
+    Args:
+        cfg: sensor configuration.
+        rng: the sensors' own generator.
+        dt: sample period [s].
+    """
+
+    _CHANNELS = 10  # 3 mocap position, 1 yaw, 3 gyro, 3 accelerometer
+
+    def __init__(self, cfg: SensorConfig, rng: np.random.Generator, dt: float) -> None:
+        self.cfg = cfg
+        self.rng = rng
+        self.dt = dt
+        on = 1.0 if cfg.enabled else 0.0
+        self._scale = on * np.array(
+            [cfg.mocap_pos_noise] * 3 + [cfg.mocap_yaw_noise] + [cfg.gyro_noise] * 3 + [cfg.accel_noise] * 3
+        )
+        self.gyro_bias = on * rng.normal(0.0, cfg.gyro_bias, 3) if cfg.gyro_bias > 0 else np.zeros(3)
+        self._alpha = cfg.complementary_tau / (cfg.complementary_tau + dt)
+        self._block = np.empty((0, self._CHANNELS))
+        self._k = 0
+        self.roll = 0.0
+        self.pitch = 0.0
+        self._initialised = False
+
+    def _noise(self) -> np.ndarray:
+        if self._k >= len(self._block):
+            self._block = self.rng.standard_normal((1000, self._CHANNELS)) * self._scale
+            self._k = 0
+        n = self._block[self._k]
+        self._k += 1
+        return n
+
+    def sample(self, t: float, pos: np.ndarray, quat: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+               q: np.ndarray, qd: np.ndarray, gripper: float) -> Readings:
+        """Measure the true state: marker position [m], world-from-body quaternion (w, x, y, z),
+        true body rate [rad/s], true specific force [m/s^2], joint positions [rad] and velocities
+        [rad/s], gripper opening [m]."""
+        n = self._noise()
+        roll_t, pitch_t, yaw_t = quat_to_euler(float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3]))
+        g = gyro + self.gyro_bias + n[4:7]
+        a = accel + n[7:10]
+        ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+        roll_acc = math.atan2(ay, az)
+        pitch_acc = math.atan2(-ax, math.hypot(ay, az))
+        if not self.cfg.enabled:
+            self.roll, self.pitch = roll_t, pitch_t
+        elif not self._initialised:
+            self.roll, self.pitch = roll_acc, pitch_acc
+        else:
+            p, qr, r = float(g[0]), float(g[1]), float(g[2])
+            sr, cr = math.sin(self.roll), math.cos(self.roll)
+            tp = math.tan(self.pitch)
+            roll_rate = p + (sr * qr + cr * r) * tp
+            pitch_rate = cr * qr - sr * r
+            al = self._alpha
+            self.roll = al * (self.roll + roll_rate * self.dt) + (1.0 - al) * roll_acc
+            self.pitch = al * (self.pitch + pitch_rate * self.dt) + (1.0 - al) * pitch_acc
+        self._initialised = True
+        yaw = yaw_t + float(n[3])
+        yaw = (yaw + math.pi) % (2.0 * math.pi) - math.pi
+        return Readings(
+            t=t,
+            mocap_pos=pos + n[0:3],
+            mocap_yaw=yaw,
+            roll=self.roll,
+            pitch=self.pitch,
+            gyro=g,
+            accel=a,
+            q=_quantise(q, self.cfg.encoder_resolution if self.cfg.enabled else 0.0),
+            qd=_quantise(qd, self.cfg.encoder_velocity_resolution if self.cfg.enabled else 0.0),
+            gripper=gripper,
+        )
