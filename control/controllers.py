@@ -11,8 +11,10 @@ from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
 
+from control.baselines import Baseline1Config, Baseline2Config, BaselineI, BaselineII
 from control.frames import world_to_arm_base
 from control.kinematics import ARM, ArmModel
+from control.mpc import MPCConfig, MPCController
 from control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow
 
 __all__ = ["Controller", "ControlContext", "ControllerInfo", "JointHold", "CONTROLLERS", "make_controller",
@@ -128,6 +130,12 @@ class ControllerInfo:
 CONTROLLERS: dict[str, ControllerInfo] = {
     "hold": ControllerInfo("hold", "joint hold at the nominal-hover IK pose (no compensation)", HoldConfig,
                            JointHold),
+    "mpc": ControllerInfo("mpc", "constrained MPC on end-effector acceleration (paper eqs. 20-30)", MPCConfig,
+                          MPCController),
+    "baseline1": ControllerInfo("baseline1", "Baseline I: end-effector error feedback (paper eq. 31)",
+                                Baseline1Config, BaselineI),
+    "baseline2": ControllerInfo("baseline2", "Baseline II: potential field + saturated feedback (eqs. 32-33)",
+                                Baseline2Config, BaselineII),
 }
 
 

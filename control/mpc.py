@@ -1,0 +1,327 @@
+"""The constrained MPC on end-effector acceleration (paper Section IV-B, eqs. 20-30, Remarks 2-4).
+
+One tick:
+  1. y_ref(t+i), i = 1..N: the world reference rows 1..N in F_Delta (eq. 10), with the forecast
+     UAV poses when a Forecast is given, else the measured pose held over the horizon.
+  2. State h = [p0; v0] in F_Delta: p0 = FK(q_nom), the position of the kinematic joint
+     trajectory the MPC commands, and v0 = the MPC's own integrated velocity (continuous,
+     Remark 3). p0 = FK(measured encoders) was tried and rejected: it closes the MPC loop through
+     the servos' ~7 Hz position bandwidth and one tick of bus latency, and with a 30 ms horizon the
+     plan then oscillates and diverges (servo model test: errors of 0.1-0.2 m). The measured joints
+     enter through Delta q instead.
+  3. Build the QP from the terms of control/mpc_terms.py and solve it; if a predicted y_i leaves
+     the safe region, multiply lambda3 by `refine_factor` and solve again (Remark 4).
+  4. Apply u_0 only: v0 <- v0 + dt u_0 and, eq. 28,
+        q_cmd <- q_cmd + dt (J_v^+ v0 - varsigma Delta q).
+
+Delta q (eq. 28, "the joint tracking error at the current time") is measured minus *desired*
+joint position, Delta q = q_meas - q_nom, where q_nom <- q_nom + dt J_v^+ v0 is the kinematic joint
+trajectory without the correction. With Delta q = q_meas - q_cmd instead, a servo that sags
+under gravity (a steady q_meas != q_cmd) would make the correction integrate for ever; with
+q_nom the correction is an integral action that settles when the joints reach q_nom, i.e. the
+command is offset by exactly the sag.
+
+A failed solve never raises: the last feasible plan is shifted by one step (zero-padded) and
+its first acceleration applied; the failure is counted.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from control.frames import arm_base_pose, world_to_arm_base
+from control.kinematics import ArmModel
+from control.mpc_terms import (AccelerationBounds, JointLimits, MPCState, Prediction, SmoothnessCost,
+                               TrackingCost, WorkspaceMargin)
+from control.qp import BACKENDS, QPBackend, QPProblem, QPResult, make_backend
+from control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow
+
+if TYPE_CHECKING:  # control.controllers imports this module for its registry
+    from control.controllers import ControlContext, SafeRegion
+
+__all__ = ["MPCConfig", "MPCQP", "MPCController", "damped_pinv"]
+
+_HISTORY = 100_000
+"""Per-solve statistics kept (the most recent ones) [-]."""
+
+
+def _check(field: str, value: float, lo: float, hi: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
+        raise ControlConfigError(f"mpc.{field}", value, f"must be a number in [{lo:g}, {hi:g}]")
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Weights and limits of the MPC. Defaults are tuned for dt = 2 ms, N = 15.
+
+    Scale of the default weights: a 1 mm tracking error held over the horizon costs
+    N * 1e6 * 1e-6 = 15; an acceleration increment of 5 m/s^2 costs 0.5 * 25 = 12.5. So the
+    plan reacts to millimetres with increments of a few m/s^2 per tick, and the Hessian entries
+    are O(1) (good conditioning for the solver).
+    """
+
+    horizon: int = 15
+    """Prediction horizon N [steps] (paper Remark 2: 15)."""
+    track_weight: float = 1e6
+    """Lambda1, tracking weight on every axis and step [1/m^2]."""
+    smooth_weight: float = 0.5
+    """Lambda2, weight on acceleration increments Delta u [s^4/m^2]."""
+    margin_weight: float = 1e7
+    """lambda3, workspace margin weight [1/m^2] (10x Lambda1: the margin wins over tracking)."""
+    d0: float = 0.01
+    """Safe distance d0 to the workspace faces [m]."""
+    u_max: float = 20.0
+    """Acceleration bound |u| <= u_max per axis [m/s^2]. Justification: the XM430's 4.1 N.m stall
+    torque on the ~0.02 kg m^2 arm inertia about joint 2 (links plus reflected rotor) leaves, after
+    ~1 N.m of gravity load, about 150 rad/s^2, i.e. ~40 m/s^2 at 0.27 m reach; half of it is kept."""
+    varsigma: float = 10.0
+    """Gain of the eq.-28 joint-error correction [1/s]: an integral action on the servo error,
+    kept well below the ~44 rad/s servo bandwidth (20 already overshoots a step)."""
+    joint_margin: float = 0.05
+    """Joint limits are kept this far inside the arm's limits [rad]."""
+    backend: str = "piqp"
+    """QP backend name (control/qp.py BACKENDS)."""
+    refine_factor: float = 10.0
+    """Factor on lambda3 per iterative refinement (Remark 4) [-]."""
+    max_refinements: int = 3
+    """Largest number of refinements per tick [-]."""
+    def __post_init__(self) -> None:
+        if not isinstance(self.horizon, int) or isinstance(self.horizon, bool) or not 1 <= self.horizon <= 30:
+            raise ControlConfigError("mpc.horizon", self.horizon, "must be an integer in [1, 30]")
+        _check("track_weight", self.track_weight, 1e-6, 1e12)
+        _check("smooth_weight", self.smooth_weight, 1e-9, 1e9)
+        _check("margin_weight", self.margin_weight, 1e-6, 1e14)
+        _check("d0", self.d0, 0.0, 0.1)
+        _check("u_max", self.u_max, 0.1, 200.0)
+        _check("varsigma", self.varsigma, 0.0, 100.0)
+        _check("joint_margin", self.joint_margin, 0.0, 0.5)
+        _check("refine_factor", self.refine_factor, 1.0, 1e4)
+        if not isinstance(self.max_refinements, int) or not 0 <= self.max_refinements <= 10:
+            raise ControlConfigError("mpc.max_refinements", self.max_refinements, "must be an integer in [0, 10]")
+        if self.backend not in BACKENDS:
+            raise ControlConfigError("mpc.backend", self.backend, f"must be one of {', '.join(BACKENDS)}")
+
+
+def damped_pinv(j: np.ndarray, damping: float = 1e-4) -> np.ndarray:
+    """J^T (J J^T + damping^2 I)^-1 (eq. 15, damped near singularities), shape (4, 3) for J (3, 4)."""
+    return j.T @ np.linalg.inv(j @ j.T + damping * damping * np.eye(j.shape[0]))
+
+
+class MPCQP:
+    """Builds the MPC's QP from its terms; the constant parts are built once here.
+
+    Decision vector x = [u (3N) ; s (n_s)], see control/mpc_terms.py. `build` only computes the
+    per-tick vectors and the rows of the terms that can become active.
+    """
+
+    def __init__(self, cfg: MPCConfig, dt: float, arm: ArmModel, region: "SafeRegion | None") -> None:
+        self.cfg = cfg
+        N = cfg.horizon
+        self.pred = Prediction(N, dt)
+        self.tracking = TrackingCost(self.pred, np.full(3, cfg.track_weight))
+        self.smoothness = SmoothnessCost(self.pred, np.full(3, cfg.smooth_weight))
+        self.accel = AccelerationBounds(self.pred, np.full(3, -cfg.u_max), np.full(3, cfg.u_max))
+        self.margin = (WorkspaceMargin(self.pred, region, cfg.d0, self.accel.abs_max)
+                       if region is not None else None)
+        self.joints = JointLimits(self.pred, arm.q_min, arm.q_max, cfg.joint_margin, self.accel.abs_max)
+        self.n_u = 3 * N
+        self.H_u = self.tracking.hessian() + self.smoothness.hessian()
+        """Constant Hessian on u, shape (3N, 3N)."""
+        self._empty_g = np.zeros((0, self.n_u))
+        self._empty_h = np.zeros(0)
+
+    def build(self, st: MPCState, lam3: float) -> tuple[QPProblem, int]:
+        """The QP of one tick for margin weight lam3 [1/m^2], and its number of slacks n_s."""
+        n_u = self.n_u
+        g_u = self.tracking.gradient(st) + self.smoothness.gradient(st)
+        lb_u, ub_u = self.accel.bounds()
+        g_j, h_j = self.joints.rows(st)
+        if self.margin is not None:
+            steps, faces = self.margin.select(st)
+        else:
+            steps = faces = np.zeros(0, dtype=int)
+        n_s = len(steps)
+        if n_s == 0:
+            return QPProblem(self.H_u, g_u, g_j, h_j, lb_u, ub_u), 0
+        g_w, h_w = self.margin.rows(st, steps, faces)
+        n = n_u + n_s
+        H = np.zeros((n, n))
+        H[:n_u, :n_u] = self.H_u
+        H[n_u:, n_u:] = 2.0 * lam3 * np.eye(n_s)
+        G = np.zeros((n_s + len(h_j), n))
+        G[:n_s, :n_u] = g_w
+        G[:n_s, n_u:] = -np.eye(n_s)
+        G[n_s:, :n_u] = g_j
+        g = np.concatenate([g_u, np.zeros(n_s)])
+        lb = np.concatenate([lb_u, np.zeros(n_s)])
+        ub = np.concatenate([ub_u, np.full(n_s, np.inf)])
+        return QPProblem(H, g, G, np.concatenate([h_w, h_j]), lb, ub), n_s
+
+
+class MPCController:
+    """The paper's predictive optimization scheme (Algorithm 3, steps 14-21) as a Controller.
+
+    Per-tick diagnostics: `last_solve_us` (all solves of the last tick, [us]), `last_status`,
+    `last_refinements`, `last_plan` (the accelerations applied from, shape (N, 3) [m/s^2]),
+    `last_prediction` (y_1..y_N, shape (N, 3) [m]). Set `recorder` to a list to have every
+    solved QPProblem appended (copies), e.g. for `benchmark_backends`.
+    """
+
+    name = "mpc"
+
+    def __init__(self, cfg: MPCConfig, ctx: "ControlContext") -> None:
+        self.ctx = ctx
+        self.dt = float(ctx.dt)
+        self.arm = ctx.arm
+        self.region = ctx.safe_region
+        self.recorder: list[QPProblem] | None = None
+        self._pending: MPCConfig | None = None
+        self._apply_config(cfg)
+        self._q_cmd = np.zeros(4)
+        self._q_nom = np.zeros(4)
+        self._v = np.zeros(3)
+        self._u_prev = np.zeros(3)
+        self._plan: np.ndarray | None = None
+        self.solves = 0
+        self.refinements = 0
+        self.failures = 0
+        self.unsafe = 0
+        """Ticks whose plan still left the safe region after the last refinement."""
+        self.solve_times_us: deque[float] = deque(maxlen=_HISTORY)
+        self.iterations: deque[int] = deque(maxlen=_HISTORY)
+        self.last_solve_us = 0.0
+        self.last_status = "none"
+        self.last_refinements = 0
+        self.last_plan = np.zeros((cfg.horizon, 3))
+        self.last_prediction = np.zeros((cfg.horizon, 3))
+
+    # -- configuration ---------------------------------------------------------------------------
+    def _apply_config(self, cfg: MPCConfig) -> None:
+        old = getattr(self, "cfg", None)
+        self.cfg = cfg
+        self.qp = MPCQP(cfg, self.dt, self.arm, self.region)
+        if old is None or old.backend != cfg.backend:
+            self.backend: QPBackend = make_backend(cfg.backend)
+        if old is not None and old.horizon != cfg.horizon and getattr(self, "_plan", None) is not None:
+            plan = np.zeros((cfg.horizon, 3))
+            k = min(cfg.horizon, old.horizon)
+            plan[:k] = self._plan[:k]
+            self._plan = plan
+
+    def update_config(self, cfg: MPCConfig) -> None:
+        """Use `cfg` from the next tick on (weights, limits, horizon, backend); state is kept."""
+        if not isinstance(cfg, MPCConfig):
+            raise ControlConfigError("mpc", cfg, "must be an MPCConfig")
+        self._pending = cfg
+
+    def set_backend(self, backend: QPBackend) -> None:
+        """Use a backend object directly (tests inject failing ones, benchmarks others)."""
+        self.backend = backend
+
+    # -- Controller protocol ---------------------------------------------------------------------
+    def reset(self, meas: Measurement, ref: ReferenceWindow) -> None:
+        """Start from the measured joints at rest: no jump in the command."""
+        self._q_cmd = np.array(meas.q, float)
+        self._q_nom = self._q_cmd.copy()
+        self._v = np.zeros(3)
+        self._u_prev = np.zeros(3)
+        self._plan = None
+
+    def reference(self, meas: Measurement, ref: ReferenceWindow, forecast: Forecast | None) -> np.ndarray:
+        """y_ref(t+i), i = 1..N, in F_Delta [m], shape (N, 3) (eq. 10). Rows beyond the window
+        or the forecast repeat their last row."""
+        N = self.cfg.horizon
+        rows = np.minimum(np.arange(1, N + 1), len(ref.pos) - 1)
+        p = ref.pos[rows]
+        if forecast is None or len(forecast.pos) == 0:
+            return world_to_arm_base(p, meas.uav_pos, meas.uav_rot)
+        idx = np.minimum(np.arange(N), len(forecast.pos) - 1)
+        origin, rot = arm_base_pose(forecast.pos[idx], forecast.rot[idx])   # (N, 3), (N, 3, 3)
+        return np.einsum("nij,ni->nj", rot, p - origin)
+
+    def step(self, meas: Measurement, ref: ReferenceWindow, forecast: Forecast | None) -> ArmCommand:
+        if self._pending is not None:
+            self._apply_config(self._pending)
+            self._pending = None
+        cfg, qp, dt = self.cfg, self.qp, self.dt
+        q_meas = np.asarray(meas.q, float)
+        dq = q_meas - self._q_nom
+        p0, jv = self.arm.position_and_jacobian(self._q_nom)
+        jp = damped_pinv(jv)
+        st = MPCState(p0=p0, v0=self._v, u_prev=self._u_prev, y_ref=self.reference(meas, ref, forecast),
+                      q0=self._q_cmd, jv_pinv=jp, dq_corr=cfg.varsigma * dq)
+        u, status = self._solve(st)
+        u0 = u[0]
+        # Remark 3 / eq. 28: apply the first acceleration only
+        self._v = self._v + dt * u0
+        qdot = jp @ self._v
+        self._q_nom = self._q_nom + dt * qdot
+        self._q_cmd = self._q_cmd + dt * (qdot - st.dq_corr)
+        self._u_prev = u0.copy()
+        self.last_status = status
+        return ArmCommand(q=self._q_cmd.copy(), gripper=ref.gripper)
+
+    def _solve(self, st: MPCState) -> tuple[np.ndarray, str]:
+        """Solve with iterative refinement; returns the plan (N, 3) to apply from and a status."""
+        cfg, qp = self.cfg, self.qp
+        N = cfg.horizon
+        lam3 = cfg.margin_weight
+        total_us = 0.0
+        refined = 0
+        res: QPResult | None = None
+        y = None
+        while True:
+            problem, _ = qp.build(st, lam3)
+            if self.recorder is not None:
+                self.recorder.append(problem.copy())
+            res = self.backend.solve(problem)
+            self.solves += 1
+            total_us += res.solve_time_us
+            self.solve_times_us.append(res.solve_time_us)
+            self.iterations.append(res.iterations)
+            if not res.ok:
+                break
+            y = qp.pred.positions(st.p0, st.v0, res.x[:qp.n_u])
+            if qp.margin is None or np.min(qp.margin.distances(y)) >= 0.0:
+                break
+            if refined >= cfg.max_refinements:
+                self.unsafe += 1
+                break
+            lam3 *= cfg.refine_factor
+            refined += 1
+        self.refinements += refined
+        self.last_refinements = refined
+        self.last_solve_us = total_us
+        if res is not None and res.ok:
+            plan = res.x[:qp.n_u].reshape(N, 3).copy()
+            status = "ok" if refined == 0 else "refined"
+        else:
+            self.failures += 1
+            plan = np.zeros((N, 3))
+            if self._plan is not None:
+                plan[:N - 1] = self._plan[1:N]
+            y = qp.pred.positions(st.p0, st.v0, plan)
+            status = "fallback"
+        self._plan = plan
+        self.last_plan = plan
+        self.last_prediction = y
+        return plan, status
+
+    def stats(self) -> dict[str, Any]:
+        its = [i for i in self.iterations if i >= 0]
+        times = np.asarray(self.solve_times_us) if self.solve_times_us else np.array([np.nan])
+        return {"qp": {
+            "solves": self.solves,
+            "refinements": self.refinements,
+            "failures": self.failures,
+            "unsafe": self.unsafe,
+            "iterations_median": float(np.median(its)) if its else float("nan"),
+            "solve_us_median": float(np.median(times)),
+            "solve_us_p99": float(np.percentile(times, 99)),
+            "backend": self.backend.name,
+        }}

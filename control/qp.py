@@ -1,0 +1,308 @@
+"""Quadratic programs and swappable solver backends.
+
+A problem is
+
+    minimize    0.5 x^T H x + g^T x
+    subject to  G x <= h,   lb <= x <= ub
+
+with x of size n and m inequality rows (m may be 0). Backends are picked by name from
+`BACKENDS` ("piqp", "qpsolvers-piqp", "daqp", and "proxqp" when proxsuite is importable). Every
+backend returns a `QPResult`; none raises on a failed solve (callers check `result.ok`).
+
+"piqp" keeps a PIQP dense workspace alive: `setup` once per problem size, then `update` with the
+new matrices/vectors each tick. PIQP is an interior-point method, so "warm" means the allocated
+workspace and the solver structure are reused (PIQP 0.7 takes no primal start). "daqp" is an
+active-set method and is warm-started from the previous solution when the size is unchanged.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+
+from control.types import ControlConfigError
+
+__all__ = ["QPProblem", "QPResult", "QPBackend", "PiqpDenseBackend", "QpsolversBackend", "DaqpBackend",
+           "BACKENDS", "backend_names", "make_backend", "benchmark_backends"]
+
+_INF = 1e30
+"""Stand-in for an infinite bound in solvers that want finite numbers."""
+
+
+@dataclass
+class QPProblem:
+    """One QP: 0.5 x^T H x + g^T x subject to G x <= h and lb <= x <= ub.
+
+    Arrays may be reused in place between ticks by their builder; call `copy()` to keep one.
+    """
+
+    H: np.ndarray
+    """Hessian, symmetric positive (semi)definite, shape (n, n)."""
+    g: np.ndarray
+    """Linear cost, shape (n,)."""
+    G: np.ndarray
+    """Inequality rows, shape (m, n), m >= 0."""
+    h: np.ndarray
+    """Inequality right-hand sides, shape (m,)."""
+    lb: np.ndarray
+    """Lower bounds on x, shape (n,) (-inf allowed)."""
+    ub: np.ndarray
+    """Upper bounds on x, shape (n,) (+inf allowed)."""
+
+    @property
+    def n(self) -> int:
+        """Number of decision variables."""
+        return int(self.g.shape[0])
+
+    @property
+    def m(self) -> int:
+        """Number of inequality rows."""
+        return int(self.h.shape[0])
+
+    def copy(self) -> "QPProblem":
+        """A deep copy (independent of the builder's buffers)."""
+        return QPProblem(self.H.copy(), self.g.copy(), self.G.copy(), self.h.copy(), self.lb.copy(),
+                         self.ub.copy())
+
+    def objective(self, x: np.ndarray) -> float:
+        """0.5 x^T H x + g^T x."""
+        return float(0.5 * x @ self.H @ x + self.g @ x)
+
+    def violation(self, x: np.ndarray) -> float:
+        """Largest constraint violation of x (0 if feasible): max over G x - h, lb - x, x - ub."""
+        parts = [np.zeros(1), self.lb - x, x - self.ub]
+        if self.m:
+            parts.append(self.G @ x - self.h)
+        return float(max(np.max(p) for p in parts))
+
+
+@dataclass(frozen=True)
+class QPResult:
+    """What a backend reports about one solve. `x` is only meaningful when `ok`."""
+
+    status: str
+    """"ok", "max_iter", "infeasible", "numerics" or "failed"."""
+    x: np.ndarray
+    """Solution, shape (n,) (NaN when the solver returned nothing)."""
+    iterations: int
+    """Solver iterations (-1 if unknown)."""
+    solve_time_us: float
+    """Wall time of the backend call [us], including the update of its workspace."""
+
+    @property
+    def ok(self) -> bool:
+        """True if the solver reports convergence."""
+        return self.status == "ok"
+
+
+class QPBackend(Protocol):
+    """A solver behind one call."""
+
+    name: str
+
+    def solve(self, problem: QPProblem) -> QPResult:
+        """Solve; never raises for solver failures."""
+
+
+def _nan(n: int) -> np.ndarray:
+    return np.full(n, np.nan)
+
+
+class PiqpDenseBackend:
+    """PIQP's dense interface with a workspace kept alive between calls.
+
+    The workspace is set up again only when (n, m) changes; otherwise `update` passes the new
+    H, g, G, h, lb, ub (H and G only when their values changed since the last call).
+    """
+
+    name = "piqp"
+
+    def __init__(self, eps_abs: float = 1e-7, eps_rel: float = 1e-8, max_iter: int = 60) -> None:
+        import piqp
+
+        self._piqp = piqp
+        self._eps = (eps_abs, eps_rel)
+        self._max_iter = max_iter
+        self._solver = None
+        self._shape: tuple[int, int] | None = None
+        self._H = np.zeros((0, 0), order="F")
+        self._G = np.zeros((0, 0), order="F")
+        self._hl = np.zeros(0)
+        self._status = {
+            piqp.PIQP_SOLVED: "ok",
+            piqp.PIQP_MAX_ITER_REACHED: "max_iter",
+            piqp.PIQP_PRIMAL_INFEASIBLE: "infeasible",
+            piqp.PIQP_DUAL_INFEASIBLE: "infeasible",
+            piqp.PIQP_NUMERICS: "numerics",
+        }
+        self.setups = 0
+        """Number of workspace setups (size changes) so far."""
+
+    def _setup(self, p: QPProblem) -> None:
+        s = self._piqp.DenseSolver()
+        s.settings.eps_abs, s.settings.eps_rel = self._eps
+        s.settings.max_iter = self._max_iter
+        s.settings.verbose = False
+        self._H = np.asfortranarray(p.H, dtype=float).copy(order="F")
+        self._hl = np.full(p.m, -np.inf)
+        if p.m:
+            self._G = np.asfortranarray(p.G, dtype=float).copy(order="F")
+            s.setup(self._H, p.g, None, None, self._G, self._hl, p.h, p.lb, p.ub)
+        else:
+            self._G = np.zeros((0, p.n), order="F")
+            s.setup(self._H, p.g, None, None, None, None, None, p.lb, p.ub)
+        self._solver = s
+        self._shape = (p.n, p.m)
+        self.setups += 1
+
+    def solve(self, problem: QPProblem) -> QPResult:
+        t0 = time.perf_counter()
+        p = problem
+        try:
+            if self._shape != (p.n, p.m) or self._solver is None:
+                self._setup(p)
+            else:
+                kw: dict[str, np.ndarray] = {"c": p.g, "x_l": p.lb, "x_u": p.ub}
+                if not np.array_equal(p.H, self._H):
+                    self._H[:] = p.H
+                    kw["P"] = self._H
+                if p.m:
+                    kw["h_u"] = p.h
+                    if not np.array_equal(p.G, self._G):
+                        self._G[:] = p.G
+                        kw["G"] = self._G
+                self._solver.update(**kw)
+            status = self._solver.solve()
+            res = self._solver.result
+            st = self._status.get(status, "failed")
+            x = np.array(res.x) if st in ("ok", "max_iter") else _nan(p.n)
+            it = int(res.info.iter)
+        except (ValueError, RuntimeError, TypeError):  # bad sizes, NaN, ...: never raise in the loop
+            self._solver, self._shape = None, None
+            st, x, it = "failed", _nan(p.n), -1
+        return QPResult(st, x, it, (time.perf_counter() - t0) * 1e6)
+
+
+class QpsolversBackend:
+    """qpsolvers.solve_problem with a named solver (no warm workspace: for comparison)."""
+
+    def __init__(self, solver: str) -> None:
+        import qpsolvers
+
+        self._qpsolvers = qpsolvers
+        self.solver = solver
+        self.name = f"qpsolvers-{solver}"
+
+    def solve(self, problem: QPProblem) -> QPResult:
+        t0 = time.perf_counter()
+        p = problem
+        qp = self._qpsolvers.Problem(p.H, p.g, p.G if p.m else None, p.h if p.m else None, lb=p.lb, ub=p.ub)
+        try:
+            sol = self._qpsolvers.solve_problem(qp, solver=self.solver)
+            ok = bool(sol.found) and sol.x is not None
+            x = np.asarray(sol.x, float) if ok else _nan(p.n)
+            it = int(sol.extras.get("iter", -1)) if hasattr(sol, "extras") and isinstance(sol.extras, dict) else -1
+            st = "ok" if ok else "failed"
+        except Exception:  # noqa: BLE001 - any solver error becomes a failed result, never a crash
+            st, x, it = "failed", _nan(p.n), -1
+        return QPResult(st, x, it, (time.perf_counter() - t0) * 1e6)
+
+
+class DaqpBackend:
+    """DAQP (dual active set), called directly, warm-started from the previous solution."""
+
+    name = "daqp"
+
+    def __init__(self, primal_tol: float = 1e-7, iter_limit: int = 1000) -> None:
+        import daqp
+
+        self._daqp = daqp
+        self._tol = primal_tol
+        self._iter_limit = iter_limit
+        self._x_prev: np.ndarray | None = None
+
+    def solve(self, problem: QPProblem) -> QPResult:
+        t0 = time.perf_counter()
+        p = problem
+        bu = np.concatenate([np.minimum(p.ub, _INF), p.h])
+        bl = np.concatenate([np.maximum(p.lb, -_INF), np.full(p.m, -_INF)])
+        a = np.ascontiguousarray(p.G if p.m else np.zeros((0, p.n)))
+        sense = np.zeros(p.n + p.m, dtype=np.intc)
+        start = self._x_prev if self._x_prev is not None and self._x_prev.shape == (p.n,) else None
+        try:
+            x, _, flag, info = self._daqp.solve(np.ascontiguousarray(p.H), p.g, a, bu, bl, sense,
+                                                primal_start=start, primal_tol=self._tol,
+                                                iter_limit=self._iter_limit)
+            if flag > 0:
+                st, x = "ok", np.asarray(x, float)
+                self._x_prev = x.copy()
+            else:
+                st, x = ("infeasible" if flag == -1 else "max_iter" if flag == -2 else "failed"), _nan(p.n)
+                self._x_prev = None
+            it = int(info.get("iterations", -1))
+        except Exception:  # noqa: BLE001 - any solver error becomes a failed result
+            st, x, it = "failed", _nan(p.n), -1
+            self._x_prev = None
+        return QPResult(st, x, it, (time.perf_counter() - t0) * 1e6)
+
+
+def _proxqp_available() -> bool:
+    try:
+        import proxsuite  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+BACKENDS: dict[str, Callable[[], QPBackend]] = {
+    "piqp": PiqpDenseBackend,
+    "qpsolvers-piqp": lambda: QpsolversBackend("piqp"),
+    "daqp": DaqpBackend,
+}
+"""Backend factories by name."""
+if _proxqp_available():
+    BACKENDS["proxqp"] = lambda: QpsolversBackend("proxqp")
+
+
+def backend_names() -> list[str]:
+    """Names of the backends available in this environment."""
+    return list(BACKENDS)
+
+
+def make_backend(name: str) -> QPBackend:
+    """A fresh backend by name; raises ControlConfigError for an unknown name."""
+    if name not in BACKENDS:
+        raise ControlConfigError("mpc.backend", name, f"must be one of {', '.join(BACKENDS)}")
+    return BACKENDS[name]()
+
+
+def benchmark_backends(problems: Sequence[QPProblem], backends: Sequence[str] | None = None,
+                       reference: str = "piqp") -> dict[str, dict[str, float]]:
+    """Time each backend over recorded problems, in order (so warm workspaces behave as in the loop).
+
+    Returns, per backend name: {"median_us", "p99_us", "failures", "max_abs_diff"}, where
+    max_abs_diff is the largest |x - x_ref| over problems both solved (against `reference`;
+    0 for the reference itself, NaN if none comparable).
+    """
+    names = list(backends) if backends is not None else backend_names()
+    if reference not in names:
+        names.insert(0, reference)
+    sols: dict[str, list[QPResult]] = {}
+    for name in names:
+        be = make_backend(name)
+        sols[name] = [be.solve(p) for p in problems]
+    out: dict[str, dict[str, float]] = {}
+    for name in names:
+        res = sols[name]
+        times = np.array([r.solve_time_us for r in res]) if res else np.array([np.nan])
+        diffs = [float(np.max(np.abs(r.x - rr.x))) for r, rr in zip(res, sols[reference]) if r.ok and rr.ok]
+        out[name] = {
+            "median_us": float(np.median(times)),
+            "p99_us": float(np.percentile(times, 99)),
+            "failures": float(sum(not r.ok for r in res)),
+            "max_abs_diff": max(diffs) if diffs else float("nan"),
+        }
+    return out

@@ -1,0 +1,190 @@
+"""QP backends against each other, and the condensed MPC matrices against a brute-force build."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from control.controllers import SafeRegion
+from control.mpc import MPCQP, MPCConfig
+from control.mpc_terms import MPCState
+from control.kinematics import ARM
+from control.qp import QPProblem, benchmark_backends, make_backend
+from control.types import ControlConfigError
+
+DT = 0.002
+
+SOLUTION_TOL = 1e-4
+"""Two backends' solutions of one well-conditioned QP agree to this [m/s^2] (PIQP eps_abs 1e-7 on
+O(1) Hessians; DAQP is exact up to its primal tolerance 1e-7)."""
+
+
+def box(lo, hi) -> SafeRegion:
+    return SafeRegion(np.vstack([np.eye(3), -np.eye(3)]), np.concatenate([hi, -np.asarray(lo)]))
+
+
+REGION = box([0.05, -0.15, 0.05], [0.35, 0.15, 0.35])
+
+
+def random_state(rng: np.random.Generator, N: int, p0=None, v0=None) -> MPCState:
+    q = np.array([0.1, 0.3, 0.3, -0.6])
+    _, jv = ARM.position_and_jacobian(q)
+    return MPCState(
+        p0=np.array([0.3, 0.0, 0.1]) if p0 is None else np.asarray(p0, float),
+        v0=rng.normal(0, 0.1, 3) if v0 is None else np.asarray(v0, float),
+        u_prev=rng.normal(0, 2.0, 3),
+        y_ref=np.array([0.3, 0.0, 0.1]) + rng.normal(0, 0.01, (N, 3)),
+        q0=q, jv_pinv=np.linalg.pinv(jv), dq_corr=rng.normal(0, 0.01, 4))
+
+
+def brute_force(st: MPCState, u: np.ndarray, cfg: MPCConfig, lam3: float, region: SafeRegion):
+    """Step the double integrator and eq. 28 one step at a time: (cost, y (N,3), q (N,4))."""
+    N = cfg.horizon
+    u = u.reshape(N, 3)
+    p, v, q = st.p0.copy(), st.v0.copy(), st.q0.copy()
+    cost, ys, qs, prev = 0.0, [], [], st.u_prev
+    for k in range(N):
+        p = p + DT * v + 0.5 * DT * DT * u[k]
+        v = v + DT * u[k]
+        q = q + DT * (st.jv_pinv @ v - st.dq_corr)
+        e = p - st.y_ref[k]
+        cost += cfg.track_weight * e @ e + cfg.smooth_weight * (u[k] - prev) @ (u[k] - prev)
+        short = np.maximum(0.0, cfg.d0 - region.distances(p))
+        cost += lam3 * short @ short
+        prev = u[k]
+        ys.append(p)
+        qs.append(q)
+    return cost, np.array(ys), np.array(qs)
+
+
+def constant_cost(st: MPCState, cfg: MPCConfig, qp: MPCQP) -> float:
+    """The u-independent part of Q1 + Q2 (the QP drops it)."""
+    e = qp.pred.free(st.p0, st.v0) - st.y_ref
+    return cfg.track_weight * float(np.sum(e * e)) + cfg.smooth_weight * float(st.u_prev @ st.u_prev)
+
+
+def test_condensed_cost_matches_brute_force_simulation():
+    rng = np.random.default_rng(1)
+    cfg = MPCConfig(horizon=15)
+    qp = MPCQP(cfg, DT, ARM, None)
+    empty = SafeRegion(np.zeros((0, 3)), np.zeros(0))
+    for _ in range(5):
+        st = random_state(rng, cfg.horizon)
+        prob, n_s = qp.build(st, cfg.margin_weight)
+        assert n_s == 0
+        u = rng.uniform(-cfg.u_max, cfg.u_max, 3 * cfg.horizon)
+        cost, ys, _ = brute_force(st, u, cfg, 0.0, empty)
+        assert np.allclose(qp.pred.positions(st.p0, st.v0, u), ys, atol=1e-12)
+        assert prob.objective(u) + constant_cost(st, cfg, qp) == pytest.approx(cost, rel=1e-9)
+
+
+def test_slack_rows_give_exact_margin_cost_near_a_face():
+    """With s at its optimum max(0, d0 - d), the QP objective equals the brute-force Q1+Q2+Q3."""
+    rng = np.random.default_rng(2)
+    cfg = MPCConfig(horizon=10, d0=0.01)
+    qp = MPCQP(cfg, DT, ARM, REGION)
+    st = random_state(rng, cfg.horizon, p0=[0.345, 0.0, 0.1], v0=[0.2, 0.0, 0.0])   # 5 mm from x = 0.35
+    lam3 = 3e5
+    prob, n_s = qp.build(st, lam3)
+    assert 0 < n_s < 6 * cfg.horizon          # the far faces got no slack
+    u = rng.uniform(-cfg.u_max, cfg.u_max, 3 * cfg.horizon)
+    cost, ys, _ = brute_force(st, u, cfg, lam3, REGION)
+    gu = prob.G[:n_s, :3 * cfg.horizon] @ u
+    s = np.maximum(0.0, gu - prob.h[:n_s])            # smallest feasible slack
+    assert np.any(s > 0)                              # the margin binds for this u
+    x = np.concatenate([u, s])
+    assert prob.violation(x) <= 1e-12
+    assert prob.objective(x) + constant_cost(st, cfg, qp) == pytest.approx(cost, rel=1e-9)
+
+
+def test_pruned_pairs_cannot_reach_the_margin():
+    """Every (step, face) pair without a slack stays beyond d0 for the extreme admissible u."""
+    rng = np.random.default_rng(3)
+    cfg = MPCConfig(horizon=15)
+    qp = MPCQP(cfg, DT, ARM, REGION)
+    st = random_state(rng, cfg.horizon, p0=[0.33, 0.0, 0.07], v0=[0.3, 0.0, -0.2])
+    steps, faces = qp.margin.select(st)
+    kept = {(int(i), int(j)) for i, j in zip(steps, faces)}
+    for sign in np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3):
+        y = qp.pred.positions(st.p0, st.v0, np.tile(sign * cfg.u_max, cfg.horizon))
+        d = REGION.distances(y)
+        for i, j in zip(*np.nonzero(d < cfg.d0)):
+            assert (int(i), int(j)) in kept
+
+
+def test_joint_rows_match_step_by_step_eq28():
+    """The kept joint rows accept exactly the admissible u whose step-by-step eq. 28 stays in limits."""
+    rng = np.random.default_rng(4)
+    cfg = MPCConfig(horizon=15, joint_margin=0.0)
+    qp = MPCQP(cfg, DT, ARM, None)
+    st = random_state(rng, cfg.horizon, v0=np.zeros(3))
+    st.dq_corr = np.zeros(4)
+    st.q0 = ARM.q_max - np.array([0.0005, 0.0005, 0.5, 0.5])    # joints 1, 2 just below their upper limit
+    g, h = qp.joints.rows(st)
+    assert 0 < len(h) < 8 * cfg.horizon
+    outcomes = set()
+    for _ in range(200):
+        u = rng.uniform(-cfg.u_max, cfg.u_max, 3 * cfg.horizon)
+        _, _, qs = brute_force(st, u, cfg, 0.0, REGION)
+        assert np.allclose(qp.joints.predict(st, u), qs, atol=1e-12)
+        inside = bool(np.all(qs <= ARM.q_max) and np.all(qs >= ARM.q_min))
+        assert bool(np.all(g @ u <= h)) == inside
+        outcomes.add(inside)
+    assert outcomes == {True, False}
+
+
+@pytest.mark.parametrize("other", ["daqp", "qpsolvers-piqp"])
+def test_piqp_dense_agrees_with_a_second_solver(other):
+    rng = np.random.default_rng(5)
+    cfg = MPCConfig(horizon=15)
+    qp = MPCQP(cfg, DT, ARM, REGION)
+    st = random_state(rng, cfg.horizon, p0=[0.345, 0.0, 0.06], v0=[0.3, 0.0, -0.2])
+    st.y_ref = st.y_ref + np.array([0.03, 0.0, -0.03])     # pulls against two faces and the u bounds
+    prob, n_s = qp.build(st, cfg.margin_weight)
+    assert n_s > 0
+    a, b = make_backend("piqp").solve(prob), make_backend(other).solve(prob)
+    assert a.ok and b.ok, (a.status, b.status)
+    assert np.max(np.abs(a.x - b.x)) < SOLUTION_TOL
+    assert prob.violation(a.x) < 1e-6
+
+
+def test_piqp_workspace_is_reused_and_resized():
+    rng = np.random.default_rng(6)
+    n = 6
+    be = make_backend("piqp")
+    for m in (0, 0, 2, 2, 0):
+        a = rng.normal(size=(n, n))
+        prob = QPProblem(a @ a.T + np.eye(n), rng.normal(size=n), rng.normal(size=(m, n)), np.ones(m),
+                         -np.ones(n), np.ones(n))
+        ref = make_backend("daqp").solve(prob)
+        res = be.solve(prob)
+        assert res.ok and ref.ok
+        assert np.max(np.abs(res.x - ref.x)) < SOLUTION_TOL
+    assert be.setups == 3       # sizes (6,0) -> (6,2) -> (6,0)
+
+
+def test_infeasible_problem_reports_status_without_raising():
+    n = 2
+    prob = QPProblem(np.eye(n), np.zeros(n), np.array([[1.0, 0.0], [-1.0, 0.0]]), np.array([-1.0, -1.0]),
+                     np.full(n, -10.0), np.full(n, 10.0))      # x0 <= -1 and x0 >= 1
+    for name in ("piqp", "daqp", "qpsolvers-piqp"):
+        res = make_backend(name).solve(prob)
+        assert not res.ok
+        assert res.status != "ok"
+
+
+def test_benchmark_reports_every_backend():
+    rng = np.random.default_rng(7)
+    cfg = MPCConfig(horizon=8)
+    qp = MPCQP(cfg, DT, ARM, REGION)
+    probs = [qp.build(random_state(rng, cfg.horizon), cfg.margin_weight)[0].copy() for _ in range(4)]
+    out = benchmark_backends(probs, ["piqp", "daqp"])
+    assert set(out) == {"piqp", "daqp"}
+    assert out["piqp"]["max_abs_diff"] == 0.0
+    assert out["daqp"]["max_abs_diff"] < SOLUTION_TOL
+    assert out["daqp"]["failures"] == 0 and out["piqp"]["median_us"] > 0
+
+
+def test_unknown_backend_names_the_field_and_choices():
+    with pytest.raises(ControlConfigError, match=r"mpc\.backend = 'osqp': must be one of piqp, qpsolvers-piqp, daqp"):
+        make_backend("osqp")
