@@ -28,6 +28,7 @@ its first acceleration applied; the failure is counted.
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -90,6 +91,10 @@ class MPCConfig:
     """Factor on lambda3 per iterative refinement (Remark 4) [-]."""
     max_refinements: int = 3
     """Largest number of refinements per tick [-]."""
+    shortcut: bool = True
+    """Skip the solver when the unconstrained optimum -H^-1 g (H on u is constant, factored once)
+    satisfies every bound and row: it is then the exact constrained optimum (KKT with zero
+    multipliers). False sends every problem to the backend."""
     def __post_init__(self) -> None:
         if not isinstance(self.horizon, int) or isinstance(self.horizon, bool) or not 1 <= self.horizon <= 30:
             raise ControlConfigError("mpc.horizon", self.horizon, "must be an integer in [1, 30]")
@@ -101,6 +106,8 @@ class MPCConfig:
         _check("varsigma", self.varsigma, 0.0, 100.0)
         _check("joint_margin", self.joint_margin, 0.0, 0.5)
         _check("refine_factor", self.refine_factor, 1.0, 1e4)
+        if not isinstance(self.shortcut, bool):
+            raise ControlConfigError("mpc.shortcut", self.shortcut, "must be true or false")
         if not isinstance(self.max_refinements, int) or not 0 <= self.max_refinements <= 10:
             raise ControlConfigError("mpc.max_refinements", self.max_refinements, "must be an integer in [0, 10]")
         if self.backend not in BACKENDS:
@@ -132,8 +139,15 @@ class MPCQP:
         self.n_u = 3 * N
         self.H_u = self.tracking.hessian() + self.smoothness.hessian()
         """Constant Hessian on u, shape (3N, 3N)."""
-        self._empty_g = np.zeros((0, self.n_u))
-        self._empty_h = np.zeros(0)
+        self._H_u_inv = np.linalg.inv(self.H_u)     # H_u is positive definite (Q2 alone is)
+
+    def unconstrained_optimum(self, problem: QPProblem) -> np.ndarray | None:
+        """x = [-H_u^-1 g_u ; 0] if it satisfies all constraints of `problem` (then it is the
+        problem's exact optimum: no constraint active, and zero slacks minimise lambda3 s^2),
+        else None. Shape (n,)."""
+        x = np.zeros(problem.n)
+        x[:self.n_u] = -self._H_u_inv @ problem.g[:self.n_u]
+        return x if problem.violation(x) <= 0.0 else None
 
     def build(self, st: MPCState, lam3: float) -> tuple[QPProblem, int]:
         """The QP of one tick for margin weight lam3 [1/m^2], and its number of slacks n_s."""
@@ -188,12 +202,15 @@ class MPCController:
         self._u_prev = np.zeros(3)
         self._plan: np.ndarray | None = None
         self.solves = 0
+        self.shortcuts = 0
+        """Solves answered by the unconstrained optimum (no backend call)."""
         self.refinements = 0
         self.failures = 0
         self.unsafe = 0
         """Ticks whose plan still left the safe region after the last refinement."""
         self.solve_times_us: deque[float] = deque(maxlen=_HISTORY)
         self.iterations: deque[int] = deque(maxlen=_HISTORY)
+        """Iterations of the backend calls (shortcut solves excluded)."""
         self.last_solve_us = 0.0
         self.last_status = "none"
         self.last_refinements = 0
@@ -279,11 +296,9 @@ class MPCController:
             problem, _ = qp.build(st, lam3)
             if self.recorder is not None:
                 self.recorder.append(problem.copy())
-            res = self.backend.solve(problem)
-            self.solves += 1
+            res = self._solve_one(problem)
             total_us += res.solve_time_us
             self.solve_times_us.append(res.solve_time_us)
-            self.iterations.append(res.iterations)
             if not res.ok:
                 break
             y = qp.pred.positions(st.p0, st.v0, res.x[:qp.n_u])
@@ -312,11 +327,25 @@ class MPCController:
         self.last_prediction = y
         return plan, status
 
+    def _solve_one(self, problem: QPProblem) -> QPResult:
+        """The shortcut if it applies, else the backend (whose iterations are recorded)."""
+        self.solves += 1
+        if self.cfg.shortcut:
+            t0 = time.perf_counter()
+            x = self.qp.unconstrained_optimum(problem)
+            if x is not None:
+                self.shortcuts += 1
+                return QPResult("ok", x, 0, (time.perf_counter() - t0) * 1e6)
+        res = self.backend.solve(problem)
+        self.iterations.append(res.iterations)
+        return res
+
     def stats(self) -> dict[str, Any]:
         its = [i for i in self.iterations if i >= 0]
         times = np.asarray(self.solve_times_us) if self.solve_times_us else np.array([np.nan])
         return {"qp": {
             "solves": self.solves,
+            "shortcuts": self.shortcuts,
             "refinements": self.refinements,
             "failures": self.failures,
             "unsafe": self.unsafe,

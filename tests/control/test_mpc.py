@@ -9,7 +9,7 @@ from control.controllers import CONTROLLERS, ControlContext, SafeRegion, make_co
 from control.frames import arm_base_to_world, euler_to_mat, world_to_arm_base
 from control.kinematics import ARM
 from control.mpc import MPCConfig, MPCController
-from control.qp import QPProblem, QPResult
+from control.qp import QPProblem, QPResult, make_backend
 from control.types import ControlConfigError, Forecast, Measurement, ReferenceWindow
 
 DT = 0.002
@@ -116,7 +116,7 @@ def test_no_refinement_when_reference_is_inside():
 
 
 def test_failed_solve_holds_the_shifted_plan_and_counts():
-    c = MPCController(MPCConfig(), ctx())
+    c = MPCController(MPCConfig(shortcut=False), ctx())
     ref = window(target_world([0.01, 0.0, 0.0]))
     q = Q0.copy()
     c.reset(meas(q), ref)
@@ -131,6 +131,30 @@ def test_failed_solve_holds_the_shifted_plan_and_counts():
     assert c.last_status == "fallback"
     assert np.array_equal(c.last_plan[:-1], plan[1:]) and np.all(c.last_plan[-1] == 0.0)
     assert np.all(np.isfinite(cmd.q))
+
+
+def test_shortcut_is_the_solver_optimum_when_nothing_is_active():
+    """Small errors far from every face: the unconstrained optimum is used, and PIQP agrees."""
+    c = MPCController(MPCConfig(), ctx())
+    c.recorder = []
+    run_open_loop(c, window(target_world([0.001, 0.0, -0.001])), 20)
+    assert c.shortcuts > 0
+    piqp = make_backend("piqp")
+    checked = 0
+    for prob in c.recorder:
+        x = c.qp.unconstrained_optimum(prob)
+        if x is not None:
+            res = piqp.solve(prob)
+            assert res.ok and np.max(np.abs(res.x - x)) < 1e-4      # [m/s^2], PIQP eps_abs 1e-7
+            checked += 1
+    assert checked == c.shortcuts
+
+
+def test_shortcut_rejects_a_point_that_violates_a_bound():
+    c = MPCController(MPCConfig(), ctx())
+    c.recorder = []
+    run_open_loop(c, window(target_world([0.02, 0.0, 0.0])), 1)     # 2 cm step: u saturates
+    assert c.qp.unconstrained_optimum(c.recorder[0]) is None and c.shortcuts == 0
 
 
 def test_config_validation_names_field_and_range():
@@ -170,7 +194,7 @@ def test_reference_uses_forecast_poses_per_step():
 
 
 def test_stats_report_solves_and_solve_times():
-    c = MPCController(MPCConfig(), ctx())
+    c = MPCController(MPCConfig(shortcut=False), ctx())
     run_open_loop(c, window(target_world([0.002, 0.0, 0.0])), 10)
     qp = c.stats()["qp"]
     assert qp["solves"] == 10 and qp["failures"] == 0 and qp["iterations_median"] > 0
