@@ -21,8 +21,9 @@ under gravity (a steady q_meas != q_cmd) would make the correction integrate for
 q_nom the correction is an integral action that settles when the joints reach q_nom, i.e. the
 command is offset by exactly the sag.
 
-A failed solve never raises: the last feasible plan is shifted by one step (zero-padded) and
-its first acceleration applied; the failure is counted.
+A failed solve never raises and is counted: the last feasible plan is shifted by one step
+(zero-padded) and its first acceleration applied (a failed refinement keeps the tick's earlier
+solution instead).
 """
 
 from __future__ import annotations
@@ -290,8 +291,7 @@ class MPCController:
         lam3 = cfg.margin_weight
         total_us = 0.0
         refined = 0
-        res: QPResult | None = None
-        y = None
+        solved: np.ndarray | None = None      # the last converged u (3N,) of this tick
         while True:
             problem, _ = qp.build(st, lam3)
             if self.recorder is not None:
@@ -300,8 +300,10 @@ class MPCController:
             total_us += res.solve_time_us
             self.solve_times_us.append(res.solve_time_us)
             if not res.ok:
+                self.failures += 1
                 break
-            y = qp.pred.positions(st.p0, st.v0, res.x[:qp.n_u])
+            solved = res.x[:qp.n_u]
+            y = qp.pred.positions(st.p0, st.v0, solved)
             if qp.margin is None or np.min(qp.margin.distances(y)) >= 0.0:
                 break
             if refined >= cfg.max_refinements:
@@ -312,19 +314,17 @@ class MPCController:
         self.refinements += refined
         self.last_refinements = refined
         self.last_solve_us = total_us
-        if res is not None and res.ok:
-            plan = res.x[:qp.n_u].reshape(N, 3).copy()
+        if solved is not None:     # a failed refinement keeps this tick's previous solution
+            plan = solved.reshape(N, 3).copy()
             status = "ok" if refined == 0 else "refined"
         else:
-            self.failures += 1
             plan = np.zeros((N, 3))
             if self._plan is not None:
                 plan[:N - 1] = self._plan[1:N]
-            y = qp.pred.positions(st.p0, st.v0, plan)
             status = "fallback"
         self._plan = plan
         self.last_plan = plan
-        self.last_prediction = y
+        self.last_prediction = qp.pred.positions(st.p0, st.v0, plan)
         return plan, status
 
     def _solve_one(self, problem: QPProblem) -> QPResult:

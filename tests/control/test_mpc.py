@@ -109,6 +109,38 @@ def test_reference_outside_safe_region_triggers_refinement():
     assert REGION.distances(ARM.position(q)).min() > -1e-3   # held at the border, not 5 cm out
 
 
+class FailAfterFirst:
+    """Solves the first problem of every tick with PIQP and fails every later one."""
+
+    name = "fail-after-first"
+
+    def __init__(self) -> None:
+        self.piqp = make_backend("piqp")
+        self.first = True
+
+    def solve(self, problem: QPProblem) -> QPResult:
+        if self.first:
+            self.first = False
+            return self.piqp.solve(problem)
+        return FailingBackend().solve(problem)
+
+
+def test_failed_refinement_keeps_the_ticks_first_solution():
+    c = MPCController(MPCConfig(margin_weight=1e4, shortcut=False), ctx())
+    outside = ARM.position(Q0)
+    outside[0] = 0.40
+    start = outside.copy()
+    start[0] = 0.349
+    q = ARM.ik(start, q_init=Q0)
+    ref = window(arm_base_to_world(outside, HOVER, np.eye(3)))
+    c.reset(meas(q), ref)
+    c.set_backend(FailAfterFirst())
+    c.step(meas(q), ref, None)
+    assert c.last_refinements == 1 and c.failures == 1
+    assert c.last_status == "refined"
+    assert np.any(c.last_plan != 0.0)
+
+
 def test_no_refinement_when_reference_is_inside():
     c = MPCController(MPCConfig(margin_weight=1e4), ctx())
     run_open_loop(c, window(target_world([0.005, 0.0, 0.0])), 50)
