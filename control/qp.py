@@ -146,7 +146,6 @@ class PiqpDenseBackend:
         s.settings.eps_abs, s.settings.eps_rel = self._eps
         s.settings.max_iter = self._max_iter
         s.settings.verbose = False
-        s.settings.preconditioner_reuse_on_update = True   # same structure and scales every tick
         self._H = np.asfortranarray(p.H, dtype=float).copy(order="F")
         self._hl = np.full(p.m, -np.inf)
         if p.m:
