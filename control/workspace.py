@@ -182,21 +182,31 @@ def distance_to_border(region: SafeRegion, p: np.ndarray) -> np.ndarray:
     return np.min(region.distances(p), axis=-1)
 
 
+_TRIPLES = {}
+
+
 def polytope_vertices(region: SafeRegion, tol: float = 1e-9) -> np.ndarray:
     """Vertices [m], shape (V, 3), of the bounded polytope A p <= b, by intersecting every triple of
     face planes and keeping the points that satisfy all faces (fine for the ~10 faces here)."""
     a, b = np.asarray(region.A, float), np.asarray(region.b, float)
-    out = []
-    for i, j, k in itertools.combinations(range(a.shape[0]), 3):
-        m = a[[i, j, k]]
-        if abs(np.linalg.det(m)) < 1e-12:
-            continue
-        v = np.linalg.solve(m, b[[i, j, k]])
-        if np.all(a @ v <= b + tol):
-            out.append(v)
-    if not out:
-        return np.zeros((0, 3))
-    return np.unique(np.round(np.array(out), 12), axis=0)
+    m = a.shape[0]
+    if m not in _TRIPLES:
+        _TRIPLES[m] = np.array(list(itertools.combinations(range(m), 3)), int).reshape(-1, 3)
+    t = _TRIPLES[m]
+    mats = a[t]
+    ok = np.abs(np.linalg.det(mats)) > 1e-12
+    v = np.linalg.solve(mats[ok], b[t[ok]][..., None])[..., 0]
+    v = v[np.all(v @ a.T <= b + tol, axis=1)]
+    return np.unique(np.round(v, 12), axis=0)
+
+
+def _sphere_directions(k: int) -> np.ndarray:
+    """k unit vectors spread evenly over the sphere (Fibonacci lattice), shape (k, 3)."""
+    i = np.arange(k) + 0.5
+    z = 1.0 - 2.0 * i / k
+    phi = math.pi * (3.0 - math.sqrt(5.0)) * i
+    r = np.sqrt(1.0 - z * z)
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
 def _support_grid(feasible: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
@@ -216,7 +226,7 @@ def _support_grid(feasible: np.ndarray, voxel: float) -> tuple[np.ndarray, np.nd
 
 def fit_safe_region(feasible: np.ndarray, rejected: np.ndarray, required: np.ndarray, d0: float = D0,
                     normals: np.ndarray = FACE_NORMALS, voxel: float = 0.02, clearance: float = 0.01,
-                    step: float = 0.005) -> SafeRegion:
+                    overshoot: float = 0.01, step: float = 0.005) -> SafeRegion:
     """A conservative convex safe region A p <= b in F_Delta holding the operating points.
 
     Start from the tightest polytope with the given face normals that holds every required point
@@ -225,7 +235,11 @@ def fit_safe_region(feasible: np.ndarray, rejected: np.ndarray, required: np.nda
     - keeps every rejected sample (a configuration that collides or leaves the envelope) at least
       `clearance` outside it: no sampled configuration ending inside is infeasible;
     - has a feasible sample near all of it: every `voxel`-sized cell whose centre is inside has a
-      feasible sample in its 3 x 3 x 3 neighbourhood (within about 2 voxels).
+      feasible sample in its 3 x 3 x 3 neighbourhood (within about 2 voxels);
+    - reaches no more than `overshoot` past the convex hull of the feasible samples (its support
+      function on 2000 evenly spread directions, which over-approximates the hull by well under a
+      millimetre here). This bounds it by the arm's outer reach, where no sample of either kind
+      exists; the tolerance absorbs the hull's sampling noise along flat borders.
 
     Faces that end up redundant (touching no vertex) are removed.
 
@@ -238,6 +252,7 @@ def fit_safe_region(feasible: np.ndarray, rejected: np.ndarray, required: np.nda
             polytope (positive spanning set).
         voxel: support-grid cell [m], in [0.005, 0.1].
         clearance: distance kept from rejected samples [m], in [0, 0.05].
+        overshoot: how far past the feasible samples' convex hull the region may reach [m], in [0, 0.05].
         step: growth step of a face [m], in [0.001, 0.05].
     Raises:
         WorkspaceError: on bad input, or if the operating points are not inside sampled safe space.
@@ -246,7 +261,8 @@ def fit_safe_region(feasible: np.ndarray, rejected: np.ndarray, required: np.nda
     rejected = _check_points("rejected", rejected)
     required = _check_points("required", required, min_rows=1)
     for name, value, lo, hi in (("d0", d0, 0.0, 0.05), ("voxel", voxel, 0.005, 0.1),
-                                ("clearance", clearance, 0.0, 0.05), ("step", step, 0.001, 0.05)):
+                                ("clearance", clearance, 0.0, 0.05), ("overshoot", overshoot, 0.0, 0.05),
+                                ("step", step, 0.001, 0.05)):
         if not lo <= float(value) <= hi:
             raise WorkspaceError(name, value, f"must be in [{lo}, {hi}] m")
     a = np.asarray(normals, float)
@@ -262,12 +278,17 @@ def fit_safe_region(feasible: np.ndarray, rejected: np.ndarray, required: np.nda
     keep = np.concatenate([np.full(rejected.shape[0], clearance), np.zeros(holes.shape[0])])
     n_rej = rejected.shape[0]
 
+    dirs = _sphere_directions(2000)
+    hull = np.max(feasible @ dirs.T, axis=0) + overshoot
+
     def violation(b: np.ndarray) -> str | None:
         inside = np.max(proj - b, axis=1) <= keep
         if inside[:n_rej].any():
             return f"a rejected sample lies within {clearance} m of it"
         if inside[n_rej:].any():
             return "part of it has no feasible sample nearby"
+        if np.any(polytope_vertices(SafeRegion(A=a, b=b)) @ dirs.T > hull):
+            return f"it reaches more than {overshoot} m past the convex hull of the feasible samples"
         return None
 
     cell = np.floor((required - grid_lo) / voxel).astype(int)

@@ -58,7 +58,7 @@ class ReachConfig:
 
     guard_margin: float = 0.01
     """Clearance of the end-effector below the guards' underside [m], in [0, 0.1]."""
-    frame_margin: float = 0.02
+    frame_margin: float = 0.01
     """Clearance of the end-effector inside the outer frame's inner edge, in x and y [m], in [0, 0.2]."""
     finger_opening: float = 0.02
     """Travel of each finger [m] (0 closed, 0.022 fully open); open fingers are the larger envelope."""

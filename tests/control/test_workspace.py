@@ -133,6 +133,17 @@ def test_fit_keeps_away_from_rejected_samples() -> None:
     assert np.all(np.any(np.abs(v @ region.A.T - region.b) < 1e-9, axis=0))
 
 
+def test_fit_stays_inside_the_sampled_reach() -> None:
+    # a ball of feasible samples and nothing rejected: only the outer reach bounds the region
+    rng = np.random.default_rng(8)
+    pts = rng.normal(size=(40000, 3))
+    pts = 0.2 * pts / np.linalg.norm(pts, axis=1, keepdims=True) * rng.uniform(size=(40000, 1)) ** (1 / 3)
+    region = fit_safe_region(pts, pts[:0], np.zeros((1, 3)), overshoot=0.005)
+    radius = np.linalg.norm(polytope_vertices(region), axis=1)
+    assert radius.max() <= 0.2 + 0.005 + 1e-3
+    assert radius.min() > 0.15  # and it fills most of the ball
+
+
 def test_fit_refuses_operating_points_in_a_collision() -> None:
     rng = np.random.default_rng(4)
     pts = rng.uniform(-0.3, 0.3, size=(5000, 3))
@@ -198,11 +209,19 @@ def test_safe_region_points_are_collision_free_through_ik(workspace: Workspace, 
 
 
 def test_safe_region_is_inside_the_sampled_cloud(workspace: Workspace) -> None:
-    v = polytope_vertices(workspace.region)
+    region = workspace.region
+    v = polytope_vertices(region)
     lo, hi = workspace.points.min(axis=0), workspace.points.max(axis=0)
     assert np.all(v >= lo - 1e-9) and np.all(v <= hi + 1e-9)
     # no rejected sample ends inside
-    assert np.all(distance_to_border(workspace.region, workspace.rejected) < 0.0)
+    assert np.all(distance_to_border(region, workspace.rejected) < 0.0)
+    # every part of it is near a feasible sample, and within the arm's outer reach (links 2-4 and
+    # the tool stretched out from joint 2: 0.130 + 0.124 + 0.126 m)
+    p = random_inside(region, 1500, np.random.default_rng(7))
+    nearest = np.array([np.min(np.sum((workspace.points - x) ** 2, axis=1)) for x in p]) ** 0.5
+    assert nearest.max() < 0.04
+    reach = np.linalg.norm(ARM.points[2] - ARM.points[1]) + np.linalg.norm(ARM.points[3] - ARM.points[2]) + ARM.ee_offset
+    assert np.all(np.linalg.norm(v - ARM.points[1], axis=1) <= reach + 0.01)
 
 
 # ----------------------------------------------------------------------------- cache
