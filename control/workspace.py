@@ -182,7 +182,8 @@ def distance_to_border(region: SafeRegion, p: np.ndarray) -> np.ndarray:
     return np.min(region.distances(p), axis=-1)
 
 
-_TRIPLES = {}
+_TRIPLES: dict[int, np.ndarray] = {}
+"""Index triples of face planes, by number of faces (see `polytope_vertices`)."""
 
 
 def polytope_vertices(region: SafeRegion, tol: float = 1e-9) -> np.ndarray:
