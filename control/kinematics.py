@@ -60,6 +60,20 @@ def adjoint(t: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class _Cached:
+    """Constants of the fast path, computed once per model (plain floats)."""
+
+    omegas_t: tuple[tuple[float, float, float], ...]
+    points_t: tuple[tuple[float, float, float], ...]
+    t0_t: tuple[float, float, float]
+
+
+def _mv(r: tuple, x: float, y: float, z: float) -> tuple[float, float, float]:
+    return (r[0][0] * x + r[0][1] * y + r[0][2] * z, r[1][0] * x + r[1][1] * y + r[1][2] * z,
+            r[2][0] * x + r[2][1] * y + r[2][2] * z)
+
+
+@dataclass(frozen=True)
 class ArmModel:
     """POE model of the arm in F_Delta."""
 
@@ -77,6 +91,13 @@ class ArmModel:
     """Lower joint limits [rad] (as in the MJCF)."""
     q_max: np.ndarray = field(default_factory=lambda: np.array([2.6, 1.7, 1.5, 1.9]))
     """Upper joint limits [rad]."""
+
+    def __post_init__(self) -> None:
+        t0 = self.points[3] + np.array([self.ee_offset, 0.0, 0.0])
+        object.__setattr__(self, "_fast", _Cached(
+            omegas_t=tuple(tuple(float(v) for v in w) for w in self.omegas),
+            points_t=tuple(tuple(float(v) for v in r) for r in self.points),
+            t0_t=(float(t0[0]), float(t0[1]), float(t0[2]))))
 
     @property
     def twists(self) -> np.ndarray:
@@ -119,15 +140,46 @@ class ArmModel:
         return js[3:] - skew(p) @ js[:3]
 
     def position_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(position [m] shape (3,), J_v shape (3, 4)) in one pass."""
-        j = np.zeros((6, 4))
-        t = np.eye(4)
-        xis = self.twists
+        """(position [m] shape (3,), J_v shape (3, 4)) in one pass; the fast path of the control tick.
+
+        The same POE product as `fk`, specialised to revolute twists: exp(q_i xi_i) is the rotation
+        R_i about omega_i through r_i, with translation (I - R_i) r_i (eq. 3 with v_i = r_i x omega_i).
+        Column i of J_v is omega_i* x (p - r_i*), with omega_i*, r_i* the axis moved by the joints
+        before it: the linear part of the space Jacobian (eqs. 5-6) taken at the end-effector point.
+        Scalar Python on purpose: on 3-vectors it is about twice as fast as numpy here.
+        """
+        c: _Cached = self._fast  # type: ignore[attr-defined]
+        r = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        px = py = pz = 0.0
+        axes = []
+        pts = []
         for i in range(4):
-            j[:, i] = adjoint(t) @ xis[i]
-            t = t @ twist_exp(self.omegas[i], xis[i, 3:], float(q[i]))
-        p = (t @ self.t0)[:3, 3]
-        return p, j[3:] - skew(p) @ j[:3]
+            wx, wy, wz = c.omegas_t[i]
+            rx, ry, rz = c.points_t[i]
+            axes.append(_mv(r, wx, wy, wz))
+            ax, ay, az = _mv(r, rx, ry, rz)
+            pts.append((ax + px, ay + py, az + pz))
+            th = float(q[i])
+            sn, cs = math.sin(th), math.cos(th)
+            cc = 1.0 - cs
+            ri = ((cs + wx * wx * cc, wx * wy * cc - wz * sn, wx * wz * cc + wy * sn),
+                  (wy * wx * cc + wz * sn, cs + wy * wy * cc, wy * wz * cc - wx * sn),
+                  (wz * wx * cc - wy * sn, wz * wy * cc + wx * sn, cs + wz * wz * cc))
+            tx, ty, tz = _mv(ri, rx, ry, rz)
+            dx, dy, dz = _mv(r, rx - tx, ry - ty, rz - tz)
+            px, py, pz = px + dx, py + dy, pz + dz
+            r = tuple(tuple(r[m][0] * ri[0][n] + r[m][1] * ri[1][n] + r[m][2] * ri[2][n] for n in range(3))
+                      for m in range(3))
+        ex, ey, ez = _mv(r, *c.t0_t)
+        ex, ey, ez = ex + px, ey + py, ez + pz
+        jv = np.empty((3, 4))
+        for i in range(4):
+            a0, a1, a2 = axes[i]
+            d0, d1, d2 = ex - pts[i][0], ey - pts[i][1], ez - pts[i][2]
+            jv[0, i] = a1 * d2 - a2 * d1
+            jv[1, i] = a2 * d0 - a0 * d2
+            jv[2, i] = a0 * d1 - a1 * d0
+        return np.array((ex, ey, ez)), jv
 
     def tool_pitch(self, q: np.ndarray) -> float:
         """Angle of the tool axis about y of F_Delta [rad]: q2 + q3 + q4 (0: horizontal forward,
@@ -135,35 +187,51 @@ class ArmModel:
         return float(q[1] + q[2] + q[3])
 
     def ik(self, target: np.ndarray, q_init: np.ndarray | None = None, tool_pitch: float | None = None,
-           tol: float = 1e-6, iterations: int = 200) -> np.ndarray:
+           tol: float = 1e-6, iterations: int = 100) -> np.ndarray:
         """Joint positions [rad] putting the end-effector at `target` (F_Delta) [m], within limits.
 
-        The redundancy (4 joints, 3-D position) is resolved by holding the tool pitch
-        (q2 + q3 + q4) at `tool_pitch` (default: that of q_init) as a secondary task.
-        Raises IKError if the target cannot be reached within tol.
+        Gauss-Newton on the position; the redundancy (4 joints, 3-D position) is used, in the
+        Jacobian's null space, to bring the tool pitch (q2 + q3 + q4) to `tool_pitch` (default:
+        that of q_init) where the position and the joint limits allow. If that combination does not
+        converge (the pitch is not reachable there), the position alone is solved from the best
+        configuration found. Raises IKError if the target cannot be reached within tol.
         """
         q = np.zeros(4) if q_init is None else np.array(q_init, float)
         pitch = self.tool_pitch(q) if tool_pitch is None else float(tool_pitch)
-        lo, hi = self.q_min, self.q_max
         target = np.asarray(target, float)
-        err = np.inf
+        q, err = self._ik_iterate(target, q, pitch, tol, iterations)
+        if err > tol:
+            q, err = self._ik_iterate(target, q, None, tol, iterations)
+        if err > max(tol, 1e-5):
+            raise IKError(target, err, f"joint limits {self.q_min.tolist()} .. {self.q_max.tolist()} rad")
+        return q
+
+    def _ik_iterate(self, target: np.ndarray, q: np.ndarray, pitch: float | None, tol: float,
+                    iterations: int) -> tuple[np.ndarray, float]:
+        lo, hi = self.q_min, self.q_max
+        grad_pitch = np.array([0.0, 1.0, 1.0, 1.0])
+        best_q, best_err = q, np.inf
         for _ in range(iterations):
             p, jv = self.position_and_jacobian(q)
             e = target - p
-            e_pitch = pitch - self.tool_pitch(q)
             err = float(np.linalg.norm(e))
-            if err < tol and abs(e_pitch) < 1e-6:
+            if err < best_err:
+                best_q, best_err = q, err
+            j_pinv = jv.T @ np.linalg.inv(jv @ jv.T + 1e-9 * np.eye(3))
+            secondary = np.zeros(4)
+            if pitch is not None:
+                ng = (np.eye(4) - j_pinv @ jv) @ grad_pitch
+                gain = float(grad_pitch @ ng)
+                if gain > 1e-6:  # Newton step on the tool pitch inside the position task's null space
+                    secondary = ng * float(np.clip((pitch - self.tool_pitch(q)) / gain, -0.1, 0.1))
+            if err < tol and float(np.linalg.norm(secondary)) < 1e-7:
                 break
-            a = np.vstack([jv, 0.05 * np.array([0.0, 1.0, 1.0, 1.0])])
-            b = np.concatenate([e, [0.05 * e_pitch]])
-            dq = np.linalg.solve(a.T @ a + 1e-6 * np.eye(4), a.T @ b)
+            dq = j_pinv @ e + secondary
             n = float(np.linalg.norm(dq))
-            if n > 0.3:
-                dq *= 0.3 / n
+            if n > 0.2:
+                dq *= 0.2 / n
             q = np.clip(q + dq, lo, hi)
-        if err > max(tol, 1e-5):
-            raise IKError(target, err, f"joint limits {lo.tolist()} .. {hi.tolist()} rad")
-        return q
+        return best_q, best_err
 
 
 ARM = ArmModel()

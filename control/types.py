@@ -26,7 +26,7 @@ class ControlConfigError(ValueError):
         super().__init__(f"{field} = {value!r}: {allowed}")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Measurement:
     """What the robot measures at one control tick."""
 
@@ -50,7 +50,7 @@ class Measurement:
     """Gripper opening, finger to finger [m]."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ArmCommand:
     """What the companion computer sends to the arm's servos."""
 
@@ -74,7 +74,7 @@ class Forecast:
     """Predicted R_FLU^W, shape (N, 3, 3)."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ReferenceWindow:
     """The desired end-effector trajectory over the horizon, world frame.
 

@@ -104,8 +104,8 @@ class SensorConfig:
 
     mocap_pos_noise: float = 2.0e-4
     """Motion-capture position noise [m] (OptiTrack: sub-millimetre)."""
-    mocap_yaw_noise: float = 1.0e-3
-    """Motion-capture yaw noise [rad]."""
+    mocap_att_noise: float = 1.0e-3
+    """Motion-capture attitude noise per axis [rad] (rigid-body fit of the markers, ~0.06 deg)."""
     gyro_noise: float = 3.0e-3
     """Gyro white noise [rad/s] (MPU-9250 class at 500 Hz)."""
     gyro_bias: float = 2.0e-3
@@ -123,7 +123,7 @@ class SensorConfig:
 
     def __post_init__(self) -> None:
         check_range("sensors.mocap_pos_noise", self.mocap_pos_noise, 0.0, 0.05)
-        check_range("sensors.mocap_yaw_noise", self.mocap_yaw_noise, 0.0, 0.2)
+        check_range("sensors.mocap_att_noise", self.mocap_att_noise, 0.0, 0.2)
         check_range("sensors.gyro_noise", self.gyro_noise, 0.0, 1.0)
         check_range("sensors.gyro_bias", self.gyro_bias, 0.0, 0.5)
         check_range("sensors.accel_noise", self.accel_noise, 0.0, 5.0)
@@ -137,9 +137,9 @@ class RotorNoiseConfig:
     """Coloured per-rotor thrust noise: white noise through a first-order low-pass."""
 
     enabled: bool = True
-    relative_std: float = 0.03
+    relative_std: float = 0.05
     """Standard deviation as a fraction of the hover thrust per rotor [-]."""
-    corner_hz: float = 2.0
+    corner_hz: float = 1.0
     """Low-pass corner frequency [Hz]."""
 
     def __post_init__(self) -> None:
@@ -226,8 +226,13 @@ class ServoConfig:
     """Commands reach the servos this many control ticks after they are sent [-]."""
     profile_velocity: float = 4.8
     """Largest joint speed the servo's profile generator allows [rad/s] (XM430 no-load 46 rpm)."""
+    integral_rate: float = 2.0
+    """The firmware position loop's integral action, as the rate at which a static error is
+    taken up [1/s] (XM430 Position I Gain; the P and D parts are MuJoCo's position actuator).
+    0 leaves the gravity sag of a pure PD servo."""
 
     def __post_init__(self) -> None:
+        check_range("servo.integral_rate", self.integral_rate, 0.0, 50.0)
         if not isinstance(self.bus_latency_ticks, int) or not 0 <= self.bus_latency_ticks <= 10:
             raise SimConfigError("servo.bus_latency_ticks", self.bus_latency_ticks, "must be an integer in [0, 10]")
         check_range("servo.profile_velocity", self.profile_velocity, 0.1, 20.0)

@@ -10,7 +10,6 @@ through MuJoCo's multibody dynamics: nothing here adds a term that knows what th
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from sim.config import LabConfig
 from sim.disturbances import GainSchedule, WindField
 from sim.noise import ColouredNoise
 from sim.sensors import Readings, SensorSuite
+from sim.servo import ServoBus
 
 __all__ = ["Lab", "ModelIndex", "JOINTS", "ROTORS"]
 
@@ -49,6 +49,10 @@ class ModelIndex:
     accel_adr: int
     joint_range: np.ndarray
     """Joint limits [rad], shape (4, 2)."""
+    qpos_arm: slice
+    """qpos slice of the four arm joints (they are contiguous in the MJCF)."""
+    dof_arm: slice
+    """qvel slice of the four arm joints."""
     rotor_max: float
     """Largest rotor thrust [N]."""
 
@@ -71,7 +75,15 @@ class ModelIndex:
             accel_adr=int(m.sensor_adr[m.sensor("accel").id]),
             joint_range=np.array([m.jnt_range[jid(j)] for j in JOINTS]),
             rotor_max=float(m.actuator_ctrlrange[m.actuator(ROTORS[0]).id][1]),
+            qpos_arm=_contiguous([m.jnt_qposadr[jid(j)] for j in JOINTS]),
+            dof_arm=_contiguous([m.jnt_dofadr[jid(j)] for j in JOINTS]),
         )
+
+
+def _contiguous(addresses: list[int]) -> slice:
+    if list(addresses) != list(range(addresses[0], addresses[0] + len(addresses))):
+        raise ValueError(f"arm joints must be contiguous in the model, got addresses {addresses}")
+    return slice(int(addresses[0]), int(addresses[0]) + len(addresses))
 
 
 def nominal_vehicle(m: mujoco.MjModel, idx: ModelIndex, mass_error: float) -> NominalVehicle:
@@ -154,12 +166,14 @@ class Lab:
         self.wind = WindField(cfg.wind, rng_wind, self.dt)
         self.schedule = GainSchedule(cfg.gain_schedule)
         self.gain_phase = -1
-        self._bus: deque[np.ndarray] = deque([np.array(cfg.q0, float)] * cfg.servo.bus_latency_ticks)
-        self._servo_target = np.array(cfg.q0, float)
-        self._max_step = cfg.servo.profile_velocity * self.dt
+        self.servos = ServoBus(cfg.servo, np.array(cfg.q0, float), self.dt)
         self.rotor_thrust_cmd = np.full(4, hover_each)
         self.drag_force = np.zeros(3)
         self.diverged: str | None = None
+        self._badqacc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+        self._gyro = d.sensordata[idx.gyro_adr: idx.gyro_adr + 3]
+        self._accel = d.sensordata[idx.accel_adr: idx.accel_adr + 3]
+        self._fingers = d.qpos[idx.qpos_fingers[0]: idx.qpos_fingers[0] + 2]
         self.readings = self._measure()
 
     # ------------------------------------------------------------------ truth
@@ -186,22 +200,26 @@ class Lab:
     @property
     def q(self) -> np.ndarray:
         """True joint positions [rad], shape (4,)."""
-        return self.data.qpos[self.idx.qpos_joints]
+        return self.data.qpos[self.idx.qpos_arm]
 
     @property
     def qd(self) -> np.ndarray:
         """True joint velocities [rad/s], shape (4,)."""
-        return self.data.qvel[self.idx.dof_joints]
+        return self.data.qvel[self.idx.dof_arm]
 
     @property
     def servo_target(self) -> np.ndarray:
         """Joint positions the servos are currently driving to [rad], shape (4,)."""
-        return self._servo_target
+        return self.servos.target
 
     @property
     def gripper_opening(self) -> float:
         """Finger-to-finger opening [m]."""
         f = self.data.qpos[self.idx.qpos_fingers]
+        return float(f[0] + f[1])
+
+    def _gripper_fast(self) -> float:
+        f = self._fingers
         return float(f[0] + f[1])
 
     # ------------------------------------------------------------------ stepping
@@ -211,10 +229,8 @@ class Lab:
 
     def _measure(self) -> Readings:
         d, idx = self.data, self.idx
-        gyro = d.sensordata[idx.gyro_adr: idx.gyro_adr + 3]
-        accel = d.sensordata[idx.accel_adr: idx.accel_adr + 3]
-        return self.sensors.sample(self.t, self.uav_pos.copy(), self.uav_quat, gyro, accel,
-                                   self.q.copy(), self.qd.copy(), self.gripper_opening)
+        return self.sensors.sample(self.t, d.xpos[idx.uav], d.xquat[idx.uav], self._gyro, self._accel,
+                                   d.qpos[idx.qpos_arm], d.qvel[idx.dof_arm], self._gripper_fast())
 
     def step(self, q_cmd: np.ndarray, gripper_cmd: float = 0.02) -> Readings:
         """Advance one control tick.
@@ -240,15 +256,7 @@ class Lab:
         noisy = self.rotor_thrust_cmd + self.rotor_noise.step()
         np.clip(noisy, 0.0, idx.rotor_max, out=noisy)
         d.ctrl[idx.act_rotors] = noisy
-        # servo bus: latency, then the servo's profile generator limits the speed
-        if self._bus:
-            self._bus.append(np.asarray(q_cmd, float).copy())
-            target = self._bus.popleft()
-        else:
-            target = np.asarray(q_cmd, float)
-        delta = np.clip(target - self._servo_target, -self._max_step, self._max_step)
-        self._servo_target += delta
-        d.ctrl[idx.act_servos] = self._servo_target
+        d.ctrl[idx.act_servos] = self.servos.step(q_cmd, self.q)
         half = 0.5 * min(max(float(gripper_cmd), 0.0), 0.044)
         d.ctrl[idx.act_fingers] = half
         # aerodynamic drag of the airframe from the local wind
@@ -266,7 +274,7 @@ class Lab:
         z = float(d.qpos[2])
         if not math.isfinite(z) or not math.isfinite(float(d.qvel[0] + d.qvel[3] + d.qvel[6])):
             self.diverged = "simulation diverged: non-finite state"
-        elif d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+        elif self._badqacc.number > 0:
             self.diverged = "simulation diverged: MuJoCo reported a bad acceleration"
         elif z < 0.3:
             self.diverged = f"vehicle below the floor clearance: UAV height {z:.3f} m < 0.3 m"

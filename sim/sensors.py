@@ -1,6 +1,8 @@
 """Sensors as the hardware has them (paper Section V-B):
 
-- motion capture (OptiTrack): position of the marker frame and yaw, sub-millimetre noise;
+- motion capture (OptiTrack): pose of the marker frame, sub-millimetre and sub-0.1-degree noise.
+  The autopilot uses its position and yaw only (paper Section V-B); the companion computer gets
+  the whole pose from the ground station;
 - IMU (MPU-9250 on an STM32F4): gyro with a constant per-run bias and white noise, accelerometer
   with white noise; roll and pitch come from a complementary filter fusing the two;
 - joint encoders (DYNAMIXEL XM430): position quantised to 0.088 deg, velocity to 0.229 rpm.
@@ -20,7 +22,7 @@ from sim.config import SensorConfig
 __all__ = ["Readings", "SensorSuite", "quat_to_euler"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Readings:
     """One sample of every sensor, at the control rate. World frame is MuJoCo's (z up), body
     frame FLU; see control/frames.py for the conventions."""
@@ -29,8 +31,10 @@ class Readings:
     """Sample time [s]."""
     mocap_pos: np.ndarray
     """Marker-frame position in the world frame [m], shape (3,)."""
+    mocap_quat: np.ndarray
+    """Marker-frame attitude from motion capture, world-from-body (w, x, y, z), shape (4,)."""
     mocap_yaw: float
-    """Yaw from motion capture [rad]."""
+    """Yaw of mocap_quat [rad]."""
     roll: float
     """Roll from the complementary filter [rad]."""
     pitch: float
@@ -57,9 +61,10 @@ def quat_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float,
 
 
 def _quantise(v: np.ndarray, step: float) -> np.ndarray:
+    """A new array: v rounded to multiples of step (a copy of v for step 0)."""
     if step <= 0.0:
         return v.copy()
-    return np.round(v / step) * step
+    return np.rint(v * (1.0 / step)) * step
 
 
 class SensorSuite:
@@ -71,7 +76,7 @@ class SensorSuite:
         dt: sample period [s].
     """
 
-    _CHANNELS = 10  # 3 mocap position, 1 yaw, 3 gyro, 3 accelerometer
+    _CHANNELS = 12  # 3 mocap position, 3 mocap attitude, 3 gyro, 3 accelerometer
 
     def __init__(self, cfg: SensorConfig, rng: np.random.Generator, dt: float) -> None:
         self.cfg = cfg
@@ -79,7 +84,7 @@ class SensorSuite:
         self.dt = dt
         on = 1.0 if cfg.enabled else 0.0
         self._scale = on * np.array(
-            [cfg.mocap_pos_noise] * 3 + [cfg.mocap_yaw_noise] + [cfg.gyro_noise] * 3 + [cfg.accel_noise] * 3
+            [cfg.mocap_pos_noise] * 3 + [cfg.mocap_att_noise] * 3 + [cfg.gyro_noise] * 3 + [cfg.accel_noise] * 3
         )
         self.gyro_bias = on * rng.normal(0.0, cfg.gyro_bias, 3) if cfg.gyro_bias > 0 else np.zeros(3)
         self._alpha = cfg.complementary_tau / (cfg.complementary_tau + dt)
@@ -103,16 +108,19 @@ class SensorSuite:
         true body rate [rad/s], true specific force [m/s^2], joint positions [rad] and velocities
         [rad/s], gripper opening [m]."""
         n = self._noise()
-        roll_t, pitch_t, yaw_t = quat_to_euler(float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3]))
-        g = gyro + self.gyro_bias + n[4:7]
-        a = accel + n[7:10]
+        roll_t, pitch_t, _ = quat_to_euler(float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3]))
+        g = gyro + self.gyro_bias + n[6:9]
+        a = accel + n[9:12]
         ax, ay, az = float(a[0]), float(a[1]), float(a[2])
         roll_acc = math.atan2(ay, az)
         pitch_acc = math.atan2(-ax, math.hypot(ay, az))
         if not self.cfg.enabled:
             self.roll, self.pitch = roll_t, pitch_t
         elif not self._initialised:
-            self.roll, self.pitch = roll_acc, pitch_acc
+            # levelled on the ground before take-off: the filter starts from the averaged gravity
+            a0 = accel
+            self.roll = math.atan2(float(a0[1]), float(a0[2]))
+            self.pitch = math.atan2(-float(a0[0]), math.hypot(float(a0[1]), float(a0[2])))
         else:
             p, qr, r = float(g[0]), float(g[1]), float(g[2])
             sr, cr = math.sin(self.roll), math.cos(self.roll)
@@ -123,11 +131,17 @@ class SensorSuite:
             self.roll = al * (self.roll + roll_rate * self.dt) + (1.0 - al) * roll_acc
             self.pitch = al * (self.pitch + pitch_rate * self.dt) + (1.0 - al) * pitch_acc
         self._initialised = True
-        yaw = yaw_t + float(n[3])
-        yaw = (yaw + math.pi) % (2.0 * math.pi) - math.pi
+        # attitude noise as a small body-frame rotation: q (x) (1, n/2)
+        w, x, y, z = float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3])
+        hx, hy, hz = 0.5 * float(n[3]), 0.5 * float(n[4]), 0.5 * float(n[5])
+        mq = np.array([w - x * hx - y * hy - z * hz, w * hx + x + y * hz - z * hy,
+                       w * hy - x * hz + y + z * hx, w * hz + x * hy - y * hx + z])
+        mq /= math.sqrt(float(mq @ mq))
+        yaw = math.atan2(2.0 * (mq[0] * mq[3] + mq[1] * mq[2]), 1.0 - 2.0 * (mq[2] * mq[2] + mq[3] * mq[3]))
         return Readings(
             t=t,
             mocap_pos=pos + n[0:3],
+            mocap_quat=mq,
             mocap_yaw=yaw,
             roll=self.roll,
             pitch=self.pitch,

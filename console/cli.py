@@ -1,0 +1,167 @@
+"""The command line: `amc`.
+
+    amc missions                      list the shipped missions
+    amc run MISSION [options]         fly one mission headless, write metrics.json + telemetry.npz
+    amc analyze servo                 measure the servo position-loop bandwidth
+
+Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted (diverged).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from console.mission import MissionError, load_mission, resolve_mission, shipped_missions
+
+__all__ = ["main"]
+
+EXIT_OK = 0
+EXIT_INVALID = 2
+EXIT_ABORTED = 3
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse exits 2 too; keep one clear line
+        self.print_usage(sys.stderr)
+        print(f"amc: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_INVALID)
+
+
+def _progress_printer(stream: Any) -> Any:
+    tty = stream.isatty()
+    state = {"last_decile": -1, "t0": time.perf_counter()}
+
+    def show(t: float, duration: float) -> None:
+        frac = min(1.0, t / duration) if duration > 0 else 1.0
+        wall = time.perf_counter() - state["t0"]
+        rtf = t / wall if wall > 0 else math.nan
+        if tty:
+            bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+            stream.write(f"\r[{bar}] {t:7.2f}/{duration:.1f} s sim  {rtf:5.1f}x real time")
+            if frac >= 1.0:
+                stream.write("\n")
+            stream.flush()
+        else:
+            decile = int(frac * 10)
+            if decile > state["last_decile"]:
+                state["last_decile"] = decile
+                stream.write(f"  {100 * frac:3.0f}%  {t:.1f}/{duration:.1f} s sim  {rtf:.1f}x real time\n")
+                stream.flush()
+
+    return show
+
+
+def _cmd_missions(args: argparse.Namespace) -> int:
+    for name, path in shipped_missions().items():
+        try:
+            m = load_mission(path)
+            print(f"{name:16s} {m.duration:6.0f} s  {m.controller.name:10s} {m.description}")
+        except MissionError as exc:  # a shipped mission must load; say so rather than hide it
+            print(f"{name:16s} INVALID: {exc}")
+    return EXIT_OK
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from console.runner import Runner
+    from control.controllers import controller_names
+
+    overrides = list(args.set or [])
+    if args.seed is not None:
+        overrides.append(f"seed={args.seed}")
+    if args.duration is not None:
+        overrides.append(f"duration={args.duration}")
+    if args.controller is not None:
+        if args.controller not in controller_names():
+            print(f"amc: error: --controller = {args.controller!r}: must be one of {', '.join(controller_names())}",
+                  file=sys.stderr)
+            return EXIT_INVALID
+        overrides.append(f'controller.name="{args.controller}"')
+    try:
+        mission = load_mission(resolve_mission(args.mission), overrides)
+        if args.duration is not None and mission.metrics.start >= mission.duration:
+            mission = load_mission(resolve_mission(args.mission),
+                                   overrides + [f"metrics.start={0.25 * mission.duration}"])
+        runner = Runner(mission)
+    except MissionError as exc:
+        print(f"amc: invalid mission: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    out = Path(args.out) if args.out else Path("runs") / f"{mission.name}-{runner.controller_name}-seed{mission.seed}"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"amc: error: --out = {str(out)!r}: cannot create the folder ({exc.strerror})", file=sys.stderr)
+        return EXIT_INVALID
+    progress = None if args.quiet else _progress_printer(sys.stderr)
+    try:
+        result = runner.run(progress)
+    except KeyboardInterrupt:
+        runner._abort("interrupted by the user")
+        result = None
+    if result is None:
+        from console.runner import RunResult
+
+        result = RunResult(runner.metrics(float("nan")), runner.telemetry)
+    (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
+    result.telemetry.save(out / "telemetry.npz")
+    m = result.metrics
+    ee, uav = m["ee_mm"], m["uav_mm"]
+    line = (f"{m['mission']} [{m['controller']}, seed {m['seed']}] {m['status']}: "
+            f"EE kappa/mu/sigma {ee['kappa']:.1f}/{ee['mu']:.1f}/{ee['sigma']:.1f} mm, "
+            f"UAV {uav['kappa']:.1f}/{uav['mu']:.1f}/{uav['sigma']:.1f} mm, "
+            f"{m['sim_time_s']:.1f} s sim at {m['realtime_factor']:.1f}x real time -> {out}")
+    if m["status"] != "ok":
+        print(line + f"  ({m.get('reason', '')})")
+        return EXIT_ABORTED
+    print(line)
+    return EXIT_OK
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    if args.what == "servo":
+        from sim.servo_id import measure_bandwidth
+
+        res = measure_bandwidth()
+        print(res.table())
+        return EXIT_OK
+    print(f"amc: error: analyze {args.what!r}: must be one of servo", file=sys.stderr)
+    return EXIT_INVALID
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The `amc` argument parser."""
+    p = _Parser(prog="amc", description="Aerial manipulation mission console (simulation).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sub.add_parser("missions", help="list the shipped missions").set_defaults(func=_cmd_missions)
+
+    r = sub.add_parser("run", help="fly one mission headless")
+    r.add_argument("mission", help="a shipped mission name (see `amc missions`) or a TOML file")
+    r.add_argument("--controller", help="arm controller by name (overrides the mission's)")
+    r.add_argument("--seed", type=int, help="random seed (overrides the mission's)")
+    r.add_argument("--duration", type=float, help="simulated duration [s] (overrides the mission's)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a mission field, e.g. --set autopilot.kp_xy=5 (repeatable)")
+    r.add_argument("--out", help="output folder (default runs/<mission>-<controller>-seed<N>)")
+    r.add_argument("--quiet", action="store_true", help="no progress display")
+    r.set_defaults(func=_cmd_run)
+
+    a = sub.add_parser("analyze", help="analyses of the model")
+    a.add_argument("what", help="servo")
+    a.set_defaults(func=_cmd_analyze)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `amc` console script."""
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

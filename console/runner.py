@@ -1,0 +1,244 @@
+"""The headless runner: steps sim/ and calls control/ at their rates, records telemetry and
+computes the metrics. The only place (with the web app) that imports both sim/ and control/: it
+adapts sim readings into control's Measurement and control's ArmCommand into sim inputs.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from control.controllers import ControlContext, Controller, make_controller
+from control.frames import mat_to_euler, quat_to_mat
+from control.metrics import error_stats, tilt_deg
+from control.types import ArmCommand, ControlConfigError, Measurement, ReferenceWindow
+from console.mission import Mission, initial_joints
+from sim.lab import Lab
+from sim.sensors import Readings
+
+__all__ = ["Runner", "RunResult", "Telemetry", "MeasurementAdapter", "HORIZON"]
+
+HORIZON = 20
+"""Reference window length handed to controllers (steps ahead); controllers use up to this."""
+
+
+class MeasurementAdapter:
+    """Turns sim sensor readings into control's Measurement: what the companion computer
+    derives from the raw sensors (velocity by differencing motion capture, low-passed at ~25 Hz;
+    the attitude from motion capture, which the ground station streams to the companion computer;
+    the IMU filter's roll/pitch is the autopilot's, recorded for comparison)."""
+
+    def __init__(self, dt: float, corner_hz: float = 25.0) -> None:
+        self.dt = dt
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * corner_hz * dt)
+        self._prev: np.ndarray | None = None
+        self._vel = np.zeros(3)
+
+    def __call__(self, r: Readings) -> Measurement:
+        p = r.mocap_pos
+        if self._prev is not None:
+            self._vel += self.alpha * ((p - self._prev) / self.dt - self._vel)
+        self._prev = p
+        rot = quat_to_mat(r.mocap_quat)
+        return Measurement(
+            t=r.t, uav_pos=p, uav_vel=self._vel.copy(), uav_rot=rot, uav_rpy=np.array(mat_to_euler(rot)),
+            uav_omega=r.gyro, q=r.q, qd=r.qd, gripper=r.gripper,
+        )
+
+
+@dataclass
+class Telemetry:
+    """Time series of one run, one row per control tick, in one pre-allocated buffer; `arrays`
+    holds a view per signal (shape (n,) or (n, width))."""
+
+    n: int
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    k: int = 0
+
+    SPEC = {
+        "t": 1, "uav_pos": 3, "uav_quat": 4, "uav_vel": 3, "uav_pos_meas": 3, "uav_rpy_meas": 3,
+        "imu_rp": 2, "ee_pos": 3, "ee_ref": 3, "q": 4, "qd": 4, "q_meas": 4, "q_cmd": 4, "servo_target": 4,
+        "gripper": 1, "gripper_cmd": 1, "rotor_cmd": 4, "wind": 3, "drag": 3, "controller_us": 1, "tick_us": 1,
+    }
+    UNITS = {
+        "t": "s", "uav_pos": "m world", "uav_quat": "wxyz world-from-body", "uav_vel": "m/s world",
+        "uav_pos_meas": "m world (mocap)", "uav_rpy_meas": "rad (mocap attitude as the companion computer sees it)", "imu_rp": "rad roll, pitch from the autopilot's complementary filter",
+        "ee_pos": "m world", "ee_ref": "m world", "q": "rad (true)", "qd": "rad/s (true)", "q_meas": "rad (encoders)",
+        "q_cmd": "rad (controller command)", "servo_target": "rad (after bus latency and profile)",
+        "gripper": "m opening", "gripper_cmd": "m opening", "rotor_cmd": "N (autopilot, before noise)",
+        "wind": "m/s world at the vehicle", "drag": "N world", "controller_us": "us wall time of the controller",
+        "tick_us": "us wall time of the whole tick",
+    }
+
+    def __post_init__(self) -> None:
+        width = sum(self.SPEC.values())
+        self.buffer = np.full((self.n, width), np.nan)
+        c = 0
+        for name, w in self.SPEC.items():
+            self.arrays[name] = self.buffer[:, c] if w == 1 else self.buffer[:, c: c + w]
+            c += w
+        self._tick_col = c - 1
+
+    def append(self, parts: tuple[Any, ...]) -> None:
+        """Record one row from the signals in SPEC order but the last (tick_us), each an array
+        or a 1-element array."""
+        np.concatenate(parts, out=self.buffer[self.k, : self._tick_col])
+        self.k += 1
+
+    def set_tick_time(self, us: float) -> None:
+        """Fill tick_us of the last recorded row [us]."""
+        self.buffer[self.k - 1, self._tick_col] = us
+
+    def trimmed(self) -> dict[str, np.ndarray]:
+        """The rows recorded so far."""
+        return {k: v[: self.k] for k, v in self.arrays.items()}
+
+    def save(self, path: Path) -> None:
+        """Write the recorded rows to an .npz file."""
+        np.savez_compressed(path, **self.trimmed())
+
+
+@dataclass
+class RunResult:
+    """What a run produced."""
+
+    metrics: dict[str, Any]
+    telemetry: Telemetry
+
+    @property
+    def ok(self) -> bool:
+        return self.metrics["status"] == "ok"
+
+
+def _percentiles(x: np.ndarray) -> dict[str, float]:
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return {"median": math.nan, "p99": math.nan}
+    return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99))}
+
+
+class Runner:
+    """Runs one mission headless.
+
+    Args:
+        mission: the validated mission.
+        controller: override of the mission's controller name.
+        model_path: override of the MJCF scene (tests).
+    """
+
+    def __init__(self, mission: Mission, controller: str | None = None, model_path: Path | str | None = None) -> None:
+        self.mission = mission
+        self.q0 = initial_joints(mission)
+        cfg = mission.lab_config(self.q0)
+        self.lab = Lab(cfg) if model_path is None else Lab(cfg, model_path)
+        self.dt = self.lab.dt
+        self.trajectory = mission.reference.build()
+        self.controller_name = controller or mission.controller.name
+        params = mission.controller.params if self.controller_name == mission.controller.name else {}
+        self.context = ControlContext(dt=self.dt, hover_pos=np.asarray(mission.hover), hover_yaw=mission.yaw)
+        self.controller: Controller = make_controller(self.controller_name, params, self.context)
+        self.adapter = MeasurementAdapter(self.dt)
+        self.n_ticks = int(round(mission.duration / self.dt))
+        self.telemetry = Telemetry(self.n_ticks)
+        self._offsets = np.arange(HORIZON + 1) * self.dt
+        self.status = "ok"
+        self.reason = ""
+        self._started = False
+
+    def reference_window(self, t: float) -> ReferenceWindow:
+        """The world-frame reference over the horizon from time t [s]."""
+        pos, vel = self.trajectory.sample(t + self._offsets)
+        return ReferenceWindow(t=t, dt=self.dt, pos=pos, vel=vel, gripper=self.trajectory.gripper(t))
+
+    def tick(self) -> bool:
+        """One control tick. Returns False when the run has ended (finished or aborted)."""
+        if self.status != "ok" or self.telemetry.k >= self.n_ticks:
+            return False
+        t0 = time.perf_counter_ns()
+        lab = self.lab
+        meas = self.adapter(lab.readings)
+        ref = self.reference_window(lab.t)
+        if not self._started:
+            self.controller.reset(meas, ref)
+            self._started = True
+        c0 = time.perf_counter_ns()
+        try:
+            cmd: ArmCommand = self.controller.step(meas, ref, None)
+        except (ValueError, ControlConfigError, np.linalg.LinAlgError) as exc:
+            self._abort(f"controller {self.controller_name} failed: {exc}")
+            return False
+        c1 = time.perf_counter_ns()
+        self._record(meas, ref, cmd, (c1 - c0) * 1e-3)
+        lab.step(cmd.q, cmd.gripper)
+        self.telemetry.set_tick_time((time.perf_counter_ns() - t0) * 1e-3)
+        if lab.diverged:
+            self._abort(lab.diverged)
+            return False
+        return self.telemetry.k < self.n_ticks
+
+    def _record(self, meas: Measurement, ref: ReferenceWindow, cmd: ArmCommand, ctrl_us: float) -> None:
+        lab = self.lab
+        self.telemetry.append((
+            (lab.t,), lab.uav_pos, lab.uav_quat, lab.uav_vel, meas.uav_pos, meas.uav_rpy,
+            (lab.readings.roll, lab.readings.pitch), lab.ee_pos, ref.pos[0],
+            lab.q, lab.qd, meas.q, cmd.q, lab.servo_target, (lab.gripper_opening,), (cmd.gripper,),
+            lab.rotor_thrust_cmd, lab.wind.last_wind, lab.drag_force, (ctrl_us,),
+        ))
+
+    def _abort(self, reason: str) -> None:
+        self.status = "aborted"
+        self.reason = reason
+
+    def run(self, progress: Callable[[float, float], None] | None = None) -> RunResult:
+        """Run to the end (or until aborted). `progress(sim_time, duration)` is called about
+        twice a second of wall time."""
+        wall0 = time.perf_counter()
+        last = wall0
+        while self.tick():
+            if progress is not None:
+                now = time.perf_counter()
+                if now - last > 0.5:
+                    last = now
+                    progress(self.lab.t, self.mission.duration)
+        wall = time.perf_counter() - wall0
+        if progress is not None:
+            progress(self.lab.t, self.mission.duration)
+        return RunResult(self.metrics(wall), self.telemetry)
+
+    def metrics(self, wall_time: float) -> dict[str, Any]:
+        """metrics.json for the ticks recorded so far."""
+        m = self.mission
+        a = self.telemetry.trimmed()
+        t = a["t"]
+        end = m.metrics.end if m.metrics.end is not None else m.duration
+        win = (t >= m.metrics.start) & (t <= end + 1e-9)
+        hover = np.broadcast_to(np.asarray(m.hover), (int(win.sum()), 3))
+        tilt = tilt_deg(a["uav_quat"][win]) if win.any() else np.zeros(0)
+        sim_time = float(self.lab.t)
+        out: dict[str, Any] = {
+            "mission": m.name,
+            "controller": self.controller_name,
+            "predictor": m.predictor.name,
+            "seed": m.seed,
+            "status": self.status,
+            "sim_time_s": sim_time,
+            "wall_time_s": wall_time,
+            "realtime_factor": sim_time / wall_time if wall_time > 0 else math.nan,
+            "metrics_window_s": [m.metrics.start, end],
+            "ee_mm": error_stats(a["ee_ref"][win], a["ee_pos"][win]),
+            "uav_mm": error_stats(hover, a["uav_pos"][win]),
+            "uav_tilt_deg": {
+                "max": float(tilt.max()) if len(tilt) else math.nan,
+                "rms": float(np.sqrt(np.mean(tilt**2))) if len(tilt) else math.nan,
+            },
+            "timing_us": {"tick": _percentiles(a["tick_us"]), "controller": _percentiles(a["controller_us"])},
+        }
+        if self.status != "ok":
+            out["reason"] = self.reason
+        out.update(self.controller.stats())
+        return out
