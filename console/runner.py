@@ -13,18 +13,22 @@ from typing import Any, Callable
 
 import numpy as np
 
-from control.controllers import ControlContext, Controller, make_controller
+from control.controllers import ControlContext, Controller, SafeRegion, make_controller
 from control.frames import mat_to_euler, quat_to_mat
 from control.metrics import error_stats, tilt_deg
-from control.types import ArmCommand, ControlConfigError, Measurement, ReferenceWindow
+from control.predictors import MAX_HORIZON, Predictor, PredictorContext, make_predictor
+from control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow
 from console.mission import Mission, initial_joints
 from sim.lab import Lab
 from sim.sensors import Readings
 
 __all__ = ["Runner", "RunResult", "Telemetry", "MeasurementAdapter", "HORIZON"]
 
-HORIZON = 20
-"""Reference window length handed to controllers (steps ahead); controllers use up to this."""
+HORIZON = MAX_HORIZON
+"""Reference window and forecast length handed to controllers (steps ahead); they use up to this."""
+
+PREDICTION_HORIZONS = (5, 10, 15, 20)
+"""Forecast steps whose errors metrics.json reports."""
 
 
 class MeasurementAdapter:
@@ -63,7 +67,9 @@ class Telemetry:
     SPEC = {
         "t": 1, "uav_pos": 3, "uav_quat": 4, "uav_vel": 3, "uav_pos_meas": 3, "uav_rpy_meas": 3,
         "imu_rp": 2, "ee_pos": 3, "ee_ref": 3, "q": 4, "qd": 4, "q_meas": 4, "q_cmd": 4, "servo_target": 4,
-        "gripper": 1, "gripper_cmd": 1, "rotor_cmd": 4, "wind": 3, "drag": 3, "controller_us": 1, "tick_us": 1,
+        "gripper": 1, "gripper_cmd": 1, "rotor_cmd": 4, "wind": 3, "drag": 3,
+        "forecast_pos": 3 * len(PREDICTION_HORIZONS), "forecast_rpy": 3 * len(PREDICTION_HORIZONS),
+        "predictor_us": 1, "controller_us": 1, "tick_us": 1,
     }
     UNITS = {
         "t": "s", "uav_pos": "m world", "uav_quat": "wxyz world-from-body", "uav_vel": "m/s world",
@@ -71,7 +77,10 @@ class Telemetry:
         "ee_pos": "m world", "ee_ref": "m world", "q": "rad (true)", "qd": "rad/s (true)", "q_meas": "rad (encoders)",
         "q_cmd": "rad (controller command)", "servo_target": "rad (after bus latency and profile)",
         "gripper": "m opening", "gripper_cmd": "m opening", "rotor_cmd": "N (autopilot, before noise)",
-        "wind": "m/s world at the vehicle", "drag": "N world", "controller_us": "us wall time of the controller",
+        "wind": "m/s world at the vehicle", "drag": "N world",
+        "forecast_pos": "m world, predicted P_b at steps 5, 10, 15, 20 ahead (x, y, z each)",
+        "forecast_rpy": "rad, predicted roll, pitch, yaw at steps 5, 10, 15, 20 ahead",
+        "predictor_us": "us wall time of predictor update + forecast", "controller_us": "us wall time of the controller",
         "tick_us": "us wall time of the whole tick",
     }
 
@@ -131,7 +140,8 @@ class Runner:
         model_path: override of the MJCF scene (tests).
     """
 
-    def __init__(self, mission: Mission, controller: str | None = None, model_path: Path | str | None = None) -> None:
+    def __init__(self, mission: Mission, controller: str | None = None, model_path: Path | str | None = None,
+                 predictor: str | None = None, safe_region: SafeRegion | None = None) -> None:
         self.mission = mission
         self.q0 = initial_joints(mission)
         cfg = mission.lab_config(self.q0)
@@ -140,8 +150,19 @@ class Runner:
         self.trajectory = mission.reference.build()
         self.controller_name = controller or mission.controller.name
         params = mission.controller.params if self.controller_name == mission.controller.name else {}
-        self.context = ControlContext(dt=self.dt, hover_pos=np.asarray(mission.hover), hover_yaw=mission.yaw)
+        if safe_region is None:
+            from console.analysis import compute_workspace
+
+            safe_region = compute_workspace().region
+        self.context = ControlContext(dt=self.dt, hover_pos=np.asarray(mission.hover), hover_yaw=mission.yaw,
+                                      safe_region=safe_region)
         self.controller: Controller = make_controller(self.controller_name, params, self.context)
+        self.predictor_name = predictor or mission.predictor.name
+        pparams = mission.predictor.params if self.predictor_name == mission.predictor.name else {}
+        self.predictor: Predictor = make_predictor(self.predictor_name, pparams, PredictorContext(dt=self.dt))
+        self._fc_rows = np.array(PREDICTION_HORIZONS) - 1
+        self.on_tick: list[Callable[["Runner"], None]] = []
+        """Called after every recorded tick (recorders, live views); must be quick."""
         self.adapter = MeasurementAdapter(self.dt)
         self.n_ticks = int(round(mission.duration / self.dt))
         self.telemetry = Telemetry(self.n_ticks)
@@ -163,32 +184,71 @@ class Runner:
         lab = self.lab
         meas = self.adapter(lab.readings)
         ref = self.reference_window(lab.t)
+        p0 = time.perf_counter_ns()
         if not self._started:
+            self.predictor.reset(meas)
             self.controller.reset(meas, ref)
             self._started = True
+        self.predictor.update(meas)
+        forecast = self.predictor.forecast(HORIZON)
         c0 = time.perf_counter_ns()
         try:
-            cmd: ArmCommand = self.controller.step(meas, ref, None)
+            cmd: ArmCommand = self.controller.step(meas, ref, forecast)
         except (ValueError, ControlConfigError, np.linalg.LinAlgError) as exc:
             self._abort(f"controller {self.controller_name} failed: {exc}")
             return False
         c1 = time.perf_counter_ns()
-        self._record(meas, ref, cmd, (c1 - c0) * 1e-3)
+        self.last_forecast = forecast
+        self.last_command = cmd
+        self._record(meas, ref, cmd, forecast, (c0 - p0) * 1e-3, (c1 - c0) * 1e-3)
         lab.step(cmd.q, cmd.gripper)
         self.telemetry.set_tick_time((time.perf_counter_ns() - t0) * 1e-3)
+        for fn in self.on_tick:
+            fn(self)
         if lab.diverged:
             self._abort(lab.diverged)
             return False
         return self.telemetry.k < self.n_ticks
 
-    def _record(self, meas: Measurement, ref: ReferenceWindow, cmd: ArmCommand, ctrl_us: float) -> None:
+    def _record(self, meas: Measurement, ref: ReferenceWindow, cmd: ArmCommand, forecast: Forecast,
+                pred_us: float, ctrl_us: float) -> None:
         lab = self.lab
+        rows = self._fc_rows
+        rpy = [mat_to_euler(forecast.rot[i]) for i in rows]
         self.telemetry.append((
             (lab.t,), lab.uav_pos, lab.uav_quat, lab.uav_vel, meas.uav_pos, meas.uav_rpy,
             (lab.readings.roll, lab.readings.pitch), lab.ee_pos, ref.pos[0],
             lab.q, lab.qd, meas.q, cmd.q, lab.servo_target, (lab.gripper_opening,), (cmd.gripper,),
-            lab.rotor_thrust_cmd, lab.wind.last_wind, lab.drag_force, (ctrl_us,),
+            lab.rotor_thrust_cmd, lab.wind.last_wind, lab.drag_force, forecast.pos[rows].ravel(),
+            np.ravel(rpy), (pred_us,), (ctrl_us,),
         ))
+
+    def prediction_errors(self, window: np.ndarray) -> dict[str, Any]:
+        """Mean forecast errors over the window against the true future pose: `prediction_mm`
+        (Euclidean, per horizon), `prediction_axis_mm` ([x, y, z] absolute), `prediction_deg`
+        ([roll, pitch, yaw] absolute)."""
+        a = self.telemetry.trimmed()
+        k = len(a["t"])
+        true_rpy = None
+        pos_e: dict[str, float] = {}
+        axis_e: dict[str, list[float]] = {}
+        deg_e: dict[str, list[float]] = {}
+        idx = np.nonzero(window)[0]
+        for j, h in enumerate(PREDICTION_HORIZONS):
+            src = idx[idx + h < k]
+            key = str(h)
+            if len(src) == 0:
+                pos_e[key], axis_e[key], deg_e[key] = math.nan, [math.nan] * 3, [math.nan] * 3
+                continue
+            if true_rpy is None:
+                true_rpy = np.array([mat_to_euler(quat_to_mat(q)) for q in a["uav_quat"]])
+            d = a["forecast_pos"][src, 3 * j: 3 * j + 3] - a["uav_pos"][src + h]
+            pos_e[key] = float(np.mean(np.linalg.norm(d, axis=1)) * 1000.0)
+            axis_e[key] = (np.mean(np.abs(d), axis=0) * 1000.0).tolist()
+            dr = a["forecast_rpy"][src, 3 * j: 3 * j + 3] - true_rpy[src + h]
+            dr = (dr + math.pi) % (2 * math.pi) - math.pi
+            deg_e[key] = np.degrees(np.mean(np.abs(dr), axis=0)).tolist()
+        return {"prediction_mm": pos_e, "prediction_axis_mm": axis_e, "prediction_deg": deg_e}
 
     def _abort(self, reason: str) -> None:
         self.status = "aborted"
@@ -223,7 +283,7 @@ class Runner:
         out: dict[str, Any] = {
             "mission": m.name,
             "controller": self.controller_name,
-            "predictor": m.predictor.name,
+            "predictor": self.predictor_name,
             "seed": m.seed,
             "status": self.status,
             "sim_time_s": sim_time,
@@ -236,9 +296,12 @@ class Runner:
                 "max": float(tilt.max()) if len(tilt) else math.nan,
                 "rms": float(np.sqrt(np.mean(tilt**2))) if len(tilt) else math.nan,
             },
-            "timing_us": {"tick": _percentiles(a["tick_us"]), "controller": _percentiles(a["controller_us"])},
+            "timing_us": {"tick": _percentiles(a["tick_us"]), "controller": _percentiles(a["controller_us"]),
+                          "predictor": _percentiles(a["predictor_us"])},
         }
+        out.update(self.prediction_errors(win))
         if self.status != "ok":
             out["reason"] = self.reason
         out.update(self.controller.stats())
+        out.update(self.predictor.stats())
         return out

@@ -1,0 +1,115 @@
+"""UAV motion predictors behind one interface (paper Section IV-A), picked by name from one
+registry. A predictor sees each tick's Measurement (`update`) and forecasts the UAV pose at steps
+1..N ahead (`forecast`); the MPC transforms its reference with those poses (eq. 10, Algorithm 3).
+Adding one is one class plus one registry line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Protocol
+
+import numpy as np
+
+from control.types import ControlConfigError, Forecast, Measurement
+
+__all__ = ["Predictor", "PredictorContext", "PredictorInfo", "HoldPose", "PREDICTORS", "make_predictor",
+           "predictor_names", "MAX_HORIZON"]
+
+MAX_HORIZON = 20
+"""Longest forecast any predictor must support [steps]."""
+
+
+class Predictor(Protocol):
+    """The interface every UAV motion predictor implements."""
+
+    name: str
+    causal: bool
+    """False only for analysis tools that see the simulator's future (never a mission default)."""
+
+    def reset(self, meas: Measurement) -> None:
+        """Start from the current measurement (clears history, keeps learned weights)."""
+
+    def update(self, meas: Measurement) -> None:
+        """Take one tick's measurement (online learning happens here)."""
+
+    def forecast(self, n: int) -> Forecast:
+        """UAV poses at steps 1..n ahead of the last measurement, n <= MAX_HORIZON."""
+
+    def stats(self) -> dict[str, Any]:
+        """Counters for metrics.json; empty if none."""
+
+
+@dataclass(frozen=True)
+class PredictorContext:
+    """What every predictor may know at construction."""
+
+    dt: float
+    """Control period, also the forecast step [s]."""
+
+
+@dataclass(frozen=True)
+class HoldConfig:
+    """No parameters."""
+
+
+class HoldPose:
+    """`none`: no prediction, the current measured pose held over the horizon (the MPC then
+    reacts to the floating base instead of anticipating it)."""
+
+    name = "none"
+    causal = True
+
+    def __init__(self, cfg: HoldConfig, ctx: PredictorContext) -> None:
+        self.dt = ctx.dt
+        self._meas: Measurement | None = None
+
+    def reset(self, meas: Measurement) -> None:
+        self._meas = meas
+
+    def update(self, meas: Measurement) -> None:
+        self._meas = meas
+
+    def forecast(self, n: int) -> Forecast:
+        m = self._meas
+        if m is None:
+            raise RuntimeError("forecast before the first update")
+        return Forecast(t0=m.t, dt=self.dt, pos=np.broadcast_to(m.uav_pos, (n, 3)),
+                        rot=np.broadcast_to(m.uav_rot, (n, 3, 3)))
+
+    def stats(self) -> dict[str, Any]:
+        return {}
+
+
+@dataclass(frozen=True)
+class PredictorInfo:
+    """A registry entry."""
+
+    name: str
+    description: str
+    config_type: type
+    build: Callable[[Any, PredictorContext], Predictor]
+    """Called as build(config, context)."""
+    causal: bool = True
+
+
+PREDICTORS: dict[str, PredictorInfo] = {
+    "none": PredictorInfo("none", "current pose held over the horizon (no prediction)", HoldConfig, HoldPose),
+}
+
+
+def predictor_names(causal_only: bool = False) -> list[str]:
+    """Registered predictor names (optionally only the causal ones)."""
+    return [n for n, p in PREDICTORS.items() if p.causal or not causal_only]
+
+
+def make_predictor(name: str, params: Mapping[str, Any], ctx: PredictorContext) -> Predictor:
+    """Build a registered predictor from its parameters (validated by its config type)."""
+    if name not in PREDICTORS:
+        raise ControlConfigError("predictor", name, f"must be one of {', '.join(PREDICTORS)}")
+    info = PREDICTORS[name]
+    try:
+        cfg = info.config_type(**dict(params))
+    except TypeError as exc:
+        raise ControlConfigError(f"predictor.{name}", dict(params), f"unknown or missing parameter ({exc})") from exc
+    return info.build(cfg, ctx)
