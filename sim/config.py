@@ -67,7 +67,7 @@ class AutopilotGains:
     """Horizontal position gain [1/s^2]."""
     kd_xy: float = 4.0
     """Horizontal velocity gain [1/s]."""
-    ki_xy: float = 0.3
+    ki_xy: float = 1.5
     """Horizontal integral gain [1/s^3] (small: trims the CoM-shift drift)."""
     kp_z: float = 6.0
     """Vertical position gain [1/s^2]."""
@@ -79,7 +79,7 @@ class AutopilotGains:
     """Roll/pitch angle gain [1/s^2]."""
     kd_att: float = 26.0
     """Roll/pitch rate gain [1/s]."""
-    ki_att: float = 120.0
+    ki_att: float = 250.0
     """Roll/pitch integral gain [1/s^3] (takes up the arm's CoM torque)."""
     kp_yaw: float = 40.0
     """Yaw angle gain [1/s^2]."""
@@ -159,7 +159,7 @@ class FanConfig:
     """Centre-line wind speed at the target point [m/s]."""
     radius: float = 0.22
     """Fan radius [m]; the jet widens from it and the vehicle must stay outside it."""
-    turbulence: float = 0.25
+    turbulence: float = 0.3
     """Turbulence intensity: standard deviation of the gusts relative to the local mean speed [-]."""
     gust_corner_hz: float = 1.5
     """Corner frequency of the gusts [Hz]."""
@@ -186,8 +186,8 @@ class WindConfig:
     steady: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Steady wind velocity in the world frame [m/s]."""
     fans: tuple[FanConfig, ...] = ()
-    drag_area_xy: float = 0.04
-    """Drag coefficient times area for horizontal airflow [m^2] (frame, guards, battery)."""
+    drag_area_xy: float = 0.06
+    """Drag coefficient times area for horizontal airflow [m^2] (frame, guards, battery, arm)."""
     drag_area_z: float = 0.10
     """Drag coefficient times area for vertical airflow [m^2] (props and guards seen from above)."""
     air_density: float = 1.2

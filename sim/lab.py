@@ -170,7 +170,9 @@ class Lab:
         self.rotor_thrust_cmd = np.full(4, hover_each)
         self.drag_force = np.zeros(3)
         self.diverged: str | None = None
-        self._badqacc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+        # MuJoCo resets the state itself when it goes bad and only raises a warning: watch them
+        self._bad = [d.warning[w] for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                             mujoco.mjtWarning.mjWARN_BADQACC)]
         self._gyro = d.sensordata[idx.gyro_adr: idx.gyro_adr + 3]
         self._accel = d.sensordata[idx.accel_adr: idx.accel_adr + 3]
         self._fingers = d.qpos[idx.qpos_fingers[0]: idx.qpos_fingers[0] + 2]
@@ -274,8 +276,8 @@ class Lab:
         z = float(d.qpos[2])
         if not math.isfinite(z) or not math.isfinite(float(d.qvel[0] + d.qvel[3] + d.qvel[6])):
             self.diverged = "simulation diverged: non-finite state"
-        elif self._badqacc.number > 0:
-            self.diverged = "simulation diverged: MuJoCo reported a bad acceleration"
+        elif self._bad[0].number or self._bad[1].number or self._bad[2].number:
+            self.diverged = "simulation diverged: MuJoCo found a non-finite or huge state and reset it"
         elif z < 0.3:
             self.diverged = f"vehicle below the floor clearance: UAV height {z:.3f} m < 0.3 m"
         else:

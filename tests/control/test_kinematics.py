@@ -1,0 +1,92 @@
+"""POE kinematics (paper eqs. 1-6) against MuJoCo's own site positions and Jacobians, finite
+differences and closed forms. Tolerances: 1e-9 m and 1e-9 m/rad (they agree to ~1e-15)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from assets import ROBOT_XML
+from control.frames import R_DELTA_FLU, quat_to_mat, world_to_arm_base
+from control.kinematics import ARM, IKError, twist_exp
+
+
+@pytest.fixture(scope="module")
+def md() -> tuple[mujoco.MjModel, mujoco.MjData]:
+    m = mujoco.MjModel.from_xml_path(str(ROBOT_XML))
+    return m, mujoco.MjData(m)
+
+
+def _random_pose(rng: np.random.Generator, d: mujoco.MjData, m: mujoco.MjModel) -> np.ndarray:
+    d.qpos[:] = 0.0
+    d.qpos[0:3] = rng.normal(size=3)
+    quat = rng.normal(size=4)
+    d.qpos[3:7] = quat / np.linalg.norm(quat)
+    q = rng.uniform(ARM.q_min, ARM.q_max)
+    d.qpos[[m.jnt_qposadr[m.joint(f"joint{i}").id] for i in range(1, 5)]] = q
+    mujoco.mj_forward(m, d)
+    return q
+
+
+def test_poe_position_and_jacobian_equal_mujoco(md, rng) -> None:
+    m, d = md
+    uav = m.body("uav").id
+    dofs = [m.jnt_dofadr[m.joint(f"joint{i}").id] for i in range(1, 5)]
+    for _ in range(200):
+        q = _random_pose(rng, d, m)
+        rot = quat_to_mat(d.xquat[uav])
+        p_mj = world_to_arm_base(d.site("ee").xpos, d.xpos[uav], rot)
+        jac = np.zeros((3, m.nv))
+        mujoco.mj_jacSite(m, d, jac, None, m.site("ee").id)
+        j_mj = (rot @ R_DELTA_FLU).T @ jac[:, dofs]
+        p, jv = ARM.position_and_jacobian(q)
+        np.testing.assert_allclose(p, p_mj, atol=1e-9)
+        np.testing.assert_allclose(jv, j_mj, atol=1e-9)
+        np.testing.assert_allclose(ARM.position(q), p, atol=1e-12)
+        np.testing.assert_allclose(ARM.jacobian_v(q), jv, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-1.5, 1.5), min_size=4, max_size=4))
+def test_jacobian_matches_finite_differences(qs: list[float]) -> None:
+    q = np.array(qs)
+    jv = ARM.jacobian_v(q)
+    h = 1e-6
+    for i in range(4):
+        dq = np.zeros(4)
+        dq[i] = h
+        fd = (ARM.position(q + dq) - ARM.position(q - dq)) / (2 * h)
+        np.testing.assert_allclose(jv[:, i], fd, atol=1e-8)
+
+
+def test_twist_exponential_is_a_rotation_about_the_axis_point() -> None:
+    w, r = np.array([0.0, 1.0, 0.0]), np.array([0.148, 0.0, 0.205])
+    t = twist_exp(w, np.cross(r, w), 0.7)
+    np.testing.assert_allclose(t[:3, :3] @ t[:3, :3].T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(t[:3, :3] @ r + t[:3, 3], r, atol=1e-12)  # points on the axis stay
+
+
+def test_planar_closed_form() -> None:
+    # joint 1 at 0: the arm moves in the x-z plane of F_Delta; tool horizontal at q2 = q3 = q4 = 0
+    q = np.array([0.0, 0.3, -0.5, 0.2])
+    l2 = np.array([0.024, 0.128])
+    # a positive rotation about y of F_Delta turns (x, z) by -a in the x-z plane
+    rot = lambda a, v: np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]]) @ v  # noqa: E731
+    xz = np.array([0.0, 0.077]) + rot(q[1], l2) + 0.124 * rot(q[1] + q[2], np.array([1.0, 0.0])) \
+        + 0.126 * rot(q[1] + q[2] + q[3], np.array([1.0, 0.0]))
+    np.testing.assert_allclose(ARM.position(q)[[0, 2]], xz, atol=1e-12)
+    assert ARM.position(q)[1] == pytest.approx(0.0, abs=1e-15)
+
+
+def test_ik_round_trip_and_unreachable(rng) -> None:
+    for _ in range(30):
+        q = rng.uniform(ARM.q_min * 0.6, ARM.q_max * 0.6)
+        target = ARM.position(q)
+        sol = ARM.ik(target, q_init=np.zeros(4))
+        np.testing.assert_allclose(ARM.position(sol), target, atol=1e-5)
+        assert np.all(sol >= ARM.q_min) and np.all(sol <= ARM.q_max)
+    with pytest.raises(IKError, match="unreachable"):
+        ARM.ik(np.array([0.6, 0.0, 0.2]))
