@@ -10,7 +10,6 @@ Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -68,7 +67,7 @@ def _cmd_missions(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from console.runner import Runner
+    from console.runner import Runner, write_metrics
     from control.controllers import controller_names
 
     overrides = list(args.set or [])
@@ -107,7 +106,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from console.runner import RunResult
 
         result = RunResult(runner.metrics(float("nan")), runner.telemetry)
-    (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
+    write_metrics(result.metrics, out / "metrics.json")
     result.telemetry.save(out / "telemetry.npz")
     m = result.metrics
     ee, uav = m["ee_mm"], m["uav_mm"]

@@ -345,7 +345,9 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
         for j, part in enumerate(parts[:-1]):
             nxt = parts[j + 1]
             if isinstance(node, list):
-                idx = _index(node, part, key)
+                idx = _index(node, part, key, allow_append=True)
+                if idx == len(node):  # one past the end appends a new table, e.g. a first fan
+                    node.append([] if nxt.isdigit() else {})
                 node = node[idx]
                 continue
             if part not in node:
@@ -362,9 +364,10 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
     return out
 
 
-def _index(node: list[Any], part: str, key: str) -> int:
-    if not part.isdigit() or int(part) >= len(node):
-        raise MissionError(key, part, f"list index must be an integer in [0, {len(node) - 1}]")
+def _index(node: list[Any], part: str, key: str, allow_append: bool = False) -> int:
+    top = len(node) if allow_append else len(node) - 1
+    if not part.isdigit() or int(part) > top:
+        raise MissionError(key, part, f"list index must be an integer in [0, {top}]")
     return int(part)
 
 

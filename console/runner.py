@@ -22,7 +22,7 @@ from console.mission import Mission, initial_joints
 from sim.lab import Lab
 from sim.sensors import Readings
 
-__all__ = ["Runner", "RunResult", "Telemetry", "MeasurementAdapter", "HORIZON"]
+__all__ = ["Runner", "RunResult", "Telemetry", "MeasurementAdapter", "HORIZON", "json_safe", "write_metrics"]
 
 HORIZON = MAX_HORIZON
 """Reference window and forecast length handed to controllers (steps ahead); they use up to this."""
@@ -122,6 +122,26 @@ class RunResult:
     @property
     def ok(self) -> bool:
         return self.metrics["status"] == "ok"
+
+
+def json_safe(obj: Any) -> Any:
+    """A copy of obj with NaN/inf replaced by None and numpy scalars by Python ones (strict JSON)."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_metrics(metrics: dict[str, Any], path: Path) -> None:
+    """Write metrics.json (strict JSON: NaN becomes null)."""
+    import json
+
+    path.write_text(json.dumps(json_safe(metrics), indent=2, allow_nan=False) + "\n")
 
 
 def _percentiles(x: np.ndarray) -> dict[str, float]:

@@ -1,0 +1,80 @@
+"""The `amc` command line: exit codes (0 ok, 2 invalid input, 3 aborted run), outputs, messages."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from console.cli import main
+
+METRIC_KEYS = {"mission", "controller", "predictor", "seed", "status", "sim_time_s", "wall_time_s",
+               "realtime_factor", "ee_mm", "uav_mm", "uav_tilt_deg", "timing_us"}
+
+
+def test_run_writes_metrics_and_telemetry(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    code = main(["run", "setpoint", "--duration", "2", "--set", "metrics.start=0.5", "--out", str(tmp_path),
+                 "--quiet"])
+    assert code == 0
+    line = capsys.readouterr().out.strip()
+    assert line.startswith("setpoint [hold, seed 0] ok: EE kappa/mu/sigma")
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert METRIC_KEYS <= set(m)
+    assert m["status"] == "ok" and m["sim_time_s"] == pytest.approx(2.0)
+    for key in ("ee_mm", "uav_mm"):
+        assert set(m[key]) == {"kappa", "mu", "sigma"} and m[key]["mu"] > 0
+    assert set(m["timing_us"]["tick"]) == {"median", "p99"}
+    tel = np.load(tmp_path / "telemetry.npz")
+    assert tel["t"].shape == (1000,) and tel["ee_pos"].shape == (1000, 3)
+
+
+def test_missions_lists_the_shipped_ones(capsys: pytest.CaptureFixture) -> None:
+    assert main(["missions"]) == 0
+    out = capsys.readouterr().out
+    for name in ("hold", "setpoint", "ellipse", "wind", "gain-schedule"):
+        assert name in out
+    assert "INVALID" not in out
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "nosuch"], "mission = 'nosuch': is neither a shipped mission"),
+    (["run", "setpoint", "--set", "autopilot.kp_xy=nan"], "autopilot.kp_xy = nan"),
+    (["run", "setpoint", "--set", "reference.position=[2.0, 0.0, 0.7]"], "unreachable"),
+    (["run", "setpoint", "--controller", "pid"], "--controller = 'pid'"),
+    (["run", "setpoint", "--duration", "-1"], "duration = -1.0"),
+])
+def test_invalid_input_exits_2_with_one_message(args: list[str], message: str, tmp_path: Path,
+                                                capsys: pytest.CaptureFixture) -> None:
+    assert main(args + ["--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert "Traceback" not in err
+
+
+def test_a_bad_mission_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[reference]\nkind = "setpoint"\nposition = [0.35, 0.03, "low"]\n')
+    assert main(["run", str(bad), "--quiet", "--out", str(tmp_path / "o")]) == 2
+    assert "reference.position[2] = 'low': must be a number" in capsys.readouterr().err
+
+
+def test_a_diverging_run_exits_3_and_keeps_its_telemetry(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    code = main(["run", "hold", "--duration", "4", "--set", "autopilot.kd_att=0.001", "--set", "metrics.start=0",
+                 "--out", str(tmp_path), "--quiet"])
+    assert code == 3
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["status"] == "aborted" and "crash" in m["reason"]
+    tel = np.load(tmp_path / "telemetry.npz")
+    assert 0 < len(tel["t"]) < 2000
+    assert np.isfinite(tel["uav_pos"]).all()
+
+
+def test_console_script_entry_point(tmp_path: Path) -> None:
+    r = subprocess.run([sys.executable, "-m", "console.cli", "run", "hold", "--duration", "0.5", "--set",
+                        "metrics.start=0", "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "100%" in r.stderr  # progress is shown
