@@ -14,7 +14,7 @@ from typing import Any, Callable
 import numpy as np
 
 from control.controllers import ControlContext, Controller, SafeRegion, make_controller
-from control.frames import mat_to_euler, quat_to_mat
+from control.frames import mat_to_euler, mats_to_euler, quat_to_mat
 from control.metrics import error_stats, tilt_deg
 from control.predictors import MAX_HORIZON, Predictor, PredictorContext, make_predictor
 from control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow
@@ -68,7 +68,7 @@ class Telemetry:
         "t": 1, "uav_pos": 3, "uav_quat": 4, "uav_vel": 3, "uav_pos_meas": 3, "uav_rpy_meas": 3,
         "imu_rp": 2, "ee_pos": 3, "ee_ref": 3, "q": 4, "qd": 4, "q_meas": 4, "q_cmd": 4, "servo_target": 4,
         "gripper": 1, "gripper_cmd": 1, "rotor_cmd": 4, "wind": 3, "drag": 3,
-        "forecast_pos": 3 * len(PREDICTION_HORIZONS), "forecast_rpy": 3 * len(PREDICTION_HORIZONS),
+        "forecast_pos": 3 * len(PREDICTION_HORIZONS), "forecast_rot": 9 * len(PREDICTION_HORIZONS),
         "predictor_us": 1, "controller_us": 1, "tick_us": 1,
     }
     UNITS = {
@@ -79,7 +79,7 @@ class Telemetry:
         "gripper": "m opening", "gripper_cmd": "m opening", "rotor_cmd": "N (autopilot, before noise)",
         "wind": "m/s world at the vehicle", "drag": "N world",
         "forecast_pos": "m world, predicted P_b at steps 5, 10, 15, 20 ahead (x, y, z each)",
-        "forecast_rpy": "rad, predicted roll, pitch, yaw at steps 5, 10, 15, 20 ahead",
+        "forecast_rot": "predicted R_FLU^W (row-major 3x3) at steps 5, 10, 15, 20 ahead",
         "predictor_us": "us wall time of predictor update + forecast", "controller_us": "us wall time of the controller",
         "tick_us": "us wall time of the whole tick",
     }
@@ -122,6 +122,15 @@ class RunResult:
     @property
     def ok(self) -> bool:
         return self.metrics["status"] == "ok"
+
+
+def quats_to_euler(q: np.ndarray) -> np.ndarray:
+    """(roll, pitch, yaw) [rad] of quaternions (K, 4) (w, x, y, z), shape (K, 3)."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.stack([roll, pitch, yaw], axis=1)
 
 
 def json_safe(obj: Any) -> Any:
@@ -234,13 +243,12 @@ class Runner:
                 pred_us: float, ctrl_us: float) -> None:
         lab = self.lab
         rows = self._fc_rows
-        rpy = [mat_to_euler(forecast.rot[i]) for i in rows]
         self.telemetry.append((
             (lab.t,), lab.uav_pos, lab.uav_quat, lab.uav_vel, meas.uav_pos, meas.uav_rpy,
             (lab.readings.roll, lab.readings.pitch), lab.ee_pos, ref.pos[0],
             lab.q, lab.qd, meas.q, cmd.q, lab.servo_target, (lab.gripper_opening,), (cmd.gripper,),
             lab.rotor_thrust_cmd, lab.wind.last_wind, lab.drag_force, forecast.pos[rows].ravel(),
-            np.ravel(rpy), (pred_us,), (ctrl_us,),
+            forecast.rot[rows].ravel(), (pred_us,), (ctrl_us,),
         ))
 
     def prediction_errors(self, window: np.ndarray) -> dict[str, Any]:
@@ -261,11 +269,12 @@ class Runner:
                 pos_e[key], axis_e[key], deg_e[key] = math.nan, [math.nan] * 3, [math.nan] * 3
                 continue
             if true_rpy is None:
-                true_rpy = np.array([mat_to_euler(quat_to_mat(q)) for q in a["uav_quat"]])
+                true_rpy = quats_to_euler(a["uav_quat"])
             d = a["forecast_pos"][src, 3 * j: 3 * j + 3] - a["uav_pos"][src + h]
             pos_e[key] = float(np.mean(np.linalg.norm(d, axis=1)) * 1000.0)
             axis_e[key] = (np.mean(np.abs(d), axis=0) * 1000.0).tolist()
-            dr = a["forecast_rpy"][src, 3 * j: 3 * j + 3] - true_rpy[src + h]
+            fc_rpy = mats_to_euler(a["forecast_rot"][src, 9 * j: 9 * j + 9].reshape(-1, 3, 3))
+            dr = fc_rpy - true_rpy[src + h]
             dr = (dr + math.pi) % (2 * math.pi) - math.pi
             deg_e[key] = np.degrees(np.mean(np.abs(dr), axis=0)).tolist()
         return {"prediction_mm": pos_e, "prediction_axis_mm": axis_e, "prediction_deg": deg_e}

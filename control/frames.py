@@ -34,6 +34,7 @@ __all__ = [
     "mat_to_quat",
     "euler_to_mat",
     "mat_to_euler",
+    "mats_to_euler",
     "quat_to_euler",
     "euler_to_quat",
     "world_to_paper",
@@ -58,7 +59,7 @@ R_DELTA_FLU = S_FLIP.copy()
 
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
     """Rotation matrix, shape (3, 3), of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = (float(v) for v in q)
+    w, x, y, z = float(q[0]), float(q[1]), float(q[2]), float(q[3])
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -95,6 +96,15 @@ def euler_to_mat(roll: float, pitch: float, yaw: float) -> np.ndarray:
         [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
         [-sp, cp * sr, cp * cr],
     ])
+
+
+def mats_to_euler(r: np.ndarray) -> np.ndarray:
+    """(roll, pitch, yaw) [rad] of rotation matrices (..., 3, 3), shape (..., 3)."""
+    r = np.asarray(r)
+    pitch = np.arcsin(np.clip(-r[..., 2, 0], -1.0, 1.0))
+    roll = np.arctan2(r[..., 2, 1], r[..., 2, 2])
+    yaw = np.arctan2(r[..., 1, 0], r[..., 0, 0])
+    return np.stack([roll, pitch, yaw], axis=-1)
 
 
 def mat_to_euler(r: np.ndarray) -> tuple[float, float, float]:

@@ -68,6 +68,14 @@ class _Cached:
     t0_t: tuple[float, float, float]
 
 
+def _mm(a: tuple, b: tuple) -> tuple:
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = b
+    return ((a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21, a00 * b02 + a01 * b12 + a02 * b22),
+            (a10 * b00 + a11 * b10 + a12 * b20, a10 * b01 + a11 * b11 + a12 * b21, a10 * b02 + a11 * b12 + a12 * b22),
+            (a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21, a20 * b02 + a21 * b12 + a22 * b22))
+
+
 def _mv(r: tuple, x: float, y: float, z: float) -> tuple[float, float, float]:
     return (r[0][0] * x + r[0][1] * y + r[0][2] * z, r[1][0] * x + r[1][1] * y + r[1][2] * z,
             r[2][0] * x + r[2][1] * y + r[2][2] * z)
@@ -168,8 +176,7 @@ class ArmModel:
             tx, ty, tz = _mv(ri, rx, ry, rz)
             dx, dy, dz = _mv(r, rx - tx, ry - ty, rz - tz)
             px, py, pz = px + dx, py + dy, pz + dz
-            r = tuple(tuple(r[m][0] * ri[0][n] + r[m][1] * ri[1][n] + r[m][2] * ri[2][n] for n in range(3))
-                      for m in range(3))
+            r = _mm(r, ri)
         ex, ey, ez = _mv(r, *c.t0_t)
         ex, ey, ez = ex + px, ey + py, ez + pz
         jv = np.empty((3, 4))

@@ -74,8 +74,8 @@ class HoldPose:
         m = self._meas
         if m is None:
             raise RuntimeError("forecast before the first update")
-        return Forecast(t0=m.t, dt=self.dt, pos=np.broadcast_to(m.uav_pos, (n, 3)),
-                        rot=np.broadcast_to(m.uav_rot, (n, 3, 3)))
+        return Forecast(t0=m.t, dt=self.dt, pos=np.repeat(m.uav_pos[None], n, axis=0),
+                        rot=np.repeat(m.uav_rot[None], n, axis=0))
 
     def stats(self) -> dict[str, Any]:
         return {}
@@ -113,3 +113,4 @@ def make_predictor(name: str, params: Mapping[str, Any], ctx: PredictorContext) 
     except TypeError as exc:
         raise ControlConfigError(f"predictor.{name}", dict(params), f"unknown or missing parameter ({exc})") from exc
     return info.build(cfg, ctx)
+

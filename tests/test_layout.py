@@ -31,10 +31,21 @@ def test_dependency_rules(package: str) -> None:
 
 
 def test_generic_package_names_resolve_to_ours() -> None:
+    """`sim` and `control` are common names (PyPI has a `control`): whether the tests run against
+    the checkout or a non-editable install, each import must be this project's current code."""
     import assets
     import console
     import control
     import sim
 
-    for mod in (assets, console, control, sim):
-        assert Path(mod.__file__).resolve().parent.parent == ROOT, mod.__file__
+    for mod, probe in ((control, "kinematics.py"), (sim, "lab.py"), (console, "runner.py"), (assets, "lab.xml")):
+        assert mod.__file__ is not None, f"{mod.__name__} resolved to a namespace package: {mod.__path__}"
+        installed = Path(mod.__file__).parent / probe
+        assert installed.read_bytes() == (ROOT / mod.__name__ / probe).read_bytes(), installed
+
+
+def test_assets_travel_with_the_package() -> None:
+    from assets import LAB_XML, ROBOT_XML, mission_dir
+
+    assert LAB_XML.is_file() and ROBOT_XML.is_file()
+    assert {p.stem for p in mission_dir().glob("*.toml")} >= {"hold", "setpoint", "ellipse", "wind", "gain-schedule"}
