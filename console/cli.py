@@ -2,7 +2,8 @@
 
     amc missions                      list the shipped missions
     amc run MISSION [options]         fly one mission headless, write metrics.json + telemetry.npz
-    amc analyze servo                 measure the servo position-loop bandwidth
+    amc analyze servo|amplification|workspace
+    amc bench [--json]                speed of the MPC's QP path and of the full loop
 
 Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted (diverged).
 """
@@ -125,11 +126,38 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     if args.what == "servo":
         from sim.servo_id import measure_bandwidth
 
-        res = measure_bandwidth()
-        print(res.table())
+        print(measure_bandwidth().table())
         return EXIT_OK
-    print(f"amc: error: analyze {args.what!r}: must be one of servo", file=sys.stderr)
+    if args.what == "amplification":
+        from console.analysis import amplification, write_amplification_plot
+
+        res = amplification(n=args.samples)
+        print(res.table())
+        out = Path(args.out or "amplification.png")
+        write_amplification_plot(res, out)
+        print(f"plot: {out}")
+        return EXIT_OK
+    if args.what == "workspace":
+        from console.analysis import compute_workspace, workspace_summary
+
+        t0 = time.perf_counter()
+        ws = compute_workspace(n=args.samples)
+        print(workspace_summary(ws))
+        print(f"({time.perf_counter() - t0:.2f} s, cached after the first call)")
+        return EXIT_OK
+    print(f"amc: error: analyze {args.what!r}: must be one of servo, amplification, workspace", file=sys.stderr)
     return EXIT_INVALID
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    import json
+
+    from console.bench import format_bench, run_bench
+    from console.runner import json_safe
+
+    b = run_bench(seconds=args.seconds)
+    print(json.dumps(json_safe(b)) if args.json else format_bench(b))
+    return EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -151,8 +179,17 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_cmd_run)
 
     a = sub.add_parser("analyze", help="analyses of the model")
-    a.add_argument("what", help="servo")
+    a.add_argument("what", choices=["servo", "amplification", "workspace"],
+                   help="servo: position-loop bandwidth; amplification: Section III-C error ranges (+ PNG); "
+                        "workspace: reachable workspace and the MPC's safe region")
+    a.add_argument("--samples", type=int, default=20000, help="samples for amplification / workspace")
+    a.add_argument("--out", help="PNG path for amplification (default amplification.png)")
     a.set_defaults(func=_cmd_analyze)
+
+    b = sub.add_parser("bench", help="speed: MPC QP backends on logged problems, full-loop real-time factor")
+    b.add_argument("--seconds", type=float, default=4.0, help="seconds of the ellipse run to log problems from")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.set_defaults(func=_cmd_bench)
     return p
 
 

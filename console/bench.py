@@ -1,0 +1,99 @@
+"""`amc bench`: speed figures measured in one run, so ratios compare like with like on a shared
+machine. Sections:
+
+- `mpc`: replays the MPC problems logged from a real `ellipse` run through each QP backend (our
+  warm PIQP dense path, the same QP through `qpsolvers.solve_qp(..., solver="piqp")`, and DAQP /
+  ProxQP where installed) and reports per-solve median and p99 and the largest difference between
+  their solutions and ours;
+- `loop`: the real-time factor of the full loop (physics, autopilot, sensors, MPC, predictor
+  `none`) and of the lab alone (`hold`), headless and unpaced.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from console.mission import load_mission, resolve_mission
+from console.runner import Runner
+from control.mpc import MPCController
+from control.qp import QPProblem, backend_names, benchmark_backends
+
+__all__ = ["record_problems", "run_bench", "format_bench"]
+
+
+def record_problems(seconds: float = 4.0, mission: str = "ellipse", seed: int = 0) -> list[QPProblem]:
+    """The QP problems the MPC built over `seconds` of a real run (after 1 s of settling)."""
+    m = load_mission(resolve_mission(mission), [f"duration={seconds + 1.0}", "metrics.start=0",
+                                                 f"seed={seed}", 'controller.name="mpc"'])
+    runner = Runner(m)
+    ctrl = runner.controller
+    assert isinstance(ctrl, MPCController)
+    settle = int(1.0 / runner.dt)
+    for _ in range(settle):
+        runner.tick()
+    ctrl.recorder = []
+    while runner.tick():
+        pass
+    return ctrl.recorder
+
+
+def _loop_rtf(mission: str, controller: str, seconds: float) -> float:
+    m = load_mission(resolve_mission(mission), [f"duration={seconds}", "metrics.start=0",
+                                                 f'controller.name="{controller}"'])
+    runner = Runner(m)
+    t0 = time.perf_counter()
+    while runner.tick():
+        pass
+    return seconds / (time.perf_counter() - t0)
+
+
+def run_bench(seconds: float = 4.0, loop_seconds: float = 10.0) -> dict[str, Any]:
+    """All sections as one dictionary (the `--json` output)."""
+    problems = record_problems(seconds)
+    names = [n for n in ("piqp", "qpsolvers-piqp", "daqp", "proxqp") if n in backend_names()]
+    res = benchmark_backends(problems, names, reference="piqp")
+    ours = res.pop("piqp")
+    constrained = [p for p in problems if p.m > 0]
+    mpc: dict[str, Any] = {
+        "problems": len(problems),
+        "problems_with_inequality_rows": len(constrained),
+        "variables": int(np.median([p.n for p in problems])) if problems else 0,
+        "ours": {"backend": "piqp", "median_us": ours["median_us"], "p99_us": ours["p99_us"],
+                 "failures": ours["failures"]},
+    }
+    for name, r in res.items():
+        mpc[name.replace("-", "_")] = {"median_us": r["median_us"], "p99_us": r["p99_us"],
+                                       "failures": r["failures"], "max_abs_diff": r["max_abs_diff"]}
+    diffs = [r["max_abs_diff"] for r in res.values() if np.isfinite(r["max_abs_diff"])]
+    mpc["max_abs_diff"] = max(diffs) if diffs else float("nan")
+    if "qpsolvers_piqp" in mpc:
+        mpc["speedup_vs_qpsolvers"] = mpc["qpsolvers_piqp"]["median_us"] / ours["median_us"]
+    loop = {
+        "realtime_factor": _loop_rtf("ellipse", "mpc", loop_seconds),
+        "lab_realtime_factor": _loop_rtf("hold", "hold", loop_seconds),
+        "sim_seconds": loop_seconds,
+    }
+    return {"mpc": mpc, "loop": loop}
+
+
+def format_bench(b: dict[str, Any]) -> str:
+    """A human-readable table of run_bench's output."""
+    mpc = b["mpc"]
+    lines = [f"MPC QP replay: {mpc['problems']} problems from an ellipse run "
+             f"({mpc['problems_with_inequality_rows']} with inequality rows), {mpc['variables']} variables",
+             f"{'backend':18s} {'median us':>10s} {'p99 us':>10s} {'max |dx|':>10s}"]
+    o = mpc["ours"]
+    lines.append(f"{'ours (piqp dense)':18s} {o['median_us']:10.1f} {o['p99_us']:10.1f} {'-':>10s}")
+    for key in ("qpsolvers_piqp", "daqp", "proxqp"):
+        if key in mpc:
+            r = mpc[key]
+            lines.append(f"{key:18s} {r['median_us']:10.1f} {r['p99_us']:10.1f} {r['max_abs_diff']:10.2e}")
+    if "speedup_vs_qpsolvers" in mpc:
+        lines.append(f"ours vs qpsolvers-piqp: {mpc['speedup_vs_qpsolvers']:.2f}x faster (median)")
+    lp = b["loop"]
+    lines.append(f"full loop (ellipse, mpc, predictor none): {lp['realtime_factor']:.1f}x real time; "
+                 f"lab alone (hold): {lp['lab_realtime_factor']:.1f}x")
+    return "\n".join(lines)
