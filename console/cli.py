@@ -4,6 +4,8 @@
     amc run MISSION [options]         fly one mission headless, write metrics.json + telemetry.npz
     amc analyze servo|amplification|workspace
     amc bench [--json]                speed of the MPC's QP path and of the full loop
+    amc serve [MISSION] [--host H] [--port P]   the web mission console (viser)
+    amc bench-ui [MISSION] [--clients N] [--seconds S]   console load test with headless browsers
 
 Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted (diverged).
 """
@@ -160,6 +162,27 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from console.app import ConsoleError, serve
+
+    try:
+        serve(args.mission, host=args.host, port=args.port)
+    except MissionError as exc:
+        print(f"amc: invalid mission: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    except ConsoleError as exc:
+        print(f"amc: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    return EXIT_OK
+
+
+def _cmd_bench_ui(args: argparse.Namespace) -> int:
+    from console.app import bench_ui
+
+    bench_ui(args.mission, clients=args.clients, seconds=args.seconds, controller=args.controller)
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `amc` argument parser."""
     p = _Parser(prog="amc", description="Aerial manipulation mission console (simulation).")
@@ -190,6 +213,20 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--seconds", type=float, default=4.0, help="seconds of the ellipse run to log problems from")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(func=_cmd_bench)
+
+    sv = sub.add_parser("serve", help="the web mission console (binds 127.0.0.1 unless --host is given)")
+    sv.add_argument("mission", nargs="?", default="setpoint", help="a shipped mission name or a TOML file")
+    sv.add_argument("--host", default="127.0.0.1",
+                    help="address to bind (default 127.0.0.1; any other has no authentication: a warning is printed)")
+    sv.add_argument("--port", type=int, default=8080, help="port (default 8080; a busy port is an error)")
+    sv.set_defaults(func=_cmd_serve)
+
+    bu = sub.add_parser("bench-ui", help="console load test: headless Chromium browsers watch a flight")
+    bu.add_argument("mission", nargs="?", default="setpoint", help="a shipped mission name or a TOML file")
+    bu.add_argument("--clients", type=int, default=3, help="browsers to connect (default 3)")
+    bu.add_argument("--seconds", type=float, default=60.0, help="wall seconds of flight (default 60)")
+    bu.add_argument("--controller", default="mpc", help="controller to fly with (default mpc)")
+    bu.set_defaults(func=_cmd_bench_ui)
     return p
 
 
