@@ -392,17 +392,16 @@ class Session:
 
     # -- simulation thread -----------------------------------------------------------------------
     def advance(self, ticks: int) -> int:
-        """Drain the queue and run up to `ticks` control ticks now, draining between ticks
+        """Drain the queue and, if running, run up to `ticks` control ticks now, draining between ticks
         (unpaced; for tests and benchmarks, or from the simulation thread). Returns the ticks run."""
-        n = 0
+        start = self.ticks_total
         self.drain()
-        while n < ticks and self._state in ("running", "paused"):
+        while self.ticks_total - start < ticks and self._state == "running":
             if not self._tick():
                 break
-            n += 1
             self.drain()
         self._publish(force=True)
-        return n
+        return self.ticks_total - start
 
     def drain(self) -> None:
         """Apply every queued command (simulation thread only). Of several SetTarget commands
@@ -613,7 +612,13 @@ class Session:
                     lo = mid
                 else:
                     hi = mid
-            new, clamped = with_target(self.mission, cmd.index, tuple(np.round(a + lo * (b - a), 6))), True
+            p = a + lo * (b - a)
+            new, clamped = with_target(self.mission, cmd.index, tuple(p)), True
+            for digits in (4, 6):   # a rounder number for the mission file, if it is still safe
+                cand = with_target(self.mission, cmd.index, tuple(np.round(p, digits)))
+                if target_is_safe(cand, self.region):
+                    new = cand
+                    break
         new = with_overrides(new)   # full validation (IK reachability of every key point)
         self.mission = new
         r = self.runner

@@ -1,0 +1,238 @@
+"""The live session behind the web console: commands, pacing, snapshots, and that flying from the
+console gives the same metrics as `amc run`."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import numpy as np
+import pytest
+
+from console.commands import (
+    CommandError,
+    LoadMission,
+    Pause,
+    Reset,
+    SetFan,
+    SetGainScale,
+    SetRotorNoise,
+    SetSensorNoise,
+    SetSpeed,
+    SetTarget,
+    Start,
+    Step,
+    SwitchController,
+    SwitchPredictor,
+    UpdateMPC,
+)
+from console.mission import load_mission, mission_to_toml, parse_mission, resolve_mission
+from console.runner import Runner
+from console.session import Session, comparable_metrics, target_is_safe, targets
+
+
+def _mission(name: str = "setpoint", *overrides: str):
+    return load_mission(resolve_mission(name), list(overrides))
+
+
+@pytest.fixture(scope="module")
+def region():
+    from console.analysis import compute_workspace
+
+    return compute_workspace().region
+
+
+def _session(region, name: str = "setpoint", *overrides: str, **kw) -> Session:
+    return Session(_mission(name, *overrides), safe_region=region, paced=False, **kw)
+
+
+def test_metrics_equal_amc_run(region) -> None:
+    m = _mission("setpoint", "duration=1.5", "metrics.start=0.5", 'controller.name="mpc"')
+    s = Session(m, safe_region=region, paced=False)
+    s.submit(Start())
+    assert s.advance(10**6) == int(round(1.5 / s.runner.dt))
+    assert s.status.state == "finished"
+    headless = Runner(m, safe_region=region).run().metrics
+    assert json.dumps(comparable_metrics(s.metrics()), sort_keys=True) == \
+        json.dumps(comparable_metrics(headless), sort_keys=True)
+
+
+def test_command_constructors_validate() -> None:
+    with pytest.raises(CommandError, match="speed = nan: must be a finite number"):
+        SetSpeed(float("nan"))
+    with pytest.raises(CommandError, match=r"speed = 100.0: must be in \[0.05, 4\]"):
+        SetSpeed(100.0)
+    with pytest.raises(CommandError, match=r"target position\[1\]"):
+        SetTarget(0, (0.3, float("inf"), 0.7))
+    with pytest.raises(CommandError, match="ticks"):
+        Step(0)
+    with pytest.raises(CommandError, match="fans"):
+        SetFan(0, True, -1.0)
+    with pytest.raises(CommandError, match="translational gain scale"):
+        SetGainScale(5.0, 1.0)
+
+
+def test_bad_commands_are_reported_and_the_run_goes_on(region) -> None:
+    s = _session(region)
+    s.submit(Start())
+    s.advance(10)
+    for cmd in (UpdateMPC((("track_weight", -1.0),)), UpdateMPC((("no_such_field", 1.0),)),
+                SwitchController("nope"), SwitchPredictor("nope"), SetFan(3, True, 1.0), SetTarget(7, (0.3, 0, 0.7)),
+                UpdateMPC((("horizon", 3.5),))):
+        s.submit(cmd)
+    assert s.advance(10) == 10
+    texts = [n.text for n in s.notices if n.level == "error"]
+    assert any("mpc.track_weight = -1.0" in t for t in texts)
+    assert any("mpc.no_such_field" in t for t in texts)
+    assert any("controller = 'nope'" in t for t in texts)
+    assert any("predictor = 'nope'" in t for t in texts)
+    assert any("fan = 3" in t for t in texts)
+    assert any("target index = 7" in t for t in texts)
+    assert any("mpc.horizon = 3.5" in t for t in texts)
+    assert s.status.state == "running" and s.runner.telemetry.k == 20
+
+
+def test_target_inside_is_taken_outside_is_clamped(region) -> None:
+    s = _session(region)
+    s.submit(SetTarget(0, (0.36, 0.03, 0.74)))
+    s.advance(1)
+    assert targets(s.mission) == [(0.36, 0.03, 0.74)]
+    np.testing.assert_allclose(s.runner.trajectory.sample(np.zeros(1))[0][0], [0.36, 0.03, 0.74])
+    s.submit(SetTarget(0, (1.5, 0.0, 0.7), client=3))
+    s.advance(1)
+    (p,) = targets(s.mission)
+    assert target_is_safe(s.mission, region)
+    assert 0.36 < p[0] < 1.5            # moved towards the request, stopped at the border
+    n = s.notices[-1]
+    assert n.level == "warning" and n.client == 3 and "outside the arm's safe workspace" in n.text
+    # the saved mission carries the edited target and reloads
+    again = parse_mission(mission_to_toml(s.mission))
+    assert targets(again) == targets(s.mission)
+
+
+def test_ellipse_centre_keeps_the_whole_ellipse_inside(region) -> None:
+    s = _session(region, "ellipse")
+    s.submit(SetTarget(0, (0.33, 0.0, 0.3)))
+    s.advance(1)
+    assert target_is_safe(s.mission, region)
+    assert s.notices[-1].level == "warning"
+
+
+def test_drag_updates_are_coalesced(region) -> None:
+    s = _session(region)
+    for x in np.linspace(0.34, 0.36, 50):
+        s.submit(SetTarget(0, (float(x), 0.03, 0.74)))
+    s.advance(1)
+    assert targets(s.mission) == [(0.36, 0.03, 0.74)]
+    assert not [n for n in s.notices if n.level != "info"]
+
+
+def test_switch_controller_in_flight_without_a_jump(region) -> None:
+    s = _session(region)
+    s.submit(Start())
+    s.advance(500)                                # 1 s on the joint hold: the servos have settled
+    before = s.runner.last_command.q.copy()
+    s.submit(SwitchController("mpc"))
+    s.advance(1)
+    assert s.runner.controller_name == "mpc" and type(s.runner.controller).__name__ == "MPCController"
+    assert np.max(np.abs(s.runner.last_command.q - before)) < 0.02
+    s.submit(SwitchPredictor("none"))
+    assert s.advance(50) == 50
+    assert s.mission.controller.name == "mpc"
+    m = s.metrics()
+    assert m["controller"] == "mpc" and m["qp"]["solves"] == 51
+
+
+def test_mpc_config_reaches_the_controller_at_the_next_tick(region) -> None:
+    s = _session(region, "setpoint", 'controller.name="mpc"')
+    s.submit(Start())
+    s.advance(5)
+    s.submit(UpdateMPC((("track_weight", 2.5e6), ("horizon", 10))))
+    s.advance(1)
+    cfg = s.runner.controller.cfg
+    assert cfg.track_weight == 2.5e6 and cfg.horizon == 10
+    assert s.mission.controller.params == {"track_weight": 2.5e6, "horizon": 10}
+    assert s.settings.mpc.track_weight == 2.5e6
+    # a reset keeps the edited weights (they are part of the mission now)
+    s.submit(Reset())
+    s.advance(1)
+    assert s.runner.controller.cfg.track_weight == 2.5e6 and s.status.t == 0.0 and s.status.state == "paused"
+
+
+def test_disturbances_and_gains_reach_the_lab(region) -> None:
+    s = _session(region, "wind")
+    s.submit(Start())
+    s.submit(SetFan(1, False, 3.0))
+    s.submit(SetRotorNoise(True, 0.1))
+    s.submit(SetSensorNoise(False))
+    s.submit(SetGainScale(1.2, 0.9))
+    s.advance(5)
+    lab = s.runner.lab
+    assert not lab.wind.fans[1].enabled and lab.wind.fans[1].speed == 3.0
+    assert lab.rotor_noise.std == pytest.approx(0.1 * lab.hover_thrust)
+    assert not lab.sensors.cfg.enabled
+    assert (lab.autopilot.trans_scale, lab.autopilot.rot_scale) == (1.2, 0.9)
+    assert s.mission.wind.fans[1].speed == 3.0 and s.mission.rotor_noise.relative_std == 0.1
+    assert not s.snapshot.fans[1][2]
+
+
+def test_step_pause_load(region) -> None:
+    s = _session(region)
+    s.submit(Step(7))
+    s.advance(0)
+    assert s.runner.telemetry.k == 7 and s.status.state == "paused"
+    s.submit(Start())
+    s.advance(3)
+    s.submit(Pause())
+    assert s.advance(100) == 0
+    s.submit(LoadMission(_mission("ellipse")))
+    s.advance(0)
+    assert s.mission.name == "ellipse" and s.runner.telemetry.k == 0
+
+
+def test_a_failing_tick_is_reported_and_reset_recovers(region) -> None:
+    s = _session(region)
+    s.submit(Start())
+    s.advance(2)
+
+    def boom(*a):
+        raise RuntimeError("injected failure")
+
+    s.runner.controller.step = boom
+    assert s.advance(5) == 0
+    assert s.status.state == "error" and "injected failure" in s.notices[-1].text
+    s.submit(Reset())
+    s.submit(Start())
+    assert s.advance(5) == 5
+
+
+def test_snapshot_and_plots(region) -> None:
+    s = _session(region, "setpoint", 'controller.name="mpc"')
+    s.submit(Start())
+    s.advance(300)
+    snap = s.snapshot
+    assert snap.xpos.shape == (s.runner.lab.model.nbody, 3) and snap.t == pytest.approx(0.6)
+    assert snap.plan is not None and snap.plan.shape == (15, 3) and snap.reference_tf.shape == (15, 3)
+    assert np.linalg.norm(snap.plan[0] - snap.ee_pos) < 0.02
+    assert len(snap.trace_actual) > 10 and snap.forecast_pos.shape == (20, 3)
+    p = s.plots
+    assert len(p.t) > 100 and np.all(np.isfinite(p.solve_us))
+    st = s.status
+    assert math.isfinite(st.ee_err_mm) and st.qp_status == "ok" and st.controller == "mpc"
+
+
+def test_paced_thread_keeps_real_time(region) -> None:
+    s = Session(_mission("setpoint"), safe_region=region, paced=True)
+    s.start()
+    try:
+        s.submit(SetSpeed(2.0))
+        s.submit(Start())
+        time.sleep(1.0)
+        t = s.status.t
+        st = s.status
+    finally:
+        s.stop()
+    assert 1.4 < t < 2.2, t                 # 2x real time for about one second
+    assert st.state == "running" and (math.isnan(st.rtf) or st.rtf > 1.4)
+    assert s._thread is None
