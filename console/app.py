@@ -468,9 +468,9 @@ class ConsoleApp:
                     raise MissionError("toml", f.name, f"is not UTF-8 text ({exc.reason})") from None
                 mission = parse_mission(text, source=f.name)
             except MissionError as exc:
-                self._set(h["mission_error"], f"**Upload rejected:** `{exc}`")
+                h["mission_error"].content = f"**Upload rejected:** `{exc}`"
                 raise
-            self._set(h["mission_error"], "")
+            h["mission_error"].content = ""
             s.submit(LoadMission(mission, self._cid(ev)))
 
         h["start"].on_click(self._guard(lambda ev: s.submit(Start(self._cid(ev)))))
