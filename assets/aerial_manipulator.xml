@@ -34,8 +34,10 @@
       <position kp="12" kv="0.35" forcerange="-4.1 4.1"/>
     </default>
     <default class="finger">
-      <joint type="slide" armature="0.002" damping="2" range="0 0.022"/>
-      <position kp="400" kv="8" forcerange="-8 8" ctrlrange="0 0.022"/>
+      <!-- each finger's inner face sits at its joint position from the tool axis: the opening is
+           the sum of the two joints; closing on an 11 mm pen leaves 5.5 mm of squeeze per side -->
+      <joint type="slide" armature="0.002" damping="2" range="0 0.025"/>
+      <position kp="400" kv="8" forcerange="-8 8" ctrlrange="0 0.025"/>
     </default>
     <default class="rotor">
       <!-- thrust [N] after a first-order motor lag (tau 40 ms); yaw reaction torque 0.016 N.m per N -->
@@ -109,11 +111,11 @@
               <geom name="gripper_palm" type="box" pos="0.087 0 0" size="0.003 0.028 0.01" mass="0.026" rgba="0.3 0.3 0.3 1"/>
               <!-- end-effector point: 0.126 m beyond joint 4 along the tool axis (x of F_Delta at q = 0) -->
               <site name="ee" pos="0.126 0 0" size="0.004" rgba="0 1 0 1"/>
-              <body name="finger_right" pos="0.108 0.0055 0">
+              <body name="finger_right" pos="0.108 0 0">
                 <joint name="finger_right" class="finger" axis="0 1 0"/>
                 <geom name="finger_right_pad" type="box" pos="0 0.004 0" size="0.02 0.004 0.009" mass="0.03" rgba="0.7 0.3 0.1 1" friction="1.2 0.02 0.002" condim="4"/>
               </body>
-              <body name="finger_left" pos="0.108 -0.0055 0">
+              <body name="finger_left" pos="0.108 0 0">
                 <joint name="finger_left" class="finger" axis="0 -1 0"/>
                 <geom name="finger_left_pad" type="box" pos="0 -0.004 0" size="0.02 0.004 0.009" mass="0.03" rgba="0.7 0.3 0.1 1" friction="1.2 0.02 0.002" condim="4"/>
               </body>

@@ -25,7 +25,10 @@ from control.types import ArmCommand, ControlConfigError, Forecast, Measurement,
 if TYPE_CHECKING:  # control.controllers imports this module for its registry
     from control.controllers import ControlContext
 
-__all__ = ["Baseline1Config", "Baseline2Config", "BaselineI", "BaselineII", "end_effector_world", "sat"]
+QDOT_MAX = 4.8
+"""Joint-rate bound on the baselines' commands [rad/s]: the XM430's no-load speed (46 rpm)."""
+
+__all__ = ["QDOT_MAX", "Baseline1Config", "Baseline2Config", "BaselineI", "BaselineII", "end_effector_world", "sat"]
 
 
 def _check(field: str, value: float, lo: float, hi: float) -> None:
@@ -52,21 +55,27 @@ class Baseline1Config:
 
 @dataclass(frozen=True)
 class Baseline2Config:
-    """Baseline II (eqs. 32-33) gains.
+    """Baseline II (eqs. 32-33) gains, from two measurable figures of this vehicle:
 
-    The sat term is a resolved-rate P loop with task-space rate k a = 20 1/s for errors below
-    1/a = 5 mm and a bounded correction speed k = 0.1 m/s beyond (above the ~0.06 m/s of a 5 mm,
-    2 Hz hover wobble). The potential
-    Pi = Kp max(0, |DeltaP|^2 - zeta)^L only acts beyond sqrt(zeta) = 1 cm (large-error recovery).
+    - k = 0.2 m/s, the largest correction speed of the sat term, covers the hovering UAV's peak
+      speed (about 0.2 m/s at the calibrated 19 mm mean error; a smaller k saturates and falls
+      behind the floating base: k = 0.1 m/s doubles the error);
+    - a = 100 1/m saturates at 1 cm, so the linear loop gain k a = 20 1/s stays half the servos'
+      ~44 rad/s (7 Hz) position bandwidth, as for Baseline I.
+    The potential Pi = Kp max(0, |DeltaP|^2 - zeta)^L acts beyond sqrt(zeta) = 1 cm only; Kp = 1e6
+    keeps its gradient moderate up to 5 cm (alpha T2^T grad Pi about 0.5 rad/s there); a
+    larger Kp (L = 3 grows as |DeltaP|^5) destabilises the loop after a gust.
+    Measured sensitivity (setpoint mission, seed 0): k a = 60 1/s (k = 0.3, a = 200) reaches
+    1.8 mm mean error in this simulation, whose servos never chatter into a protective stop.
     """
 
     alpha: float = 1.0
     """Potential-gradient gain alpha [rad^2/s] (T2^T grad Pi is in 1/rad)."""
-    k: float = 0.1
+    k: float = 0.2
     """Saturated-feedback gain k [m/s]."""
-    a: float = 200.0
+    a: float = 100.0
     """Saturation slope a [1/m]: sat(a DeltaP) saturates at |DeltaP_i| = 1/a."""
-    kp: float = 2e7
+    kp: float = 1e6
     """Potential constant Kp [1/m^(2L)] (Pi is dimensionless)."""
     zeta: float = 1e-4
     """Potential dead zone zeta [m^2]."""
@@ -121,8 +130,9 @@ class _JointRateBaseline:
     def step(self, meas: Measurement, ref: ReferenceWindow, forecast: Forecast | None) -> ArmCommand:
         p_e, t2 = end_effector_world(self.arm, np.asarray(meas.q, float), meas.uav_pos, meas.uav_rot)
         dp = p_e - ref.pos[0]
-        qd = self.qdot(t2, dp, ref.vel[0])
-        self._q_cmd = self._q_cmd + self.dt * qd
+        # the servos' speed and the joint limits bound what any command can do (XM430 46 rpm)
+        qd = np.clip(self.qdot(t2, dp, ref.vel[0]), -QDOT_MAX, QDOT_MAX)
+        self._q_cmd = np.clip(self._q_cmd + self.dt * qd, self.arm.q_min, self.arm.q_max)
         self.last_error, self.last_qdot = dp, qd
         return ArmCommand(q=self._q_cmd.copy(), gripper=ref.gripper)
 

@@ -259,7 +259,7 @@ class Lab:
         np.clip(noisy, 0.0, idx.rotor_max, out=noisy)
         d.ctrl[idx.act_rotors] = noisy
         d.ctrl[idx.act_servos] = self.servos.step(q_cmd, self.q)
-        half = 0.5 * min(max(float(gripper_cmd), 0.0), 0.044)
+        half = 0.5 * min(max(float(gripper_cmd), 0.0), 0.05)
         d.ctrl[idx.act_fingers] = half
         # aerodynamic drag of the airframe from the local wind
         self.drag_force = self.wind.drag(self.uav_pos, self.uav_vel)

@@ -26,6 +26,9 @@ PINV_TOL = 1e-6
 class StubArm:
     """An arm whose kinematics are a constant point and Jacobian (hand-computable T2)."""
 
+    q_min = np.full(4, -3.0)
+    q_max = np.full(4, 3.0)
+
     def position_and_jacobian(self, q):
         return P_DELTA.copy(), J_DELTA.copy()
 
@@ -99,3 +102,16 @@ def test_baseline_config_validation_names_field_and_range():
         Baseline2Config(L=2)
     with pytest.raises(ControlConfigError, match=r"baseline1\.beta = -1\.0: must be a number in \[0, 10000\]"):
         Baseline1Config(beta=-1.0)
+
+
+def test_commands_respect_the_servo_speed_and_joint_limits():
+    from control.baselines import QDOT_MAX
+
+    c = BaselineI(Baseline1Config(beta=1e4), stub_ctx())
+    dp = np.array([0.5, -0.5, 0.5])  # a huge error asks for a huge rate
+    c.reset(meas(), window(P_E_WORLD - dp))
+    for _ in range(2000):
+        cmd = c.step(meas(), window(P_E_WORLD - dp), None)
+        assert np.all(np.abs(c.last_qdot) <= QDOT_MAX + 1e-12)
+    assert np.all(cmd.q <= StubArm.q_max) and np.all(cmd.q >= StubArm.q_min)
+    assert np.any(np.isclose(np.abs(cmd.q), 3.0))
