@@ -72,6 +72,8 @@ __all__ = ["ConsoleApp", "ConsoleError", "make_server", "serve", "bench_ui", "is
 
 RENDER_HZ = 40.0
 """Rate of the render loop [Hz]."""
+OVERVIEW = ((1.25, -1.15, 1.3), (0.2, 0.0, 0.85))
+"""Overview camera: position and look-at point, world frame [m]."""
 NO_AUTH_WARNING = ("WARNING: the console has no authentication: anyone who can reach {url} can watch and fly "
                    "the simulation. Bind to 127.0.0.1 (the default) unless you trust the network.")
 
@@ -223,6 +225,8 @@ class ConsoleApp:
         self._last_seq = -1
         self._last_status = self._last_plot = self._last_camera = 0.0
         self._fan_handles: list[tuple[Any, Any]] = []
+        self._shown_targets: list[Any] | None = None
+        self._shown_mpc: Any = None
         self._target_handles: list[tuple[Any, Any]] = []
         with server.atomic():
             self._build_scene()
@@ -280,12 +284,18 @@ class ConsoleApp:
                 fn(event)
             except (CommandError, MissionError, ControlConfigError, ValueError) as exc:
                 self._notify("error", "Input rejected", str(exc), getattr(event, "client", None))
-                self._shown_version = -1    # put the panels back to the session's values
+                self._revert()
             except Exception as exc:  # nothing a user does may kill a callback thread silently
                 self._notify("error", "Console error", f"{type(exc).__name__}: {exc}", getattr(event, "client", None))
-                self._shown_version = -1
+                self._revert()
 
         return cb
+
+    def _revert(self) -> None:
+        """Put every panel (forms included) back to the session's values at the next sync."""
+        self._shown_version = -1
+        self._shown_mpc = None
+        self._shown_targets = None
 
     @staticmethod
     def _cid(event: Any) -> int | None:
@@ -296,13 +306,14 @@ class ConsoleApp:
         sc = self.server.scene
         snap = self.session.snapshot
         model = self.session.runner.lab.model
-        self.server.initial_camera.position = (1.7, -1.5, 1.6)
-        self.server.initial_camera.look_at = (0.2, 0.0, 0.85)
+        self.server.initial_camera.position = OVERVIEW[0]
+        self.server.initial_camera.look_at = OVERVIEW[1]
         sc.add_grid("/grid", width=8.0, height=8.0, cell_size=0.25, section_size=1.0, position=(0.0, 0.0, 0.001))
         self.bodies = BodyScene(sc, model, snap.xpos, snap.xquat, root="/mujoco")
         ws = self.workspace
         self.h_workspace = sc.add_point_cloud("/workspace", points=np.asarray(ws.points, np.float32),
-                                              colors=_colormap(ws.density), point_size=0.006, point_shape="circle")
+                                              colors=_colormap(ws.density), point_size=0.004, point_shape="circle",
+                                              visible=False)
         self._place_workspace()
         n = max(1, len(snap.forecast_pos))
         self.h_forecast = sc.add_point_cloud("/uav_forecast/points", points=snap.forecast_pos.astype(np.float32),
@@ -404,16 +415,6 @@ class ConsoleApp:
         st = self.session.settings
         with gui.add_folder("Status"):
             h["status"] = gui.add_markdown("starting ...")
-            series = ({"label": "t [s]"},)
-            h["plot_ee"] = gui.add_uplot(data=(np.zeros(2), np.zeros(2)), series=series + (
-                {"label": "EE error [mm]", "stroke": "#1f5bd8", "width": 1.5},), title="end-effector error [mm]",
-                height=120, scales={"x": {"time": False}})
-            h["plot_uav"] = gui.add_uplot(data=(np.zeros(2), np.zeros(2)), series=series + (
-                {"label": "UAV error [mm]", "stroke": "#d8401f", "width": 1.5},), title="UAV error [mm]",
-                height=120, scales={"x": {"time": False}})
-            h["plot_solve"] = gui.add_uplot(data=(np.zeros(2), np.zeros(2)), series=series + (
-                {"label": "solve [us]", "stroke": "#2a9a3a", "width": 1.5},), title="QP solve / controller time [us]",
-                height=120, scales={"x": {"time": False}})
         tabs = gui.add_tab_group()
         with tabs.add_tab("Mission"):
             self._build_mission_tab(st)
@@ -423,6 +424,17 @@ class ConsoleApp:
             self._build_disturbance_tab(st)
         with tabs.add_tab("View"):
             self._build_view_tab()
+        with gui.add_folder("Live plots (last 15 s)"):
+            series = ({"label": "t [s]"},)
+            h["plot_ee"] = gui.add_uplot(data=(np.zeros(2), np.zeros(2)), series=series + (
+                {"label": "EE error [mm]", "stroke": "#1f5bd8", "width": 1.5},), title="end-effector error [mm]",
+                height=110, scales={"x": {"time": False}})
+            h["plot_uav"] = gui.add_uplot(data=(np.zeros(2), np.zeros(2)), series=series + (
+                {"label": "UAV error [mm]", "stroke": "#d8401f", "width": 1.5},), title="UAV error [mm]",
+                height=110, scales={"x": {"time": False}})
+            h["plot_solve"] = gui.add_uplot(data=(np.zeros(2), np.zeros(2)), series=series + (
+                {"label": "solve [us]", "stroke": "#2a9a3a", "width": 1.5},), title="QP solve / controller time [us]",
+                height=110, scales={"x": {"time": False}})
 
     def _build_mission_tab(self, st: Settings) -> None:
         gui, h, s = self.server.gui, self.handles, self.session
@@ -441,8 +453,11 @@ class ConsoleApp:
         h["speed"] = gui.add_slider("Speed", min=SPEED_RANGE[0], max=SPEED_RANGE[1], step=0.05,
                                     initial_value=st.speed, hint="simulated seconds per wall second")
         h["save"] = gui.add_button("Save mission (TOML)", hint="the current mission with your edits, as a download")
-        h["targets_md"] = gui.add_markdown("**Targets** (world frame, m): drag the gizmos or type")
-        self._targets_folder = gui.add_folder("Targets")
+        h["targets_md"] = gui.add_markdown("**Targets** (world frame, m): drag the gizmos, or type and press "
+                                           "Apply (or Enter)")
+        self._targets_form = gui.add_form("Targets")
+        self._targets_form.on_submit(self._guard(self._targets_apply))
+        h["targets_apply"] = None
 
         @h["mission"].on_update
         @self._guard
@@ -493,6 +508,8 @@ class ConsoleApp:
         for gizmo, field_ in self._target_handles:
             gizmo.remove()
             field_.remove()
+        if self.handles.get("targets_apply") is not None:
+            self.handles["targets_apply"].remove()
         self._target_handles = []
         self._dragging.clear()
         pts = targets(st.mission)
@@ -502,12 +519,15 @@ class ConsoleApp:
             name = label if len(pts) == 1 else f"{label} {i + 1}"
             gizmo = self.server.scene.add_transform_controls(f"/targets/t{i}", scale=0.12, disable_rotations=True,
                                                              depth_test=False, position=p)
-            with self._targets_folder:
+            with self._targets_form:
                 field_ = self.server.gui.add_vector3(name, initial_value=p, step=0.001,
                                                      hint="world frame [m]; outside the safe workspace it is clamped")
             gizmo.on_update(self._guard(self._gizmo_cb(i)))
-            field_.on_update(self._guard(self._field_cb(i, field_)))
             self._target_handles.append((gizmo, field_))
+        with self._targets_form:
+            self.handles["targets_apply"] = self.server.gui.add_button("Apply targets")
+        self.handles["targets_apply"].on_click(self._guard(self._targets_apply))
+        self._shown_targets = pts
 
     def _gizmo_cb(self, i: int) -> Callable[[Any], None]:
         def cb(ev: Any) -> None:
@@ -520,12 +540,26 @@ class ConsoleApp:
                 self._shown_version = -1   # show where the target ended up (snapped or clamped)
         return cb
 
-    def _field_cb(self, i: int, handle: Any) -> Callable[[Any], None]:
-        def cb(ev: Any) -> None:
-            v = handle.value
-            p = tuple(finite(f"target {i + 1} [{'xyz'[k]}]", x, -20.0, 20.0) for k, x in enumerate(v))
-            self.session.submit(SetTarget(i, p, self._cid(ev)))
-        return cb
+    def _targets_apply(self, ev: Any) -> None:
+        """Apply the typed target positions that differ from the mission's."""
+        current = targets(self.session.settings.mission)
+        cmds = []
+        for i, (_, field_) in enumerate(self._target_handles):
+            p = tuple(finite(f"target {i + 1} [{'xyz'[k]}]", x, -20.0, 20.0) for k, x in enumerate(field_.value))
+            if i < len(current) and p != tuple(current[i]):
+                cmds.append(SetTarget(i, p, self._cid(ev)))
+        for c in cmds:
+            self.session.submit(c)
+        self._form_done(self._targets_form)
+
+    def _form_done(self, form: Any) -> None:
+        """Clear a form's 'edited' marks in every browser."""
+        try:
+            from viser._messages import GuiFormSubmitMessage
+
+            self.server.gui._websock_interface.queue_message(GuiFormSubmitMessage(uuid=form._impl.uuid))
+        except Exception:   # cosmetic only
+            pass
 
     def _build_control_tab(self, st: Settings) -> None:
         gui, h, s = self.server.gui, self.handles, self.session
@@ -545,8 +579,11 @@ class ConsoleApp:
         docs = _field_docs(MPCConfig)
         hints = typing.get_type_hints(MPCConfig)
         self.mpc_fields: dict[str, Any] = {}
-        with gui.add_folder("MPC weights and limits"):
-            gui.add_markdown("Applied at the next tick (the MPC's `update_config`).")
+        self._mpc_types: dict[str, Any] = {}
+        self._mpc_form = gui.add_form("MPC weights and limits")
+        with self._mpc_form:
+            gui.add_markdown("Type, then **Apply** (or Enter): used from the next tick (`MPCConfig`, "
+                             "the MPC's `update_config`).")
             for f in fields(MPCConfig):
                 tp = hints[f.name]
                 v = getattr(st.mpc, f.name)
@@ -561,31 +598,46 @@ class ConsoleApp:
                     hd = gui.add_text(f.name, initial_value=f"{v:g}", hint=hint)
                 else:
                     hd = gui.add_text(f.name, initial_value=str(v), hint=hint)
-                hd.on_update(self._guard(self._mpc_cb(f.name, tp, hd)))
                 self.mpc_fields[f.name] = hd
+                self._mpc_types[f.name] = tp
+            h["mpc_apply"] = gui.add_button("Apply MPC settings")
+        self._mpc_form.on_submit(self._guard(self._mpc_apply))
+        h["mpc_apply"].on_click(self._guard(self._mpc_apply))
+        self._shown_mpc = st.mpc
         h["show_plan"] = gui.add_checkbox("Show MPC plan and transformed reference", initial_value=True)
 
-    def _mpc_cb(self, name: str, tp: Any, handle: Any) -> Callable[[Any], None]:
-        def cb(ev: Any) -> None:
-            raw = handle.value
-            if tp is float:
-                try:
-                    v: Any = float(str(raw).strip())
-                except ValueError:
-                    raise ControlConfigError(f"mpc.{name}", raw, "must be a number (e.g. 1e6)") from None
-                if not math.isfinite(v):
-                    raise ControlConfigError(f"mpc.{name}", raw, "must be a finite number")
-            elif tp is int:
-                if not isinstance(raw, (int, float)) or not math.isfinite(raw) or raw != int(raw):
-                    raise ControlConfigError(f"mpc.{name}", raw, "must be an integer")
-                v = int(raw)
-            elif tp is bool:
-                v = bool(raw)
-            else:
-                v = str(raw)
-            replace(self.session.settings.mpc, **{name: v})   # validate here: the error names the field
-            self.session.submit(UpdateMPC(((name, v),), self._cid(ev)))
-        return cb
+    def _mpc_value(self, name: str) -> Any:
+        """The typed value of MPC field `name`, converted to the field's type. Raises
+        ControlConfigError naming the field."""
+        tp, raw = self._mpc_types[name], self.mpc_fields[name].value
+        if tp is float:
+            try:
+                v: Any = float(str(raw).strip())
+            except ValueError:
+                raise ControlConfigError(f"mpc.{name}", raw, "must be a number (e.g. 1e6)") from None
+            if not math.isfinite(v):
+                raise ControlConfigError(f"mpc.{name}", raw, "must be a finite number")
+            return v
+        if tp is int:
+            if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(raw) or raw != int(raw):
+                raise ControlConfigError(f"mpc.{name}", raw, "must be an integer")
+            return int(raw)
+        if tp is bool:
+            return bool(raw)
+        return str(raw)
+
+    def _mpc_apply(self, ev: Any) -> None:
+        """Validate every MPC field and send the changed ones as one UpdateMPC."""
+        cur = self.session.settings.mpc
+        changes = {}
+        for name in self.mpc_fields:
+            v = self._mpc_value(name)
+            if v != getattr(cur, name):
+                changes[name] = v
+        replace(cur, **changes)   # validate here: ControlConfigError names the field and its range
+        if changes:
+            self.session.submit(UpdateMPC(tuple(changes.items()), self._cid(ev)))
+        self._form_done(self._mpc_form)
 
     def _build_disturbance_tab(self, st: Settings) -> None:
         gui, h, s = self.server.gui, self.handles, self.session
@@ -643,7 +695,7 @@ class ConsoleApp:
         h["cam_overview"] = gui.add_button("Overview")
         h["cam_follow"] = gui.add_button("Follow the UAV")
         h["cam_ee"] = gui.add_button("Close-up on the end-effector")
-        h["show_workspace"] = gui.add_checkbox("Reachable workspace (density)", initial_value=True)
+        h["show_workspace"] = gui.add_checkbox("Reachable workspace (density, at nominal hover)", initial_value=False)
         h["show_forecast"] = gui.add_checkbox("Predicted UAV trajectory", initial_value=True)
         h["show_trace"] = gui.add_checkbox("End-effector trace (blue actual, red desired)", initial_value=True)
         gui.add_markdown("Orange: forecast UAV positions and axes over the horizon; green: the MPC's planned "
@@ -658,8 +710,8 @@ class ConsoleApp:
                 if mode == "overview":
                     self._camera_mode.pop(c.client_id, None)
                     with c.atomic():
-                        c.camera.look_at = (0.2, 0.0, 0.85)
-                        c.camera.position = (1.7, -1.5, 1.6)
+                        c.camera.look_at = OVERVIEW[1]
+                        c.camera.position = OVERVIEW[0]
                 else:
                     self._camera_mode[c.client_id] = mode
             return cb
@@ -713,15 +765,20 @@ class ConsoleApp:
             h["rls"].visible = "rls" in st.predictor_flags
             if "rls" in st.predictor_flags:
                 self._set(h["rls"], bool(st.predictor_flags["rls"]))
-            for name, hd in self.mpc_fields.items():
-                v = getattr(st.mpc, name)
-                self._set(hd, f"{v:g}" if isinstance(v, float) else v)
-            for i, p in enumerate(targets(m)):
+            if st.mpc != self._shown_mpc:     # not on every change: a user may be typing in the form
+                self._shown_mpc = st.mpc
+                for name, hd in self.mpc_fields.items():
+                    v = getattr(st.mpc, name)
+                    self._set(hd, f"{v:g}" if isinstance(v, float) else v)
+            pts = targets(m)
+            for i, p in enumerate(pts):
                 if i < len(self._target_handles):
                     gizmo, field_ = self._target_handles[i]
-                    self._set(field_, tuple(float(x) for x in p))
+                    if self._shown_targets is None or i >= len(self._shown_targets) or self._shown_targets[i] != p:
+                        self._set(field_, tuple(float(x) for x in p))
                     if i not in self._dragging:
                         gizmo.position = p
+            self._shown_targets = pts
             for i, fan in enumerate(m.wind.fans):
                 if i < len(self._fan_handles):
                     self._set(self._fan_handles[i][0], fan.enabled)

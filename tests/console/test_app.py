@@ -126,6 +126,9 @@ def test_panels_reach_the_session(server, workspace) -> None:
     app.mpc_fields["horizon"].value = 12
     app.mpc_fields["shortcut"].value = False
     s.advance(1)
+    assert s.runner.controller.cfg.track_weight == 1e6      # typed, not applied yet
+    _fire(h["mpc_apply"])
+    s.advance(1)
     cfg = s.runner.controller.cfg
     assert (cfg.track_weight, cfg.horizon, cfg.shortcut) == (2e6, 12, False)
     h["speed"].value = 2.0
@@ -146,15 +149,33 @@ def test_invalid_input_is_rejected_with_a_message(server, workspace) -> None:
     for bad, expect in (("NaN", "must be a finite number"), ("abc", "must be a number"), ("inf", "finite"),
                         ("-5", "mpc.track_weight = -5.0: must be a number in")):
         app.mpc_fields["track_weight"].value = bad
+        _fire(app.handles["mpc_apply"])
         assert app.messages[-1][0] == "error" and expect in app.messages[-1][2], (bad, app.messages[-1])
         assert "mpc.track_weight" in app.messages[-1][2]
         app.tick_ui()     # the field shows the session's value again
         assert app.mpc_fields["track_weight"].value == "1e+06"
     field = app._target_handles[0][1]
     field.value = (float("nan"), 0.0, 0.7)
+    _fire(app.handles["targets_apply"])
     assert "target 1 [x]" in app.messages[-1][2] and "finite" in app.messages[-1][2]
+    app.tick_ui()
+    assert field.value == (0.35, 0.03, 0.74)
     s.advance(0)
     assert s.settings.mpc.track_weight == 1e6 and targets(s.mission) == [(0.35, 0.03, 0.74)]
+
+
+def test_typed_targets_apply_on_submit(server, workspace) -> None:
+    app = _app(server, workspace, "setpoint")
+    field = app._target_handles[0][1]
+    field.value = (0.36, 0.0, 0.75)
+    app.session.advance(0)
+    assert targets(app.session.mission) == [(0.35, 0.03, 0.74)]
+    for cb in app._targets_form._submit_cb:          # Enter in the form
+        cb(SimpleNamespace(client=None, client_id=None, target=app._targets_form))
+    app.session.advance(0)
+    app.tick_ui()
+    assert targets(app.session.mission) == [(0.36, 0.0, 0.75)]
+    np.testing.assert_allclose(app._target_handles[0][0].position, (0.36, 0.0, 0.75))
 
 
 def test_uploaded_mission_errors_name_the_field(server, workspace) -> None:
@@ -260,6 +281,7 @@ def test_concurrent_users_cannot_crash_the_simulation(server, workspace) -> None
             _drag(gizmo, "update", p)
             if r.random() < 0.05:
                 app.mpc_fields["u_max"].value = str(values[r.integers(len(values))])
+                _fire(app.handles["mpc_apply"])
             if r.random() < 0.02:
                 _fire(app.handles["reset"])
                 _fire(app.handles["start"])
