@@ -114,3 +114,17 @@ def make_predictor(name: str, params: Mapping[str, Any], ctx: PredictorContext) 
         raise ControlConfigError(f"predictor.{name}", dict(params), f"unknown or missing parameter ({exc})") from exc
     return info.build(cfg, ctx)
 
+
+# Learned and comparison predictors (imported here, after the registry exists, so that their
+# modules need not import this one).
+from control.esn import ESNConfig, ESNPredictor, ESNRLSConfig, ESNRLSPredictor  # noqa: E402
+from control.predictors_extra import ARConfig, ARPredictor, LinearizedConfig, LinearizedPredictor  # noqa: E402
+
+PREDICTORS.update({
+    "esn": PredictorInfo("esn", "echo state network, offline readout (Algorithm 1)", ESNConfig, ESNPredictor),
+    "esn-rls": PredictorInfo("esn-rls", "echo state network with online RLS on the readout (Algorithm 2)",
+                             ESNRLSConfig, ESNRLSPredictor),
+    "ar": PredictorInfo("ar", "autoregression on the UAV's own pose history", ARConfig, ARPredictor),
+    "linearized": PredictorInfo("linearized", "linearised hover dynamics with the nominal autopilot loops",
+                                LinearizedConfig, LinearizedPredictor),
+})

@@ -1,0 +1,477 @@
+"""Echo state network predictors of the UAV motion (paper Section IV-A, Algorithms 1 and 2).
+
+- `Reservoir`: W_in acting on [1; input], recurrent W scaled to the spectral radius rho_d,
+  h(t) = tanh(W_in [1; u(t)] + W g(t-1)), g(t) = (1 - gamma) g(t-1) + gamma h(t) (eq. 19).
+  W_in and W are regenerated from the seed, so a saved model stores only W_out, the input
+  scaling and the hyperparameters.
+- `ridge_readout`: W_out = Y Xi^T (Xi Xi^T + varpi I)^-1 on Xi = [1; u; g] (Algorithm 1, step 3),
+  from the accumulated Gram matrices so training data never has to sit in memory at once.
+- `RLS`: Algorithm 2 on all outputs at once (they share the regressor Xi, so the gain L and the
+  auxiliary matrix Phi are common), rank-1 updates in preallocated arrays, Phi symmetrised and its
+  trace bounded.
+- `ESNPredictor` ('esn') and `ESNRLSPredictor` ('esn-rls'): the input is the measured state
+  (control/state.py: UAV position, velocity, attitude, rate; joint positions, velocities and
+  filtered accelerations), normalised with the training mean and standard deviation; the output
+  is the pose increment at every horizon step 1..H (direct multi-horizon): heading-frame
+  position deltas [m] and roll/pitch/yaw deltas [rad], 6 H outputs ordered (step, axis).
+
+ESN-RLS targets (Algorithm 2's Y(t)) are known only once the future has happened: at tick t the
+predictor updates W_out with the regressor Xi(t - H) stored H ticks ago and the pose increments
+observed since, pose(t - H + h) - pose(t - H) for h = 1..H (all H horizons in one update).
+
+Model files are .npz: `w_out` (6H, 1+d+n), `in_mean`, `in_scale` (d,), `gram` (1+d+n, 1+d+n, the
+training regressors' mean outer product, used to start RLS), the hyperparameters, optional AR
+coefficients (control/predictors_extra.py) and a JSON `meta` string. `amc train` writes them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from control.state import N_FEATURES, StateFeatures, euler_to_mats, heading_rot
+from control.types import ControlConfigError, Forecast, Measurement
+
+if TYPE_CHECKING:
+    from control.predictors import PredictorContext
+
+MAX_HORIZON = 20
+"""Longest forecast (control.predictors.MAX_HORIZON; not imported: the registry imports this module)."""
+
+__all__ = ["ESNHyper", "Reservoir", "ESNModel", "ridge_readout", "RLS", "ESNConfig", "ESNRLSConfig",
+           "ESNPredictor", "ESNRLSPredictor", "ModelFileError", "default_model_path", "load_model",
+           "TRAIN_COMMAND"]
+
+TRAIN_COMMAND = "amc train"
+"""The command that (re)creates the shipped model file."""
+
+MODEL_FORMAT = 1
+"""Version of the model file layout."""
+
+
+class ModelFileError(FileNotFoundError):
+    """A predictor model file is missing or unreadable."""
+
+
+def default_model_path() -> Path:
+    """The shipped pre-trained model, assets/esn_default.npz."""
+    from importlib import resources
+
+    return Path(str(resources.files("assets"))) / "esn_default.npz"
+
+
+def _check(name: str, v: float, lo: float, hi: float) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+        raise ControlConfigError(name, v, f"must be a finite number in [{lo:g}, {hi:g}]")
+
+
+def _check_int(name: str, v: int, lo: int, hi: int) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+        raise ControlConfigError(name, v, f"must be an integer in [{lo}, {hi}]")
+
+
+@dataclass(frozen=True)
+class ESNHyper:
+    """Manually selected ESN parameters (Algorithm 1, line 1)."""
+
+    n: int = 100
+    """Reservoir size n [-]."""
+    spectral_radius: float = 0.9
+    """Desired spectral radius rho_d of W [-]."""
+    leak: float = 0.7
+    """Mixing coefficient gamma of eq. 19 [-] (paper: 0.7)."""
+    input_scaling: float = 0.3
+    """W_in entries on the normalised inputs are uniform in [-s, s] [-]."""
+    bias_scaling: float = 0.2
+    """W_in entries on the constant input are uniform in [-s, s] [-]."""
+    ridge: float = 1e-3
+    """Regularisation varpi, relative to the training regressors' mean outer product [-]."""
+    seed: int = 0
+    """Seed of W_in and W."""
+    horizon: int = MAX_HORIZON
+    """Forecast steps H the readout predicts [-]."""
+
+    def __post_init__(self) -> None:
+        _check_int("esn.n", self.n, 1, 2000)
+        _check("esn.spectral_radius", self.spectral_radius, 0.0, 2.0)
+        _check("esn.leak", self.leak, 1e-3, 1.0)
+        _check("esn.input_scaling", self.input_scaling, 0.0, 10.0)
+        _check("esn.bias_scaling", self.bias_scaling, 0.0, 10.0)
+        _check("esn.ridge", self.ridge, 0.0, 1e6)
+        _check_int("esn.seed", self.seed, 0, 2**32 - 1)
+        _check_int("esn.horizon", self.horizon, 1, MAX_HORIZON)
+
+
+class Reservoir:
+    """The ESN reservoir (Algorithm 1, steps 1-2), regenerated from its seed.
+
+    Args:
+        hyper: the hyperparameters (n, rho_d, gamma, scalings, seed).
+        d: input dimension (without the constant).
+        w_in, w: explicit matrices, shapes (n, 1 + d) and (n, n), instead of the seeded ones
+            (tests); w is used as given (not rescaled).
+    """
+
+    def __init__(self, hyper: ESNHyper, d: int, w_in: np.ndarray | None = None, w: np.ndarray | None = None) -> None:
+        self.hyper = hyper
+        self.d = d
+        n = hyper.n
+        if w_in is None or w is None:
+            rng = np.random.default_rng(hyper.seed)
+            w_in0 = rng.uniform(-1.0, 1.0, (n, 1 + d))
+            w_in0[:, 0] *= hyper.bias_scaling
+            w_in0[:, 1:] *= hyper.input_scaling
+            w0 = rng.standard_normal((n, n))
+            radius = float(np.max(np.abs(np.linalg.eigvals(w0))))
+            w0 *= hyper.spectral_radius / radius  # Step 1: W = W rho_d / l(W)
+        self.w_in = np.ascontiguousarray(w_in if w_in is not None else w_in0, float)
+        self.w = np.ascontiguousarray(w if w is not None else w0, float)
+        if self.w_in.shape != (n, 1 + d) or self.w.shape != (n, n):
+            raise ControlConfigError("esn.reservoir", (self.w_in.shape, self.w.shape),
+                                     f"W_in must be ({n}, {1 + d}) and W ({n}, {n})")
+        self.bias = self.w_in[:, 0].copy()
+        self.w_u = np.ascontiguousarray(self.w_in[:, 1:])
+        self.gamma = hyper.leak
+        self.g = np.zeros(n)
+        """Reservoir state g(t), shape (n,) (updated in place)."""
+        self._h = np.empty(n)
+        self._t = np.empty(n)
+
+    def reset(self) -> None:
+        """g = 0."""
+        self.g[:] = 0.0
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        """One step with the (normalised) input u (d,): returns g(t) (the state array itself)."""
+        h, t = self._h, self._t
+        np.dot(self.w_u, u, out=h)
+        np.dot(self.w, self.g, out=t)
+        h += t
+        h += self.bias
+        np.tanh(h, out=h)
+        # g = (1 - gamma) g + gamma h  (eq. 19)
+        self.g *= 1.0 - self.gamma
+        h *= self.gamma
+        self.g += h
+        return self.g
+
+    def run(self, u: np.ndarray) -> np.ndarray:
+        """States for an input sequence u (T, d), from the current state: shape (T, n)."""
+        out = np.empty((len(u), self.hyper.n))
+        for i in range(len(u)):
+            out[i] = self.step(u[i])
+        return out
+
+
+def ridge_readout(gram: np.ndarray, cross: np.ndarray, ridge: float) -> np.ndarray:
+    """W_out = Y Xi^T (Xi Xi^T + varpi I)^-1 from gram = Xi Xi^T (D, D) and cross = Y Xi^T (m, D):
+    shape (m, D). varpi is absolute here (callers scale it)."""
+    a = gram + ridge * np.eye(len(gram))
+    return np.linalg.solve(a, cross.T).T
+
+
+class RLS:
+    """Recursive least squares on W_out (Algorithm 2), all outputs sharing one Phi.
+
+    Args:
+        w_out: initial weights (m, D) (copied).
+        phi0: initial auxiliary matrix (D, D), symmetric positive definite (copied).
+        forgetting: the forgetting rate varphi in (0, 1].
+        trace_max: bound on trace(Phi): when exceeded, Phi is scaled back to it (no wind-up when
+            the excitation fades).
+        symmetrise_every: updates between symmetrisations of Phi.
+    """
+
+    def __init__(self, w_out: np.ndarray, phi0: np.ndarray, forgetting: float, trace_max: float,
+                 symmetrise_every: int = 50) -> None:
+        self.w = np.array(w_out, float)
+        self.phi = np.array(phi0, float)
+        self.forgetting = float(forgetting)
+        self.trace_max = float(trace_max)
+        self.symmetrise_every = int(symmetrise_every)
+        d = self.phi.shape[0]
+        self._px = np.empty(d)
+        self._k = np.empty(d)
+        self._err = np.empty(self.w.shape[0])
+        self.updates = 0
+        self.clamps = 0
+        self.skipped = 0
+
+    def update(self, xi: np.ndarray, y: np.ndarray) -> None:
+        """One update with regressor xi (D,) and target y (m,)."""
+        phi, px, k, err = self.phi, self._px, self._k, self._err
+        np.dot(phi, xi, out=px)  # Phi(t-1) Xi(t)
+        denom = self.forgetting + float(xi @ px)
+        if not denom > 0.0 or not math.isfinite(denom):
+            self.skipped += 1  # Phi lost definiteness or the input is non-finite: skip, keep W_out
+            return
+        np.multiply(px, 1.0 / denom, out=k)  # L(t)
+        np.dot(self.w, xi, out=err)
+        np.subtract(y, err, out=err)  # pi(t) = Y(t) - W_out(t-1) Xi(t)
+        self.w += np.multiply.outer(err, k)  # W_out(t) = W_out(t-1) + pi L^T
+        phi -= np.multiply.outer(k, px)  # Phi - L Xi^T Phi  (Phi symmetric: Xi^T Phi = px^T)
+        if self.forgetting != 1.0:
+            phi *= 1.0 / self.forgetting
+        self.updates += 1
+        if self.updates % self.symmetrise_every == 0:
+            phi += phi.T
+            phi *= 0.5
+        tr = float(np.trace(phi))
+        if tr > self.trace_max:
+            phi *= self.trace_max / tr
+            self.clamps += 1
+
+
+@dataclass
+class ESNModel:
+    """A trained ESN readout (what a model file holds)."""
+
+    hyper: ESNHyper
+    w_out: np.ndarray
+    """Readout, shape (6 H, 1 + d + n): rows ordered (step, [dx, dy, dz, droll, dpitch, dyaw])."""
+    in_mean: np.ndarray
+    """Feature mean subtracted before the reservoir, shape (d,)."""
+    in_scale: np.ndarray
+    """Feature standard deviation divided out, shape (d,)."""
+    gram: np.ndarray
+    """Mean outer product of the training regressors Xi, shape (D, D) (RLS start)."""
+    qdd_corner_hz: float = 15.0
+    """Corner of the joint-acceleration filters used in training [Hz]."""
+    fit_window: int = 40
+    """Samples of the position fit of the features (control/state.py) [-]."""
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+    """Further arrays stored alongside (the AR predictor's coefficients: keys 'ar_*')."""
+    meta: dict[str, Any] = field(default_factory=dict)
+    """JSON-serialisable training information."""
+
+    @property
+    def d(self) -> int:
+        return len(self.in_mean)
+
+    def reservoir(self) -> Reservoir:
+        """The reservoir regenerated from the seed."""
+        return Reservoir(self.hyper, self.d)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Everything as named arrays (the npz layout)."""
+        out: dict[str, np.ndarray] = {
+            "format": np.array(MODEL_FORMAT), "w_out": self.w_out, "in_mean": self.in_mean,
+            "in_scale": self.in_scale, "gram": self.gram, "qdd_corner_hz": np.array(self.qdd_corner_hz),
+            "fit_window": np.array(self.fit_window),
+            "meta": np.array(json.dumps(self.meta, sort_keys=True)),
+        }
+        for f in fields(ESNHyper):
+            out[f"hyper_{f.name}"] = np.array(getattr(self.hyper, f.name))
+        out.update(self.extra)
+        return out
+
+    def save(self, path: Path | str) -> None:
+        """Write the model to an .npz file (uncompressed: the bytes depend only on the arrays)."""
+        with open(path, "wb") as fh:
+            np.savez(fh, **self.arrays())
+
+    @staticmethod
+    def load(path: Path | str) -> "ESNModel":
+        """Read a model file. Raises ModelFileError naming the command that creates it."""
+        a = load_model(path)
+        hyper = ESNHyper(**{f.name: type(getattr(ESNHyper(), f.name))(a[f"hyper_{f.name}"].item())
+                            for f in fields(ESNHyper)})
+        known = {"format", "w_out", "in_mean", "in_scale", "gram", "qdd_corner_hz", "fit_window", "meta"}
+        known |= {f"hyper_{f.name}" for f in fields(ESNHyper)}
+        return ESNModel(hyper=hyper, w_out=a["w_out"], in_mean=a["in_mean"], in_scale=a["in_scale"], gram=a["gram"],
+                        qdd_corner_hz=float(a["qdd_corner_hz"]), fit_window=int(a["fit_window"]), meta=json.loads(str(a["meta"])),
+                        extra={k: v for k, v in a.items() if k not in known})
+
+
+def load_model(path: Path | str | None) -> dict[str, np.ndarray]:
+    """The arrays of a model file (None: the shipped one). Raises ModelFileError."""
+    p = default_model_path() if path is None else Path(path)
+    if not p.is_file():
+        which = "the shipped predictor model" if path is None else "predictor model file"
+        raise ModelFileError(f"{which} {str(p)!r} does not exist; create it with `{TRAIN_COMMAND}`"
+                             + ("" if path is None else f" --out {p}"))
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            a = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise ModelFileError(f"predictor model file {str(p)!r} cannot be read ({exc}); recreate it with "
+                             f"`{TRAIN_COMMAND}`") from exc
+    if int(a.get("format", np.array(-1))) != MODEL_FORMAT:
+        raise ModelFileError(f"predictor model file {str(p)!r} has format {a.get('format')}, expected "
+                             f"{MODEL_FORMAT}; recreate it with `{TRAIN_COMMAND}`")
+    return a
+
+
+_MODEL_CACHE: dict[tuple[str, int], ESNModel] = {}
+
+
+def _cached_model(path: str | None) -> ESNModel:
+    """Load a model file once per (path, modification time)."""
+    p = default_model_path() if path is None else Path(path)
+    if not p.is_file():
+        load_model(path)  # raises ModelFileError with the command to run
+    key = (str(p.resolve()), p.stat().st_mtime_ns)
+    if key not in _MODEL_CACHE:
+        _MODEL_CACHE[key] = ESNModel.load(p)
+    return _MODEL_CACHE[key]
+
+
+@dataclass(frozen=True)
+class ESNConfig:
+    """'esn': the offline-trained readout, fixed."""
+
+    model_path: str | None = None
+    """Model file (.npz from `amc train`); None: the shipped assets/esn_default.npz."""
+
+
+@dataclass(frozen=True)
+class ESNRLSConfig:
+    """'esn-rls': the offline readout adapted online by RLS (Algorithm 2)."""
+
+    model_path: str | None = None
+    """Model file (.npz from `amc train`); None: the shipped assets/esn_default.npz."""
+    forgetting: float = 0.9999
+    """Forgetting rate varphi [-] (memory about 1 / (1 - varphi) ticks)."""
+    phi0_scale: float = 1.0
+    """Phi(0) = phi0_scale (G (1 - varphi)^-1 + varpi I)^-1 with G the training regressors' mean
+    outer product: RLS starts as if it had seen one forgetting window of training-like data."""
+    trace_bound: float = 100.0
+    """trace(Phi) is kept below trace_bound * trace(Phi(0)) [-]."""
+
+    def __post_init__(self) -> None:
+        _check("predictor.esn-rls.forgetting", self.forgetting, 0.9, 1.0)
+        _check("predictor.esn-rls.phi0_scale", self.phi0_scale, 1e-6, 1e6)
+        _check("predictor.esn-rls.trace_bound", self.trace_bound, 1.0, 1e9)
+
+
+class ESNPredictor:
+    """'esn': Algorithm 1's network with the readout fixed (see the module docstring)."""
+
+    name = "esn"
+    causal = True
+
+    def __init__(self, cfg: ESNConfig, ctx: PredictorContext, model: ESNModel | None = None) -> None:
+        self.cfg = cfg
+        self.dt = ctx.dt
+        self.model = model if model is not None else _cached_model(cfg.model_path)
+        m = self.model
+        if m.d != N_FEATURES:
+            raise ModelFileError(f"model has {m.d} inputs, this version builds {N_FEATURES}; recreate it with "
+                                 f"`{TRAIN_COMMAND}`")
+        self.horizon = m.hyper.horizon
+        self.features = StateFeatures(ctx.dt, m.qdd_corner_hz, m.fit_window)
+        self.reservoir = m.reservoir()
+        self.w_out = np.array(m.w_out, float)
+        d, n = m.d, m.hyper.n
+        self.xi = np.zeros(1 + d + n)
+        """The current regressor Xi(t) = [1; u(t); g(t)]."""
+        self.xi[0] = 1.0
+        self._u = self.xi[1: 1 + d]
+        self._g = self.xi[1 + d:]
+        self._mean = np.array(m.in_mean, float)
+        self._inv_scale = 1.0 / np.array(m.in_scale, float)
+        self._y = np.empty(6 * self.horizon)
+        self._rpy_buf = np.empty((MAX_HORIZON, 3))
+        self._meas: Measurement | None = None
+        self._started = False
+        self._ref_rot = np.eye(3)
+
+    def reset(self, meas: Measurement) -> None:
+        self.features.reset(meas)
+        self._ref_rot = heading_rot(self.features.ref_yaw)
+        self.reservoir.reset()
+        self._meas = None
+        self._started = True
+
+    def _step(self, meas: Measurement) -> None:
+        if not self._started:
+            self.reset(meas)
+        x = self.features.step(meas)
+        u = self._u
+        np.subtract(x, self._mean, out=u)
+        u *= self._inv_scale
+        self._g[:] = self.reservoir.step(u)
+        self._meas = meas
+
+    def update(self, meas: Measurement) -> None:
+        self._step(meas)
+
+    def increments(self, n: int) -> np.ndarray:
+        """Predicted pose increments at steps 1..n, shape (n, 6) (heading-frame position [m],
+        roll/pitch/yaw [rad])."""
+        y = self._y[: 6 * n]
+        np.dot(self.w_out[: 6 * n], self.xi, out=y)
+        return y.reshape(n, 6)
+
+    def forecast(self, n: int) -> Forecast:
+        m = self._meas
+        if m is None:
+            raise RuntimeError("forecast before the first update")
+        if not 1 <= n <= self.horizon:
+            raise ControlConfigError("forecast n", n, f"must be in [1, {self.horizon}] (the model's horizon)")
+        inc = self.increments(n)
+        pos = m.uav_pos + inc[:, 0:3] @ self._ref_rot.T
+        rpy = self._rpy_buf[:n]
+        np.add(m.uav_rpy, inc[:, 3:6], out=rpy)
+        rot = euler_to_mats(rpy)
+        return Forecast(t0=m.t, dt=self.dt, pos=pos, rot=rot)
+
+    def stats(self) -> dict[str, Any]:
+        return {}
+
+
+class ESNRLSPredictor(ESNPredictor):
+    """'esn-rls': the ESN with W_out adapted online by RLS (Algorithm 2), updated at tick t with
+    Xi(t - H) and the pose increments observed since (module docstring)."""
+
+    name = "esn-rls"
+
+    def __init__(self, cfg: ESNRLSConfig, ctx: PredictorContext, model: ESNModel | None = None) -> None:
+        super().__init__(ESNConfig(cfg.model_path), ctx, model)
+        self.rls_cfg = cfg
+        h = self.horizon
+        dim = len(self.xi)
+        gram = np.array(self.model.gram, float)
+        lam = 1.0 / (1.0 - cfg.forgetting) if cfg.forgetting < 1.0 else 1e4
+        ridge = self.model.hyper.ridge * float(np.trace(gram)) / dim
+        self.phi0 = cfg.phi0_scale * np.linalg.inv(gram * lam + ridge * lam * np.eye(dim))
+        self.phi0 = 0.5 * (self.phi0 + self.phi0.T)
+        self.rls = RLS(self.w_out, self.phi0, cfg.forgetting, cfg.trace_bound * float(np.trace(self.phi0)))
+        self.w_out = self.rls.w  # the forecast reads the adapted weights
+        self._xi_ring = np.zeros((h + 1, dim))
+        self._pose_ring = np.zeros((h + 1, 6))
+        self._count = 0
+        self._target = np.empty((h, 6))
+        self._steps = np.arange(1, h + 1)
+
+    def reset(self, meas: Measurement) -> None:
+        super().reset(meas)
+        self._count = 0
+
+    def update(self, meas: Measurement) -> None:
+        self._step(meas)
+        h = self.horizon
+        slot = self._count % (h + 1)
+        self._xi_ring[slot] = self.xi
+        self._pose_ring[slot] = self.features.pose
+        self._count += 1
+        if self._count > h:
+            old = self._count % (h + 1)  # slot of tick t - H
+            idx = (old + self._steps) % (h + 1)
+            y = self._target
+            np.subtract(self._pose_ring[idx], self._pose_ring[old], out=y)
+            yaw = y[:, 5]
+            yaw += math.pi
+            np.mod(yaw, 2.0 * math.pi, out=yaw)
+            yaw -= math.pi
+            self.rls.update(self._xi_ring[old], y.reshape(-1))
+
+    def stats(self) -> dict[str, Any]:
+        r = self.rls
+        return {"rls": {"updates": r.updates, "trace_clamps": r.clamps, "skipped": r.skipped,
+                        "phi_trace": float(np.trace(r.phi))}}

@@ -1,0 +1,244 @@
+"""ESN (Algorithm 1) and RLS (Algorithm 2) against independent references.
+
+Tolerances: the reservoir states and readout outputs against reservoirpy agree to 1e-10 (the
+same float64 operations in a different order); RLS with forgetting 1 against batch least squares
+to 1e-6 relative (RLS starts from a small prior, which the batch solution does not have)."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from control.esn import (RLS, ESNConfig, ESNHyper, ESNModel, ESNPredictor, ESNRLSConfig, ESNRLSPredictor,
+                         ModelFileError, Reservoir, ridge_readout)
+from control.predictors import PredictorContext, make_predictor
+from control.state import N_FEATURES, StateFeatures, heading_rot
+from control.types import ControlConfigError, Measurement
+
+CTX = PredictorContext(dt=0.002)
+
+
+def _loop_reference(w_in: np.ndarray, w: np.ndarray, gamma: float, u: np.ndarray) -> np.ndarray:
+    """Algorithm 1, lines 8-15, transcribed literally."""
+    g = np.zeros(w.shape[0])
+    out = []
+    for t in range(len(u)):
+        h = np.tanh(w_in @ np.concatenate([[1.0], u[t]]) + w @ g)
+        g = (1.0 - gamma) * g + gamma * h
+        out.append(g.copy())
+    return np.array(out)
+
+
+def test_reservoir_matches_reservoirpy_and_the_loop(rng: np.random.Generator) -> None:
+    rp = pytest.importorskip("reservoirpy.nodes")
+    n, d, t_len = 30, 5, 400
+    hyper = ESNHyper(n=n, leak=0.7, spectral_radius=0.9, seed=3)
+    ours = Reservoir(hyper, d)
+    u = rng.standard_normal((t_len, d))
+    states = ours.run(u)
+    ref = rp.Reservoir(n, lr=0.7, W=ours.w.copy(), Win=ours.w_in[:, 1:].copy(), bias=ours.w_in[:, 0].copy())
+    ref_states = ref.run(u)
+    np.testing.assert_allclose(states, ref_states, atol=1e-10, rtol=0)
+    np.testing.assert_allclose(states, _loop_reference(ours.w_in, ours.w, 0.7, u), atol=1e-12, rtol=0)
+    # the readout: ridge on Xi = [1; u; g] (no unpenalised bias), outputs compared
+    xi = np.concatenate([np.ones((t_len, 1)), u, states], axis=1)
+    y = np.column_stack([np.sin(0.05 * np.arange(t_len)), u[:, 0] * u[:, 1]])
+    w_out = ridge_readout(xi.T @ xi, y.T @ xi, 1e-3)
+    ridge = rp.Ridge(ridge=1e-3, fit_bias=False).fit(xi, y)
+    np.testing.assert_allclose(xi @ w_out.T, ridge.run(xi), atol=1e-10, rtol=0)
+
+
+def test_reservoir_is_seeded_and_scaled() -> None:
+    a = Reservoir(ESNHyper(n=40, seed=7, spectral_radius=0.8), 6)
+    b = Reservoir(ESNHyper(n=40, seed=7, spectral_radius=0.8), 6)
+    c = Reservoir(ESNHyper(n=40, seed=8, spectral_radius=0.8), 6)
+    np.testing.assert_array_equal(a.w, b.w)
+    np.testing.assert_array_equal(a.w_in, b.w_in)
+    assert not np.array_equal(a.w, c.w)
+    assert max(abs(np.linalg.eigvals(a.w))) == pytest.approx(0.8, rel=1e-9)
+
+
+def test_rls_with_unit_forgetting_converges_to_batch_least_squares(rng: np.random.Generator) -> None:
+    dim, m, t_len = 12, 4, 3000
+    x = np.column_stack([np.ones(t_len), rng.standard_normal((t_len, dim - 1))])
+    w_true = rng.standard_normal((m, dim))
+    y = x @ w_true.T + 0.01 * rng.standard_normal((t_len, m))
+    delta = 1e6  # Phi(0) = delta I: a vanishing prior
+    rls = RLS(np.zeros((m, dim)), delta * np.eye(dim), forgetting=1.0, trace_max=1e12)
+    for t in range(t_len):
+        rls.update(x[t], y[t])
+    batch = np.linalg.lstsq(x, y, rcond=None)[0].T
+    # exact RLS solves (X^T X + I / delta) W^T = X^T Y
+    exact = np.linalg.solve(x.T @ x + np.eye(dim) / delta, x.T @ y).T
+    np.testing.assert_allclose(rls.w, exact, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(rls.w, batch, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(rls.phi, np.linalg.inv(x.T @ x + np.eye(dim) / delta), rtol=1e-5, atol=1e-12)
+
+
+def test_rls_bounds_the_trace_without_excitation() -> None:
+    dim = 6
+    rls = RLS(np.zeros((2, dim)), np.eye(dim), forgetting=0.99, trace_max=50.0)
+    xi = np.zeros(dim)
+    xi[0] = 1.0  # only the constant: the other directions wind up without the bound
+    for _ in range(5000):
+        rls.update(xi, np.array([1.0, -1.0]))
+    assert np.trace(rls.phi) <= 50.0 + 1e-9
+    assert rls.clamps > 0
+    assert np.all(np.isfinite(rls.w))
+    np.testing.assert_allclose(rls.w[:, 0], [1.0, -1.0], atol=1e-3)  # still converging (the clamp slows it)
+    np.testing.assert_allclose(rls.phi, rls.phi.T, atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(rls.phi) > 0)
+
+
+# ---------------------------------------------------------------------------- predictors
+def _meas(t: float, rng: np.random.Generator, pos: np.ndarray | None = None) -> Measurement:
+    p = np.array([0.0, 0.0, 1.0]) + (1e-3 * rng.standard_normal(3) if pos is None else pos)
+    return Measurement(t=t, uav_pos=p, uav_vel=1e-2 * rng.standard_normal(3), uav_rot=np.eye(3),
+                       uav_rpy=1e-3 * rng.standard_normal(3), uav_omega=1e-2 * rng.standard_normal(3),
+                       q=0.1 * rng.standard_normal(4), qd=0.1 * rng.standard_normal(4), gripper=0.02)
+
+
+def _model(rng: np.random.Generator, n: int = 20, scale: float = 1e-4) -> ESNModel:
+    hyper = ESNHyper(n=n, seed=1)
+    dim = 1 + N_FEATURES + n
+    x = rng.standard_normal((500, dim))
+    return ESNModel(hyper, scale * rng.standard_normal((6 * hyper.horizon, dim)), rng.standard_normal(N_FEATURES),
+                    1.0 + rng.random(N_FEATURES), x.T @ x / 500, extra={"ar_coef": np.zeros((6, 11, 20)),
+                                                                        "ar_lags": np.arange(1, 10)},
+                    meta={"note": "test"})
+
+
+def test_model_round_trip(tmp_path, rng: np.random.Generator) -> None:
+    m = _model(rng)
+    path = tmp_path / "m.npz"
+    m.save(path)
+    back = ESNModel.load(path)
+    assert back.hyper == m.hyper
+    for name in ("w_out", "in_mean", "in_scale", "gram"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(m, name))
+    np.testing.assert_array_equal(back.extra["ar_coef"], m.extra["ar_coef"])
+    assert back.meta == {"note": "test"}
+    # saving twice gives the same bytes
+    path2 = tmp_path / "m2.npz"
+    back.save(path2)
+    assert path.read_bytes() == path2.read_bytes()
+    # predictors from the file forecast what the in-memory model does
+    ms = [_meas(0.002 * i, rng) for i in range(50)]
+    a = make_predictor("esn", {"model_path": str(path)}, CTX)
+    b = ESNPredictor(ESNConfig(), CTX, m)
+    for p in (a, b):
+        p.reset(ms[0])
+        for x in ms:
+            p.update(x)
+    np.testing.assert_array_equal(a.forecast(20).pos, b.forecast(20).pos)
+
+
+def test_missing_model_file_names_the_command(tmp_path) -> None:
+    with pytest.raises(ModelFileError, match="amc train"):
+        make_predictor("esn", {"model_path": str(tmp_path / "nope.npz")}, CTX)
+    with pytest.raises(ModelFileError, match="amc train"):
+        make_predictor("esn-rls", {"model_path": str(tmp_path / "nope.npz")}, CTX)
+
+
+@pytest.mark.parametrize("name", ["esn", "esn-rls"])
+def test_forecast_shapes_and_online_equals_offline(name: str, rng: np.random.Generator) -> None:
+    m = _model(rng)
+    pred = ESNPredictor(ESNConfig(), CTX, m) if name == "esn" else ESNRLSPredictor(ESNRLSConfig(), CTX, m)
+    ms = [_meas(0.002 * i, rng) for i in range(60)]
+    pred.reset(ms[0])
+    for x in ms:
+        pred.update(x)
+    for n in (1, 5, 15, 20):
+        fc = pred.forecast(n)
+        assert fc.pos.shape == (n, 3) and fc.rot.shape == (n, 3, 3)
+        np.testing.assert_allclose(np.einsum("nij,nkj->nik", fc.rot, fc.rot), np.broadcast_to(np.eye(3), (n, 3, 3)),
+                                   atol=1e-12)
+    with pytest.raises(ControlConfigError):
+        pred.forecast(21)
+    if name == "esn":
+        # the online regressor equals the offline pipeline (features -> scaling -> reservoir)
+        sf = StateFeatures(CTX.dt, m.qdd_corner_hz)
+        sf.reset(ms[0])
+        feats = np.array([sf.step(x).copy() for x in ms])
+        u = (feats - m.in_mean) * (1.0 / m.in_scale)
+        g = m.reservoir().run(u)
+        xi = np.concatenate([[1.0], u[-1], g[-1]])
+        np.testing.assert_array_equal(pred.xi, xi)
+        inc = (m.w_out @ xi).reshape(20, 6)
+        np.testing.assert_allclose(pred.forecast(20).pos, ms[-1].uav_pos + inc[:, :3] @ heading_rot(float(ms[0].uav_rpy[2])).T,
+                                   atol=1e-15)
+
+
+def test_rls_predictor_learns_a_constant_drift(rng: np.random.Generator) -> None:
+    """The UAV drifts at 1 cm/s in x, which the (zero) offline readout does not know: RLS learns it."""
+    m = _model(rng, scale=0.0)
+    pred = ESNRLSPredictor(ESNRLSConfig(forgetting=0.995), CTX, m)
+    v = np.array([0.01, 0.0, 0.0])
+    ms = [_meas(0.002 * i, rng, pos=v * 0.002 * i) for i in range(3000)]
+    pred.reset(ms[0])
+    for x in ms:
+        pred.update(x)
+    fc = pred.forecast(20)
+    np.testing.assert_allclose(fc.pos[:, 0] - ms[-1].uav_pos[0], v[0] * 0.002 * np.arange(1, 21), atol=2e-5)
+    assert pred.stats()["rls"]["updates"] == 3000 - 20
+
+
+def _synthetic_flight(n: int, dt: float, rng: np.random.Generator) -> list[Measurement]:
+    """A hovering UAV swayed by an arm circling at 1.5 rad/s, with noise (vectorised)."""
+    t = dt * np.arange(n)
+    w = 1.5
+    q = np.column_stack([0.3 * np.sin(w * t), 0.4 + 0.2 * np.cos(w * t), -0.5 + 0.1 * np.sin(w * t), 0 * t])
+    qd = np.gradient(q, dt, axis=0)
+    pos = np.column_stack([0.003 * np.sin(w * t + 0.5), 0.002 * np.cos(w * t), 1.0 + 0.001 * np.sin(2 * w * t)])
+    pos = pos + 2e-4 * rng.standard_normal(pos.shape)
+    vel = np.gradient(pos, dt, axis=0)
+    rpy = 0.01 * np.column_stack([np.sin(w * t), np.cos(w * t), 0.1 * np.sin(w * t)])
+    om = np.gradient(rpy, dt, axis=0)
+    eye = np.eye(3)
+    return [Measurement(t=float(t[i]), uav_pos=pos[i], uav_vel=vel[i], uav_rot=eye, uav_rpy=rpy[i], uav_omega=om[i],
+                        q=q[i], qd=qd[i], gripper=0.02) for i in range(n)]
+
+
+@pytest.mark.slow
+def test_rls_ten_minutes_without_blow_up(rng: np.random.Generator) -> None:
+    """10 minutes of sim time at 500 Hz (300,000 updates) of ESN-RLS at the shipped size."""
+    dt = 0.002
+    n = int(600.0 / dt)
+    m = _model(rng, n=100, scale=1e-4)
+    pred = ESNRLSPredictor(ESNRLSConfig(), CTX, m)
+    chunk = 30000  # build the measurements in pieces to keep memory modest
+    t0 = time.perf_counter()
+    started = False
+    last = None
+    for k in range(0, n, chunk):
+        ms = _synthetic_flight(chunk, dt, rng)
+        for x in ms:
+            x = Measurement(t=x.t + k * dt, uav_pos=x.uav_pos, uav_vel=x.uav_vel, uav_rot=x.uav_rot, uav_rpy=x.uav_rpy,
+                            uav_omega=x.uav_omega, q=x.q, qd=x.qd, gripper=x.gripper)
+            if not started:
+                pred.reset(x)
+                started = True
+            pred.update(x)
+        last = ms[-1]
+        fc = pred.forecast(20)
+        assert np.all(np.isfinite(fc.pos)) and np.all(np.isfinite(pred.rls.w))
+        assert np.max(np.abs(fc.pos - last.uav_pos)) < 0.05
+    phi = pred.rls.phi
+    assert np.all(np.isfinite(phi))
+    assert np.trace(phi) <= pred.rls.trace_max * (1 + 1e-9)
+    assert np.min(np.linalg.eigvalsh(0.5 * (phi + phi.T))) > -1e-9 * np.trace(phi)
+    assert pred.rls.skipped == 0
+    assert time.perf_counter() - t0 < 120.0
+
+
+def test_config_validation() -> None:
+    with pytest.raises(ControlConfigError, match="forgetting"):
+        ESNRLSConfig(forgetting=1.5)
+    with pytest.raises(ControlConfigError, match="esn.n"):
+        ESNHyper(n=0)
+    with pytest.raises(ControlConfigError, match="esn.leak"):
+        ESNHyper(leak=0.0)
+    assert math.isclose(ESNHyper().leak, 0.7)

@@ -1,0 +1,153 @@
+"""The predictor registry and the comparison set (AR, linearized) on synthetic data with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from control.predictors import MAX_HORIZON, PREDICTORS, PredictorContext, make_predictor, predictor_names
+from control.predictors_extra import (AR_LAGS, ARConfig, ARPredictor, LinearizedConfig, LinearizedPredictor,
+                                      discretise, fit_ar, hover_dynamics)
+from control.state import StateFeatures, euler_to_mats, quadratic_fit_weights
+from control.frames import euler_to_mat
+from control.types import ControlConfigError, Measurement
+import control.esn
+import control.predictors_extra
+
+DT = 0.002
+CTX = PredictorContext(dt=DT)
+
+
+def test_registry_names() -> None:
+    for name in ("none", "esn", "esn-rls", "ar", "linearized"):
+        assert name in PREDICTORS
+        assert PREDICTORS[name].causal
+    assert set(predictor_names(causal_only=True)) >= {"none", "esn", "esn-rls", "ar", "linearized"}
+    assert control.esn.MAX_HORIZON == MAX_HORIZON == control.predictors_extra.MAX_HORIZON
+
+
+def test_unknown_parameter_is_named() -> None:
+    with pytest.raises(ControlConfigError, match="predictor.linearized"):
+        make_predictor("linearized", {"nope": 1}, CTX)
+    with pytest.raises(ControlConfigError, match="kp_xy"):
+        make_predictor("linearized", {"kp_xy": -1.0}, CTX)
+
+
+def _still(t: float, pos: np.ndarray, rpy: np.ndarray = np.zeros(3), omega: np.ndarray = np.zeros(3)) -> Measurement:
+    return Measurement(t=t, uav_pos=np.asarray(pos, float), uav_vel=np.zeros(3), uav_rot=euler_to_mat(*rpy),
+                       uav_rpy=np.asarray(rpy, float), uav_omega=np.asarray(omega, float), q=np.zeros(4),
+                       qd=np.zeros(4), gripper=0.02)
+
+
+def test_euler_to_mats_matches_frames(rng: np.random.Generator) -> None:
+    rpy = rng.uniform(-1, 1, (7, 3))
+    np.testing.assert_allclose(euler_to_mats(rpy), np.array([euler_to_mat(*r) for r in rpy]), atol=1e-15)
+
+
+def test_quadratic_fit_is_exact_for_parabolas() -> None:
+    w = quadratic_fit_weights(40, DT)
+    t = (np.arange(40) - 39) * DT
+    x = 0.3 + 2.0 * t - 1.5 * t**2
+    np.testing.assert_allclose(w @ x, [0.3, 2.0, -3.0], atol=1e-9)
+
+
+def test_state_features_velocity_and_joint_acceleration() -> None:
+    sf = StateFeatures(DT)
+    v = np.array([0.02, -0.01, 0.005])
+    qdd = np.array([1.0, -2.0, 0.5, 0.0])
+    for i in range(400):
+        t = i * DT
+        m = Measurement(t=t, uav_pos=np.array([0, 0, 1.0]) + v * t, uav_vel=np.zeros(3), uav_rot=np.eye(3),
+                        uav_rpy=np.zeros(3), uav_omega=np.zeros(3), q=0.5 * qdd * t**2, qd=qdd * t, gripper=0.02)
+        if i == 0:
+            sf.reset(m)
+        x = sf.step(m)
+    np.testing.assert_allclose(x[0:3], v * 399 * DT, atol=1e-12)
+    np.testing.assert_allclose(x[3:6], v, atol=1e-9)  # fitted velocity, exact on a straight line
+    np.testing.assert_allclose(x[20:24], qdd, rtol=1e-6)  # filtered acceleration settles on the truth
+    np.testing.assert_allclose(x[24:27], 0.0, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------- AR
+def test_ar_predicts_a_sinusoid() -> None:
+    """On a pure sinusoid in every channel, the fitted AR model forecasts it to 1e-5 of its amplitude."""
+    w, amp = 2.0 * math.pi * 1.3, 1e-3
+    t = DT * np.arange(6000)
+    poses = amp * np.sin(w * t[:, None] + np.arange(6)[None, :])
+    coef = fit_ar([(poses, np.ones(len(t), bool))], AR_LAGS, MAX_HORIZON, ridge=1e-13)
+    pred = ARPredictor(ARConfig(), CTX, coef, AR_LAGS)
+    base = np.array([0.0, 0.0, 1.0])
+    for i in range(200):
+        p = poses[i]
+        m = _still(t[i], base + p[:3], rpy=p[3:])
+        if i == 0:
+            pred.reset(_still(0.0, base, rpy=np.zeros(3)))
+        pred.update(m)
+    fc = pred.forecast(20)
+    truth = amp * np.sin(w * (t[199] + DT * np.arange(1, 21))[:, None] + np.arange(6)[None, :])
+    np.testing.assert_allclose(fc.pos, base + truth[:, :3], atol=1e-8)
+    rpy = np.array([[math.atan2(r[2, 1], r[2, 2]), -math.asin(r[2, 0]), math.atan2(r[1, 0], r[0, 0])] for r in fc.rot])
+    np.testing.assert_allclose(rpy, truth[:, 3:], atol=1e-8)
+    assert pred.forecast(5).pos.shape == (5, 3)
+
+
+def test_ar_from_a_model_file_without_coefficients_names_the_command(tmp_path, rng: np.random.Generator) -> None:
+    from control.esn import ESNHyper, ESNModel, ModelFileError
+
+    m = ESNModel(ESNHyper(n=5), np.zeros((120, 36)), np.zeros(30), np.ones(30), np.eye(36))
+    m.save(tmp_path / "m.npz")
+    with pytest.raises(ModelFileError, match="amc train"):
+        make_predictor("ar", {"model_path": str(tmp_path / "m.npz")}, CTX)
+
+
+# ---------------------------------------------------------------------------- linearized
+def test_discretise_matches_eigen_decomposition() -> None:
+    a = hover_dynamics(LinearizedConfig())
+    vals, vecs = np.linalg.eig(a)
+    ref = (vecs @ np.diag(np.exp(vals * DT)) @ np.linalg.inv(vecs)).real
+    np.testing.assert_allclose(discretise(a, DT), ref, atol=1e-10)
+    assert np.all(vals.real < 0)  # the nominal closed loop is stable
+
+
+def test_linearized_predicts_a_decaying_return_to_the_setpoint() -> None:
+    pred = make_predictor("linearized", {"hover": [0.0, 0.0, 1.0], "yaw": 0.0}, CTX)
+    off = np.array([0.01, -0.008, 0.005])
+    for i in range(50):  # held still 1 cm off the setpoint, level
+        pred.update(_still(i * DT, np.array([0.0, 0.0, 1.0]) + off))
+    fc = pred.forecast(MAX_HORIZON)
+    err = fc.pos - np.array([0.0, 0.0, 1.0])
+    # z returns at once (thrust loop); x, y first tilt the vehicle (attitude loop), so they start
+    # slowly, but every step is closer to the setpoint than the last
+    dist = np.abs(err)
+    assert np.all(np.diff(dist, axis=0) <= 1e-15)
+    assert np.all(np.sign(err) == np.sign(off))
+    # z: second-order response kp_z, kd_z from rest: e(t) ~ e0 (1 - kp t^2 / 2) for small t
+    t = MAX_HORIZON * DT
+    assert err[-1, 2] == pytest.approx(off[2] * (1 - 6.0 * t**2 / 2), rel=0.05)
+    # the attitude leans toward the setpoint: positive x error -> pitch back (negative)
+    rot = fc.rot[-1]
+    pitch = -math.asin(rot[2, 0])
+    roll = math.atan2(rot[2, 1], rot[2, 2])
+    assert pitch < 0 and roll < 0  # y error negative -> roll negative (dv_y = -g roll > 0)
+
+
+def test_linearized_at_the_setpoint_predicts_the_setpoint() -> None:
+    pred = LinearizedPredictor(LinearizedConfig(), CTX)
+    m = _still(0.0, np.array([0.2, -0.1, 1.3]), rpy=np.array([0.0, 0.0, 0.4]))
+    pred.reset(m)
+    for i in range(10):
+        pred.update(_still(i * DT, m.uav_pos, rpy=m.uav_rpy))
+    fc = pred.forecast(15)
+    np.testing.assert_allclose(fc.pos, np.broadcast_to(m.uav_pos, (15, 3)), atol=1e-15)
+    np.testing.assert_allclose(fc.rot, np.broadcast_to(m.uav_rot, (15, 3, 3)), atol=1e-15)
+
+
+def test_linearized_rate_carries_the_attitude() -> None:
+    pred = LinearizedPredictor(LinearizedConfig(), CTX)
+    m = _still(0.0, np.array([0.0, 0.0, 1.0]), omega=np.array([0.2, 0.0, 0.0]))
+    pred.reset(m)
+    pred.update(m)
+    roll1 = math.atan2(pred.forecast(1).rot[0, 2, 1], pred.forecast(1).rot[0, 2, 2])
+    assert roll1 == pytest.approx(0.2 * DT, rel=0.05)
