@@ -6,6 +6,7 @@
     amc bench [--json]                speed of the MPC's QP path and of the full loop
     amc serve [MISSION] [--host H] [--port P]   the web mission console (viser)
     amc bench-ui [MISSION] [--clients N] [--seconds S]   console load test with headless browsers
+    amc train [--stage-seconds S] [--seed N] [--out FILE]   fit the ESN/AR predictor model (paper IV-A)
 
 Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted (diverged).
 """
@@ -183,6 +184,12 @@ def _cmd_bench_ui(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from console.train import main_train
+
+    return main_train(stage_seconds=args.stage_seconds, seed=args.seed, out=args.out, data=args.data, quiet=args.quiet)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `amc` argument parser."""
     p = _Parser(prog="amc", description="Aerial manipulation mission console (simulation).")
@@ -227,6 +234,15 @@ def build_parser() -> argparse.ArgumentParser:
     bu.add_argument("--seconds", type=float, default=60.0, help="wall seconds of flight (default 60)")
     bu.add_argument("--controller", default="mpc", help="controller to fly with (default mpc)")
     bu.set_defaults(func=_cmd_bench_ui)
+
+    tr = sub.add_parser("train", help="collect circle flights, fit the ESN/AR predictor model, print MAE tables")
+    tr.add_argument("--stage-seconds", type=float, default=120.0,
+                    help="seconds per angular-rate stage over both planes (default 120, the paper's)")
+    tr.add_argument("--seed", type=int, default=0, help="sim and reservoir seed (default 0)")
+    tr.add_argument("--out", help="model file (default: the shipped assets/esn_default.npz)")
+    tr.add_argument("--data", help="npz of recorded flights: reused if it exists, else written")
+    tr.add_argument("--quiet", action="store_true", help="no progress display")
+    tr.set_defaults(func=_cmd_train)
     return p
 
 

@@ -1,0 +1,129 @@
+"""'oracle': the true future of the UAV pose, for analysis only (non-causal).
+
+Each tick it clones the whole simulated lab (MuJoCo data, autopilot, servo bus, sensors and every
+noise generator, so the clone draws the same noise the real future will) and rolls the clone
+forward n ticks with the arm command held at the last one sent. The forecast is therefore exact
+when the command does not change over the horizon (e.g. the 'hold' controller) and otherwise
+misses only the effect of the commands still to come.
+
+It lives in console/ because it needs the simulator; importing this module adds it to
+control.predictors.PREDICTORS with causal=False (control/ never imports it). It must be attached
+to the runner whose lab it clones:
+
+    from console.oracle import attach_oracle
+    runner = Runner(mission)
+    attach_oracle(runner)          # replaces runner.predictor, sets runner.predictor_name
+    runner.run()
+
+A runner built with predictor 'oracle' gets an unattached oracle; `attach_oracle(runner)` (or
+`runner.predictor.attach(runner)`) connects it. It costs about n simulation ticks per tick.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from control.frames import quat_to_mat
+from control.predictors import MAX_HORIZON, PREDICTORS, PredictorContext, PredictorInfo
+from control.types import ControlConfigError, Forecast, Measurement
+from sim.lab import Lab
+
+if TYPE_CHECKING:
+    from console.runner import Runner
+
+__all__ = ["OracleConfig", "OraclePredictor", "attach_oracle", "clone_lab"]
+
+
+def clone_lab(lab: Lab) -> Lab:
+    """An independent copy of the lab's whole state (sharing only the immutable MjModel)."""
+    twin: Lab = copy.deepcopy(lab, {id(lab.model): lab.model})
+    d, idx = twin.data, twin.idx
+    # views into MjData must point into the copy's buffers, not be frozen copies
+    twin._badqacc = d.warning[_BADQACC]
+    twin._gyro = d.sensordata[idx.gyro_adr: idx.gyro_adr + 3]
+    twin._accel = d.sensordata[idx.accel_adr: idx.accel_adr + 3]
+    twin._fingers = d.qpos[idx.qpos_fingers[0]: idx.qpos_fingers[0] + 2]
+    return twin
+
+
+def _badqacc_index() -> int:
+    import mujoco
+
+    return int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+_BADQACC = _badqacc_index()
+
+
+@dataclass(frozen=True)
+class OracleConfig:
+    """No parameters."""
+
+
+class OraclePredictor:
+    """The simulator's own future over the horizon (module docstring)."""
+
+    name = "oracle"
+    causal = False
+
+    def __init__(self, cfg: OracleConfig, ctx: PredictorContext) -> None:
+        self.dt = ctx.dt
+        self.runner: "Runner | None" = None
+        self._meas: Measurement | None = None
+        self.rollouts = 0
+
+    def attach(self, runner: "Runner") -> None:
+        """Clone this runner's lab on every forecast."""
+        self.runner = runner
+
+    def reset(self, meas: Measurement) -> None:
+        self._meas = meas
+
+    def update(self, meas: Measurement) -> None:
+        self._meas = meas
+
+    def forecast(self, n: int) -> Forecast:
+        m = self._meas
+        if m is None:
+            raise RuntimeError("forecast before the first update")
+        if self.runner is None:
+            raise RuntimeError("the 'oracle' predictor is not attached to a runner: call "
+                               "console.oracle.attach_oracle(runner) after building the Runner")
+        if not 1 <= n <= MAX_HORIZON:
+            raise ControlConfigError("forecast n", n, f"must be in [1, {MAX_HORIZON}]")
+        runner = self.runner
+        lab = runner.lab
+        last = getattr(runner, "last_command", None)
+        q_cmd = np.array(last.q if last is not None else lab.servo_target, float)
+        grip = float(last.gripper) if last is not None else 0.02
+        twin = clone_lab(lab)
+        pos = np.empty((n, 3))
+        rot = np.empty((n, 3, 3))
+        for i in range(n):
+            twin.step(q_cmd, grip)
+            pos[i] = twin.uav_pos
+            rot[i] = quat_to_mat(twin.uav_quat)
+        self.rollouts += 1
+        return Forecast(t0=m.t, dt=self.dt, pos=pos, rot=rot)
+
+    def stats(self) -> dict[str, Any]:
+        return {"oracle": {"rollouts": self.rollouts}}
+
+
+def attach_oracle(runner: "Runner") -> OraclePredictor:
+    """Make the runner forecast with the oracle on its own lab (replaces runner.predictor)."""
+    pred = runner.predictor if isinstance(runner.predictor, OraclePredictor) else \
+        OraclePredictor(OracleConfig(), PredictorContext(dt=runner.dt))
+    pred.attach(runner)
+    runner.predictor = pred
+    runner.predictor_name = "oracle"
+    return pred
+
+
+PREDICTORS["oracle"] = PredictorInfo("oracle", "the simulator's true future (analysis only, non-causal; "
+                                     "attach with console.oracle.attach_oracle)", OracleConfig, OraclePredictor,
+                                     causal=False)
