@@ -108,14 +108,13 @@ class SensorSuite:
         true body rate [rad/s], true specific force [m/s^2], joint positions [rad] and velocities
         [rad/s], gripper opening [m]."""
         n = self._noise()
-        roll_t, pitch_t, _ = quat_to_euler(float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3]))
         g = gyro + self.gyro_bias + n[6:9]
         a = accel + n[9:12]
         ax, ay, az = float(a[0]), float(a[1]), float(a[2])
         roll_acc = math.atan2(ay, az)
         pitch_acc = math.atan2(-ax, math.hypot(ay, az))
         if not self.cfg.enabled:
-            self.roll, self.pitch = roll_t, pitch_t
+            self.roll, self.pitch, _ = quat_to_euler(float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3]))
         elif not self._initialised:
             # levelled on the ground before take-off: the filter starts from the averaged gravity
             a0 = accel
