@@ -78,3 +78,13 @@ def test_console_script_entry_point(tmp_path: Path) -> None:
                         "metrics.start=0", "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "100%" in r.stderr  # progress is shown
+
+
+def test_same_seed_same_mission_gives_bit_identical_telemetry(tmp_path: Path) -> None:
+    args = ["run", "ellipse", "--controller", "mpc", "--duration", "1.5", "--set", "metrics.start=0.5", "--quiet"]
+    assert main(args + ["--out", str(tmp_path / "a")]) == 0
+    assert main(args + ["--out", str(tmp_path / "b")]) == 0
+    a, b = np.load(tmp_path / "a" / "telemetry.npz"), np.load(tmp_path / "b" / "telemetry.npz")
+    timing = {"tick_us", "controller_us", "predictor_us"}
+    for key in set(a.files) - timing:
+        assert np.array_equal(a[key], b[key], equal_nan=True), key
