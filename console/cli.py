@@ -236,8 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
     bu.set_defaults(func=_cmd_bench_ui)
 
     tr = sub.add_parser("train", help="collect circle flights, fit the ESN/AR predictor model, print MAE tables")
-    tr.add_argument("--stage-seconds", type=float, default=120.0,
-                    help="seconds per angular-rate stage over both planes (default 120, the paper's)")
+    tr.add_argument("--stage-seconds", type=float, default=30.0,
+                    help="seconds per angular-rate stage over both planes (default 30; the paper's is 120)")
     tr.add_argument("--seed", type=int, default=0, help="sim and reservoir seed (default 0)")
     tr.add_argument("--out", help="model file (default: the shipped assets/esn_default.npz)")
     tr.add_argument("--data", help="npz of recorded flights: reused if it exists, else written")

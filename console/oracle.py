@@ -25,6 +25,7 @@ import copy
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import mujoco
 import numpy as np
 
 from control.frames import quat_to_mat
@@ -35,28 +36,46 @@ from sim.lab import Lab
 if TYPE_CHECKING:
     from console.runner import Runner
 
-__all__ = ["OracleConfig", "OraclePredictor", "attach_oracle", "clone_lab"]
+__all__ = ["OracleConfig", "OraclePredictor", "attach_oracle", "clone_lab", "LabMirror"]
+
+
+_SHARED = frozenset({"model", "idx", "cfg", "nominal", "dt"})
+"""Lab attributes that never change after construction: shared with the clone."""
+_VIEWS = frozenset({"data", "_badqacc", "_gyro", "_accel", "_fingers"})
+"""MjData and views into it: copied with mj_copyData and re-bound."""
+
+
+def _bind_views(twin: Lab) -> None:
+    d, idx = twin.data, twin.idx
+    twin._badqacc = d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)]
+    twin._gyro = d.sensordata[idx.gyro_adr: idx.gyro_adr + 3]
+    twin._accel = d.sensordata[idx.accel_adr: idx.accel_adr + 3]
+    twin._fingers = d.qpos[idx.qpos_fingers[0]: idx.qpos_fingers[0] + 2]
 
 
 def clone_lab(lab: Lab) -> Lab:
     """An independent copy of the lab's whole state (sharing only the immutable MjModel)."""
     twin: Lab = copy.deepcopy(lab, {id(lab.model): lab.model})
-    d, idx = twin.data, twin.idx
-    # views into MjData must point into the copy's buffers, not be frozen copies
-    twin._badqacc = d.warning[_BADQACC]
-    twin._gyro = d.sensordata[idx.gyro_adr: idx.gyro_adr + 3]
-    twin._accel = d.sensordata[idx.accel_adr: idx.accel_adr + 3]
-    twin._fingers = d.qpos[idx.qpos_fingers[0]: idx.qpos_fingers[0] + 2]
+    _bind_views(twin)
     return twin
 
 
-def _badqacc_index() -> int:
-    import mujoco
+class LabMirror:
+    """A persistent clone brought back to a lab's current state by `sync` (MuJoCo state by
+    mj_copyData, the rest of the lab's state, noise generators included, by deep copy)."""
 
-    return int(mujoco.mjtWarning.mjWARN_BADQACC)
+    def __init__(self, lab: Lab) -> None:
+        self.twin = clone_lab(lab)
 
-
-_BADQACC = _badqacc_index()
+    def sync(self, lab: Lab) -> Lab:
+        twin = self.twin
+        mujoco.mj_copyData(twin.data, lab.model, lab.data)
+        memo = {id(lab.model): lab.model}
+        for k, v in lab.__dict__.items():
+            if k not in _SHARED and k not in _VIEWS:
+                setattr(twin, k, copy.deepcopy(v, memo))
+        _bind_views(twin)
+        return twin
 
 
 @dataclass(frozen=True)
@@ -73,12 +92,14 @@ class OraclePredictor:
     def __init__(self, cfg: OracleConfig, ctx: PredictorContext) -> None:
         self.dt = ctx.dt
         self.runner: "Runner | None" = None
+        self._mirror: LabMirror | None = None
         self._meas: Measurement | None = None
         self.rollouts = 0
 
     def attach(self, runner: "Runner") -> None:
         """Clone this runner's lab on every forecast."""
         self.runner = runner
+        self._mirror = None
 
     def reset(self, meas: Measurement) -> None:
         self._meas = meas
@@ -100,7 +121,9 @@ class OraclePredictor:
         last = getattr(runner, "last_command", None)
         q_cmd = np.array(last.q if last is not None else lab.servo_target, float)
         grip = float(last.gripper) if last is not None else 0.02
-        twin = clone_lab(lab)
+        if self._mirror is None:
+            self._mirror = LabMirror(lab)
+        twin = self._mirror.sync(lab)
         pos = np.empty((n, 3))
         rot = np.empty((n, 3, 3))
         for i in range(n):

@@ -47,8 +47,10 @@ STAGE_RATES = (0.0, 0.2, 0.45, 0.7, 1.0, 1.2, 1.3, 1.5)
 TRAIN_RATES = (0.45, 0.7, 1.0, 1.2)
 TEST_RATES = (0.0, 0.2, 1.3, 1.5)
 PLANES = ("horizontal", "vertical-xz")
-DEFAULT_STAGE_SECONDS = 120.0
-"""Paper: 120 s per stage."""
+DEFAULT_STAGE_SECONDS = 30.0
+"""Default seconds per stage. The paper flies 120 s per stage (`--stage-seconds 120`: 16 min of
+sim, about 6 min wall on an idle 2-core machine, over 30 min when it is shared); 30 s keeps the
+default training at a few minutes and already gives sub-millimetre forecasts."""
 EVAL_HORIZONS = (5, 10, 15, 20)
 PREDICTOR_ORDER = ("esn-rls", "esn", "ar", "linearized", "none")
 
@@ -395,19 +397,28 @@ def train(stage_seconds: float = DEFAULT_STAGE_SECONDS, seed: int = 0, hyper: ES
 
 
 def _progress(stream: Any) -> Callable[[str, float, float], None]:
-    state = {"label": "", "last": 0.0, "t0": time.perf_counter()}
+    """A plain-text progress bar: redrawn in place on a terminal, one line per 10 % otherwise."""
+    tty = stream.isatty()
+    state: dict[str, Any] = {"label": "", "last": 0.0, "t0": time.perf_counter(), "decile": -1}
 
     def show(label: str, done: float, total: float) -> None:
         now = time.perf_counter()
-        if label == state["label"] and now - state["last"] < 2.0 and done < total:
-            return
-        if label != state["label"]:
-            state["t0"] = now
-        state["label"], state["last"] = label, now
         frac = min(1.0, done / total) if total > 0 else 1.0
+        if label != state["label"]:
+            if tty and state["label"]:
+                stream.write("\n")
+            state.update(label=label, t0=now, decile=-1, last=0.0)
         bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
-        stream.write(f"  {label:32s} [{bar}] {100 * frac:5.1f}%  {now - state['t0']:6.0f} s\n")
-        stream.flush()
+        line = f"  {label:32s} [{bar}] {100 * frac:5.1f}%  {now - state['t0']:5.0f} s"
+        if tty:
+            if now - state["last"] >= 0.5 or frac >= 1.0:
+                state["last"] = now
+                stream.write("\r" + line)
+                stream.flush()
+        elif int(10 * frac) > state["decile"]:
+            state["decile"] = int(10 * frac)
+            stream.write(line + "\n")
+            stream.flush()
 
     return show
 
@@ -426,6 +437,8 @@ def main_train(stage_seconds: float = DEFAULT_STAGE_SECONDS, seed: int = 0, out:
     if data is not None and Path(data).is_file():
         flights = load_flights(data)
     result = train(stage_seconds, seed, flights=flights, progress=progress)
+    if progress is not None and sys.stderr.isatty():
+        sys.stderr.write("\n")
     if data is not None and not Path(data).is_file():
         save_flights(result.flights, data)
     path = Path(out) if out is not None else default_model_path()

@@ -1,0 +1,127 @@
+"""`amc train` (data collection, fitting, evaluation), the shipped model and the 'oracle'."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from console.cli import main
+from console.train import (EVAL_HORIZONS, PLANES, STAGE_RATES, default_builders, evaluate, fit_model,
+                           format_tables, load_flights, save_flights, train)
+from control.esn import ESNHyper, ESNModel, default_model_path
+from control.predictors import PREDICTORS, PredictorContext, make_predictor
+
+from tests.conftest import mission
+
+
+@pytest.fixture(scope="module")
+def short_training():
+    """Two trainings from scratch on 1 s stages (0.5 s per plane)."""
+    return [train(stage_seconds=1.0, seed=3, hyper=ESNHyper(n=30, seed=3), evaluate_all=False) for _ in range(2)]
+
+
+def test_training_is_deterministic(short_training, tmp_path) -> None:
+    a, b = short_training
+    for f, g in zip(a.flights, b.flights):
+        assert f.arrays.keys() == g.arrays.keys()
+        for k in f.arrays:
+            np.testing.assert_array_equal(f.arrays[k], g.arrays[k])
+    arrays_a, arrays_b = a.model.arrays(), b.model.arrays()
+    assert arrays_a.keys() == arrays_b.keys()
+    for k in arrays_a:
+        np.testing.assert_array_equal(arrays_a[k], arrays_b[k])
+    a.model.save(tmp_path / "a.npz")
+    b.model.save(tmp_path / "b.npz")
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+
+
+def test_flights_cover_the_protocol(short_training, tmp_path) -> None:
+    flights = short_training[0].flights
+    assert [f.plane for f in flights] == list(PLANES)
+    for f in flights:
+        assert len(f) == round(len(STAGE_RATES) * 0.5 / 0.002)
+        assert set(np.unique(f.stage_index())) == set(range(len(STAGE_RATES)))
+        assert np.all(np.isfinite(f.arrays["pos"])) and np.all(np.isfinite(f.arrays["true_quat"]))
+        # what was measured is close to the truth (sub-millimetre motion capture)
+        assert np.max(np.abs(f.arrays["pos"] - f.arrays["true_pos"])) < 2e-3
+    save_flights(flights, tmp_path / "f.npz")
+    back = load_flights(tmp_path / "f.npz")
+    for f, g in zip(flights, back):
+        assert (f.plane, f.seed, f.stage_duration, f.settle) == (g.plane, g.seed, g.stage_duration, g.settle)
+        np.testing.assert_array_equal(f.arrays["q"], g.arrays["q"])
+
+
+def test_evaluation_tables(short_training) -> None:
+    r = short_training[0]
+    model = fit_model(r.flights, ESNHyper(n=30, seed=3), 0.002)
+    scores = evaluate(r.flights, default_builders(model, 0.002), train_stride=10)
+    assert set(scores) == {"esn-rls", "esn", "ar", "linearized", "none"}
+    for name, groups in scores.items():
+        assert {"train", "test", "1.5"} <= set(groups)
+        for h in EVAL_HORIZONS:
+            assert all(np.isfinite(groups["test"]["pos_mm"][str(h)]))
+    # any learned predictor beats holding the pose at 20 steps on the training stages
+    assert np.mean(scores["esn"]["train"]["pos_mm"]["20"]) < np.mean(scores["none"]["train"]["pos_mm"]["20"])
+    text = format_tables(scores)
+    assert "esn-rls" in text and "linearized" in text
+
+
+def test_invalid_options_exit_2(capsys) -> None:
+    assert main(["train", "--stage-seconds", "0.1"]) == 2
+    assert "--stage-seconds" in capsys.readouterr().err
+
+
+def test_shipped_model_loads_and_is_small() -> None:
+    path = default_model_path()
+    assert path.is_file(), "assets/esn_default.npz is missing: run `amc train`"
+    assert path.stat().st_size < 1024 * 1024
+    m = ESNModel.load(path)
+    assert m.meta["command"].startswith("amc train")
+    assert {"ar_coef", "ar_lags"} <= set(m.extra)
+    ctx = PredictorContext(dt=0.002)
+    for name in ("esn", "esn-rls", "ar"):
+        p = make_predictor(name, {}, ctx)
+        assert p.name == name
+
+
+# ---------------------------------------------------------------------------- oracle
+def test_oracle_is_exact_with_a_held_command() -> None:
+    from console.oracle import OraclePredictor, attach_oracle
+    from console.runner import Runner
+
+    assert "oracle" in PREDICTORS and not PREDICTORS["oracle"].causal
+    runner = Runner(mission("setpoint", "duration=0.3", "metrics.start=0.05"))
+    attach_oracle(runner)
+    assert isinstance(runner.predictor, OraclePredictor)
+    result = runner.run()
+    m = result.metrics
+    assert m["predictor"] == "oracle"
+    # 'hold' sends one command all along: the clone's future is the real one, bit for bit
+    for h in ("5", "10", "15", "20"):
+        assert m["prediction_mm"][h] == 0.0
+        assert m["prediction_deg"][h] == [0.0, 0.0, 0.0]
+
+
+def test_unattached_oracle_says_how_to_attach() -> None:
+    import console.oracle  # noqa: F401  (registers it)
+    from control.types import Measurement
+
+    p = make_predictor("oracle", {}, PredictorContext(dt=0.002))
+    z = np.zeros(3)
+    p.update(Measurement(t=0.0, uav_pos=z, uav_vel=z, uav_rot=np.eye(3), uav_rpy=z, uav_omega=z, q=np.zeros(4),
+                         qd=np.zeros(4), gripper=0.02))
+    with pytest.raises(RuntimeError, match="attach_oracle"):
+        p.forecast(5)
+
+
+@pytest.mark.slow
+def test_amc_train_writes_a_model_and_prints_tables(tmp_path, capsys) -> None:
+    out = tmp_path / "m.npz"
+    assert main(["train", "--stage-seconds", "2", "--seed", "1", "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    for name in ("esn-rls", "esn", "ar", "linearized", "none"):
+        assert name in text
+    m = ESNModel.load(out)
+    assert m.meta["seed"] == 1 and "mae" in m.meta
+    p = make_predictor("esn-rls", {"model_path": str(out)}, PredictorContext(dt=0.002))
+    assert p.horizon == 20
