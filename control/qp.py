@@ -9,8 +9,8 @@ with x of size n and m inequality rows (m may be 0). Backends are picked by name
 `BACKENDS` ("piqp", "qpsolvers-piqp", "daqp", and "proxqp" when proxsuite is importable). Every
 backend returns a `QPResult`; none raises on a failed solve (callers check `result.ok`).
 
-"piqp" keeps a PIQP dense workspace alive: `setup` once per problem size, then `update` with the
-new matrices/vectors each tick. PIQP is an interior-point method, so "warm" means the allocated
+"piqp" keeps PIQP dense workspaces alive: `setup` once per problem size (the recently used sizes
+are kept), then `update` with the new matrices/vectors each tick. PIQP is an interior-point method, so "warm" means the allocated
 workspace and the solver structure are reused (PIQP 0.7 takes no primal start). "daqp" is an
 active-set method and is warm-started from the previous solution when the size is unchanged.
 """
@@ -111,26 +111,41 @@ def _nan(n: int) -> np.ndarray:
     return np.full(n, np.nan)
 
 
-class PiqpDenseBackend:
-    """PIQP's dense interface with a workspace kept alive between calls.
+class _PiqpWorkspace:
+    """One PIQP dense solver set up for one problem size (n, m), with its Fortran-ordered copies of
+    H and G (updated in place) and the constant lower row bounds h_l = -inf."""
 
-    The workspace is set up again only when (n, m) changes; otherwise `update` passes the new
-    H, g, G, h, lb, ub (H and G only when their values changed since the last call).
+    __slots__ = ("solver", "H", "G", "hl")
+
+    def __init__(self, solver, H: np.ndarray, G: np.ndarray, hl: np.ndarray) -> None:
+        self.solver = solver
+        self.H = H
+        self.G = G
+        self.hl = hl
+
+
+class PiqpDenseBackend:
+    """PIQP's dense interface with workspaces kept alive between calls.
+
+    One workspace per problem size (n, m), the `workspaces` most recently used ones kept: the MPC's
+    size changes with the number of slacks and joint rows and comes back to earlier sizes, so a
+    size seen before is `update`d instead of set up again. An update passes the new g, lb, ub, h
+    and, only when their values changed since that workspace's last call, H and G (copied in place
+    into the workspace's Fortran-ordered arrays).
     """
 
     name = "piqp"
 
-    def __init__(self, eps_abs: float = 1e-7, eps_rel: float = 1e-8, max_iter: int = 60) -> None:
+    def __init__(self, eps_abs: float = 1e-7, eps_rel: float = 1e-8, max_iter: int = 60,
+                 workspaces: int = 32) -> None:
         import piqp
 
         self._piqp = piqp
         self._eps = (eps_abs, eps_rel)
         self._max_iter = max_iter
-        self._solver = None
-        self._shape: tuple[int, int] | None = None
-        self._H = np.zeros((0, 0), order="F")
-        self._G = np.zeros((0, 0), order="F")
-        self._hl = np.zeros(0)
+        self._capacity = max(1, int(workspaces))
+        self._ws: dict[tuple[int, int], _PiqpWorkspace] = {}
+        """Workspaces by (n, m), least recently used first."""
         self._status = {
             piqp.PIQP_SOLVED: "ok",
             piqp.PIQP_MAX_ITER_REACHED: "max_iter",
@@ -139,49 +154,56 @@ class PiqpDenseBackend:
             piqp.PIQP_NUMERICS: "numerics",
         }
         self.setups = 0
-        """Number of workspace setups (size changes) so far."""
+        """Number of workspace setups (sizes not kept) so far."""
 
-    def _setup(self, p: QPProblem) -> None:
+    def _setup(self, p: QPProblem) -> _PiqpWorkspace:
         s = self._piqp.DenseSolver()
         s.settings.eps_abs, s.settings.eps_rel = self._eps
         s.settings.max_iter = self._max_iter
         s.settings.verbose = False
-        self._H = np.asfortranarray(p.H, dtype=float).copy(order="F")
-        self._hl = np.full(p.m, -np.inf)
+        H = np.array(p.H, dtype=float, order="F")
+        hl = np.full(p.m, -np.inf)
         if p.m:
-            self._G = np.asfortranarray(p.G, dtype=float).copy(order="F")
-            s.setup(self._H, p.g, None, None, self._G, self._hl, p.h, p.lb, p.ub)
+            G = np.array(p.G, dtype=float, order="F")
+            s.setup(H, p.g, None, None, G, hl, p.h, p.lb, p.ub)
         else:
-            self._G = np.zeros((0, p.n), order="F")
-            s.setup(self._H, p.g, None, None, None, None, None, p.lb, p.ub)
-        self._solver = s
-        self._shape = (p.n, p.m)
+            G = np.zeros((0, p.n), order="F")
+            s.setup(H, p.g, None, None, None, None, None, p.lb, p.ub)
+        if len(self._ws) >= self._capacity:
+            del self._ws[next(iter(self._ws))]
+        ws = self._ws[(p.n, p.m)] = _PiqpWorkspace(s, H, G, hl)
         self.setups += 1
+        return ws
 
     def solve(self, problem: QPProblem) -> QPResult:
         t0 = time.perf_counter()
         p = problem
+        key = (p.n, p.m)
         try:
-            if self._shape != (p.n, p.m) or self._solver is None:
-                self._setup(p)
+            ws = self._ws.pop(key, None)
+            if ws is None:
+                ws = self._setup(p)
             else:
-                kw: dict[str, np.ndarray] = {"c": p.g, "x_l": p.lb, "x_u": p.ub}
-                if not np.array_equal(p.H, self._H):
-                    self._H[:] = p.H
-                    kw["P"] = self._H
+                self._ws[key] = ws                  # most recently used last
+                H = None
+                if not np.array_equal(p.H, ws.H):
+                    ws.H[:] = p.H
+                    H = ws.H
                 if p.m:
-                    kw["h_u"] = p.h
-                    if not np.array_equal(p.G, self._G):
-                        self._G[:] = p.G
-                        kw["G"] = self._G
-                self._solver.update(**kw)
-            status = self._solver.solve()
-            res = self._solver.result
+                    G = None
+                    if not np.array_equal(p.G, ws.G):
+                        ws.G[:] = p.G
+                        G = ws.G
+                    ws.solver.update(P=H, c=p.g, G=G, h_u=p.h, x_l=p.lb, x_u=p.ub)
+                else:
+                    ws.solver.update(P=H, c=p.g, x_l=p.lb, x_u=p.ub)
+            status = ws.solver.solve()
+            res = ws.solver.result
             st = self._status.get(status, "failed")
             x = np.array(res.x) if st in ("ok", "max_iter") else _nan(p.n)
             it = int(res.info.iter)
         except (ValueError, RuntimeError, TypeError):  # bad sizes, NaN, ...: never raise in the loop
-            self._solver, self._shape = None, None
+            self._ws.pop(key, None)
             st, x, it = "failed", _nan(p.n), -1
         return QPResult(st, x, it, (time.perf_counter() - t0) * 1e6)
 

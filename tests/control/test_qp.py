@@ -9,7 +9,7 @@ from control.controllers import SafeRegion
 from control.mpc import MPCQP, MPCConfig
 from control.mpc_terms import MPCState
 from control.kinematics import ARM
-from control.qp import QPProblem, benchmark_backends, make_backend
+from control.qp import PiqpDenseBackend, QPProblem, benchmark_backends, make_backend
 from control.types import ControlConfigError
 
 DT = 0.002
@@ -148,10 +148,13 @@ def test_piqp_dense_agrees_with_a_second_solver(other):
     assert prob.violation(a.x) < 1e-6
 
 
-def test_piqp_workspace_is_reused_and_resized():
+@pytest.mark.parametrize(("workspaces", "setups"), [(1, 3), (32, 2)])
+def test_piqp_workspace_is_reused_and_resized(workspaces, setups):
+    """One kept workspace: sizes (6,0) -> (6,2) -> (6,0) set up three times; with more kept, the
+    return to (6,0) updates the first workspace instead."""
     rng = np.random.default_rng(6)
     n = 6
-    be = make_backend("piqp")
+    be = PiqpDenseBackend(workspaces=workspaces)
     for m in (0, 0, 2, 2, 0):
         a = rng.normal(size=(n, n))
         prob = QPProblem(a @ a.T + np.eye(n), rng.normal(size=n), rng.normal(size=(m, n)), np.ones(m),
@@ -160,7 +163,7 @@ def test_piqp_workspace_is_reused_and_resized():
         res = be.solve(prob)
         assert res.ok and ref.ok
         assert np.max(np.abs(res.x - ref.x)) < SOLUTION_TOL
-    assert be.setups == 3       # sizes (6,0) -> (6,2) -> (6,0)
+    assert be.setups == setups
 
 
 def test_infeasible_problem_reports_status_without_raising():
@@ -188,3 +191,24 @@ def test_benchmark_reports_every_backend():
 def test_unknown_backend_names_the_field_and_choices():
     with pytest.raises(ControlConfigError, match=r"mpc\.backend = 'osqp': must be one of piqp, qpsolvers-piqp, daqp"):
         make_backend("osqp")
+
+
+def test_kept_workspaces_give_the_solutions_of_fresh_setups():
+    """Updating a kept workspace (H and G copied in place) answers as a fresh PIQP setup does, up
+    to round-off, over problems whose sizes change and come back (as the MPC's slacks do)."""
+    rng = np.random.default_rng(8)
+    cfg = MPCConfig(horizon=10)
+    qp = MPCQP(cfg, DT, ARM, REGION)
+    kept = make_backend("piqp")
+    worst, sizes = 0.0, set()
+    for k in range(24):
+        p0 = [0.345 - 0.004 * (k % 3), 0.0, 0.06 + 0.003 * (k % 4)]
+        st = random_state(rng, cfg.horizon, p0=p0, v0=[0.3, 0.0, -0.2])
+        st.y_ref = st.y_ref + np.array([0.03, 0.0, -0.03])
+        prob, _ = qp.build(st, cfg.margin_weight * (1.0 if k % 5 else 10.0))
+        sizes.add((prob.n, prob.m))
+        a, b = kept.solve(prob), make_backend("piqp").solve(prob)
+        assert a.ok and b.ok
+        worst = max(worst, float(np.max(np.abs(a.x - b.x))))
+    assert len(sizes) > 2 and kept.setups == len(sizes) < 24
+    assert worst < 1e-9
