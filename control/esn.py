@@ -90,7 +90,8 @@ class ESNHyper:
     bias_scaling: float = 0.2
     """W_in entries on the constant input are uniform in [-s, s] [-]."""
     ridge: float = 1e-3
-    """Regularisation varpi, relative to the training regressors' mean outer product [-]."""
+    """Regularisation varpi, relative: the ridge term is varpi N tr(G) / D for N training samples
+    of the D-dimensional regressor with mean outer product G [-]."""
     seed: int = 0
     """Seed of W_in and W."""
     horizon: int = MAX_HORIZON
@@ -338,8 +339,9 @@ class ESNRLSConfig:
     forgetting: float = 0.9999
     """Forgetting rate varphi [-] (memory about 1 / (1 - varphi) ticks)."""
     phi0_scale: float = 1.0
-    """Phi(0) = phi0_scale (G (1 - varphi)^-1 + varpi I)^-1 with G the training regressors' mean
-    outer product: RLS starts as if it had seen one forgetting window of training-like data."""
+    """Phi(0) = phi0_scale (L (G + varpi tr(G) / D I))^-1 with G the training regressors' mean
+    outer product, L = 1 / (1 - varphi) and varpi the model's ridge: RLS starts as if it had seen
+    one forgetting window of training-like data (a small Phi(0): no jump from the offline W_out)."""
     trace_bound: float = 100.0
     """trace(Phi) is kept below trace_bound * trace(Phi(0)) [-]."""
 
