@@ -148,3 +148,20 @@ def test_a_screenshot_is_not_blank(page: Any) -> None:
     assert img.shape[:2] == (600, 800)
     assert img.std() > 20.0
     assert len(np.unique(img.reshape(-1, 3).astype(int) // 8, axis=0)) > 100
+
+
+def test_three_browsers_for_a_minute_of_flight(browser: Any) -> None:
+    """The load test (`amc bench-ui --clients 3 --seconds 60`): the console keeps real time with
+    three browsers watching and every browser keeps receiving scene updates."""
+    import os
+
+    from console.app import bench_ui
+
+    seconds = float(os.environ.get("AMC_BENCH_UI_SECONDS", "60"))
+    r = bench_ui("setpoint", clients=3, seconds=seconds, browser=browser)
+    assert r["state"] == "running" and r["controller"] == "mpc"
+    assert r["realtime_factor"] > 0.8
+    assert r["missed_ticks"] < 0.1 * seconds / 0.002
+    assert r["server_frames_per_s"] > 15.0
+    assert all(v > 10.0 for v in r["ws_messages_per_s"]), r["ws_messages_per_s"]
+    assert all(v > 0.0 for v in r["pose_updates_applied_per_s"]), r["pose_updates_applied_per_s"]
