@@ -28,6 +28,9 @@ from control.types import ControlConfigError
 __all__ = ["QPProblem", "QPResult", "QPBackend", "PiqpDenseBackend", "QpsolversBackend", "DaqpBackend",
            "BACKENDS", "backend_names", "make_backend", "benchmark_backends"]
 
+_max = np.maximum.reduce
+"""np.max without its Python wrapper (these arrays are small)."""
+
 _INF = 1e30
 """Stand-in for an infinite bound in solvers that want finite numbers."""
 
@@ -73,10 +76,10 @@ class QPProblem:
 
     def violation(self, x: np.ndarray) -> float:
         """Largest constraint violation of x (0 if feasible): max over G x - h, lb - x, x - ub."""
-        parts = [np.zeros(1), self.lb - x, x - self.ub]
+        v = max(0.0, _max(self.lb - x), _max(x - self.ub))
         if self.m:
-            parts.append(self.G @ x - self.h)
-        return float(max(np.max(p) for p in parts))
+            v = max(v, _max(self.G @ x - self.h))
+        return float(v)
 
 
 @dataclass(frozen=True)
