@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from control.frames import arm_base_pose, world_to_arm_base
+from control.frames import P_DELTA_FLU, R_DELTA_FLU, world_to_arm_base
 from control.kinematics import ArmModel
 from control.mpc_terms import (AccelerationBounds, JointLimits, MPCState, Prediction, SmoothnessCost,
                                TrackingCost, WorkspaceMargin)
@@ -50,6 +50,10 @@ __all__ = ["MPCConfig", "MPCQP", "MPCController", "damped_pinv"]
 
 _HISTORY = 100_000
 """Per-solve statistics kept (the most recent ones) [-]."""
+
+_S_DIAG = np.diag(R_DELTA_FLU).copy()
+"""R_Delta^FLU is diagonal (S = diag(1, -1, -1)): R_i R_Delta^FLU scales R_i's columns by this
+(tests/control/test_mpc.py checks `reference` against frames.world_to_arm_base)."""
 
 
 def _check(field: str, value: float, lo: float, hi: float) -> None:
@@ -116,8 +120,22 @@ class MPCConfig:
 
 
 def damped_pinv(j: np.ndarray, damping: float = 1e-4) -> np.ndarray:
-    """J^T (J J^T + damping^2 I)^-1 (eq. 15, damped near singularities), shape (4, 3) for J (3, 4)."""
-    return j.T @ np.linalg.inv(j @ j.T + damping * damping * np.eye(j.shape[0]))
+    """J^T (J J^T + damping^2 I)^-1 (eq. 15, damped near singularities), shape (4, 3) for J (3, 4).
+
+    For three rows the symmetric 3x3 inverse is taken by its adjugate in scalar Python (the
+    control tick's path: a LAPACK call costs more than the arithmetic here)."""
+    if j.shape[0] != 3:
+        return j.T @ np.linalg.inv(j @ j.T + damping * damping * np.eye(j.shape[0]))
+    (a, b, c), (_, e, f), (_, _, i) = (j @ j.T).tolist()       # J J^T is symmetric
+    d2 = damping * damping
+    a += d2
+    e += d2
+    i += d2
+    c00, c01, c02 = e * i - f * f, c * f - b * i, b * f - c * e
+    c11, c12, c22 = a * i - c * c, b * c - a * f, a * e - b * b
+    r = 1.0 / (a * c00 + b * c01 + c * c02)
+    inv = np.array(((c00 * r, c01 * r, c02 * r), (c01 * r, c11 * r, c12 * r), (c02 * r, c12 * r, c22 * r)))
+    return j.T @ inv
 
 
 class MPCQP:
@@ -125,7 +143,15 @@ class MPCQP:
 
     Decision vector x = [u (3N) ; s (n_s)], see control/mpc_terms.py. `build` only computes the
     per-tick vectors and the rows of the terms that can become active.
+
+    The shortcut's pieces are precomputed too: with e = f - y_ref (the free tracking error, shape
+    (N, 3)), the gradient on u is g_u = 2 kron(gamma^T, W1) e - 2 [W2 u_prev; 0], so the
+    unconstrained optimum -H_u^-1 g_u is one constant matrix K, shape (3N, 3N + 3), times
+    [e.ravel(); u_prev] (`unconstrained`), with no QPProblem built.
     """
+
+    _SLACK_CACHE = 64
+    """Largest number of (n_s, lambda3) slack blocks kept by `build` [-]."""
 
     def __init__(self, cfg: MPCConfig, dt: float, arm: ArmModel, region: "SafeRegion | None") -> None:
         self.cfg = cfg
@@ -141,6 +167,34 @@ class MPCQP:
         self.H_u = self.tracking.hessian() + self.smoothness.hessian()
         """Constant Hessian on u, shape (3N, 3N)."""
         self._H_u_inv = np.linalg.inv(self.H_u)     # H_u is positive definite (Q2 alone is)
+        ge = 2.0 * np.kron(self.pred.gamma.T, np.diag(self.tracking.w))      # g_u = ge e.ravel() + ...
+        self._K = np.hstack([-self._H_u_inv @ ge, 2.0 * self._H_u_inv[:, :3] * self.smoothness.w[None, :]])
+        """The unconstrained optimum's map from [e.ravel(); u_prev], shape (3N, 3N + 3)."""
+        self._z = np.zeros(self.n_u + 3)
+        self._e = self._z[:self.n_u].reshape(N, 3)      # a view: e is written straight into z
+        self._t_col = self.pred.t[:, None]
+        self._slack: dict[tuple[int, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def unconstrained(self, p0: np.ndarray, v0: np.ndarray, u_prev: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
+        """-H_u^-1 g_u for the tick's p0, v0 [m, m/s] (3,), u_prev [m/s^2] (3,) and y_ref (N, 3) [m]:
+        the optimum when no constraint is active, shape (3N,) (a new array)."""
+        e = self._e
+        np.multiply(self._t_col, v0, out=e)
+        e += p0                                 # f = p0 + t v0, as Prediction.free
+        e -= y_ref
+        self._z[self.n_u:] = u_prev
+        return self._K @ self._z
+
+    def shortcut_applies(self, st: MPCState, u: np.ndarray) -> bool:
+        """True if `u` (the unconstrained optimum) is within its bounds and no slack pair or joint
+        row can be needed: then `build(st, lam3)` has no rows, u is its exact optimum, and every
+        predicted point stays >= d0 inside every face (so no refinement is needed either). False
+        does not mean the shortcut fails, only that the full problem must be looked at."""
+        if not self.accel.contains(u):
+            return False
+        if self.margin is not None and self.margin.may_select(st):
+            return False
+        return not self.joints.may_bind(st)
 
     def unconstrained_optimum(self, problem: QPProblem) -> np.ndarray | None:
         """x = [-H_u^-1 g_u ; 0] if it satisfies all constraints of `problem` (then it is the
@@ -150,8 +204,28 @@ class MPCQP:
         x[:self.n_u] = -self._H_u_inv @ problem.g[:self.n_u]
         return x if problem.violation(x) <= 0.0 else None
 
+    def _slack_parts(self, n_s: int, lam3: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(H, lb, ub) of the problem with n_s slacks and margin weight lam3; constant, so cached
+        (never written to after they are made)."""
+        key = (n_s, lam3)
+        parts = self._slack.get(key)
+        if parts is None:
+            n_u = self.n_u
+            n = n_u + n_s
+            H = np.zeros((n, n))
+            H[:n_u, :n_u] = self.H_u
+            H.flat[n_u * (n + 1)::n + 1] = 2.0 * lam3
+            lb_u, ub_u = self.accel.bounds()
+            lb = np.concatenate([lb_u, np.zeros(n_s)])
+            ub = np.concatenate([ub_u, np.full(n_s, np.inf)])
+            if len(self._slack) >= self._SLACK_CACHE:
+                self._slack.clear()
+            parts = self._slack[key] = (H, lb, ub)
+        return parts
+
     def build(self, st: MPCState, lam3: float) -> tuple[QPProblem, int]:
-        """The QP of one tick for margin weight lam3 [1/m^2], and its number of slacks n_s."""
+        """The QP of one tick for margin weight lam3 [1/m^2], and its number of slacks n_s.
+        H, lb and ub are shared between calls (read only); copy the problem to keep it."""
         n_u = self.n_u
         g_u = self.tracking.gradient(st) + self.smoothness.gradient(st)
         lb_u, ub_u = self.accel.bounds()
@@ -164,17 +238,14 @@ class MPCQP:
         if n_s == 0:
             return QPProblem(self.H_u, g_u, g_j, h_j, lb_u, ub_u), 0
         g_w, h_w = self.margin.rows(st, steps, faces)
+        H, lb, ub = self._slack_parts(n_s, lam3)
         n = n_u + n_s
-        H = np.zeros((n, n))
-        H[:n_u, :n_u] = self.H_u
-        H[n_u:, n_u:] = 2.0 * lam3 * np.eye(n_s)
         G = np.zeros((n_s + len(h_j), n))
         G[:n_s, :n_u] = g_w
-        G[:n_s, n_u:] = -np.eye(n_s)
+        G.flat[n_u:n_s * (n + 1):n + 1] = -1.0              # -I on the slacks of the margin rows
         G[n_s:, :n_u] = g_j
-        g = np.concatenate([g_u, np.zeros(n_s)])
-        lb = np.concatenate([lb_u, np.zeros(n_s)])
-        ub = np.concatenate([ub_u, np.full(n_s, np.inf)])
+        g = np.zeros(n)
+        g[:n_u] = g_u
         return QPProblem(H, g, G, np.concatenate([h_w, h_j]), lb, ub), n_s
 
 
@@ -216,7 +287,16 @@ class MPCController:
         self.last_status = "none"
         self.last_refinements = 0
         self.last_plan = np.zeros((cfg.horizon, 3))
-        self.last_prediction = np.zeros((cfg.horizon, 3))
+        self._last_from: tuple[Prediction, np.ndarray, np.ndarray] | None = None   # last_prediction's (pred, p0, v0)
+
+    @property
+    def last_prediction(self) -> np.ndarray:
+        """y_1..y_N predicted from the last tick's state under `last_plan`, shape (N, 3) [m]
+        (computed when asked: the tick itself does not need it)."""
+        if self._last_from is None:
+            return np.zeros((self.cfg.horizon, 3))
+        pred, p0, v0 = self._last_from
+        return pred.positions(p0, v0, self.last_plan)
 
     # -- configuration ---------------------------------------------------------------------------
     def _apply_config(self, cfg: MPCConfig) -> None:
@@ -250,39 +330,74 @@ class MPCController:
         self._u_prev = np.zeros(3)
         self._plan = None
 
-    def reference(self, meas: Measurement, ref: ReferenceWindow, forecast: Forecast | None) -> np.ndarray:
+    def reference(self, meas: Measurement | None, ref: ReferenceWindow, forecast: Forecast | None) -> np.ndarray:
         """y_ref(t+i), i = 1..N, in F_Delta [m], shape (N, 3) (eq. 10). Rows beyond the window
-        or the forecast repeat their last row."""
+        or the forecast repeat their last row. `meas` is only read without a forecast."""
         N = self.cfg.horizon
-        rows = np.minimum(np.arange(1, N + 1), len(ref.pos) - 1)
-        p = ref.pos[rows]
+        pos = ref.pos
+        p = pos[1:N + 1] if len(pos) > N else pos[np.minimum(np.arange(1, N + 1), len(pos) - 1)]
         if forecast is None or len(forecast.pos) == 0:
             return world_to_arm_base(p, meas.uav_pos, meas.uav_rot)
-        idx = np.minimum(np.arange(N), len(forecast.pos) - 1)
-        origin, rot = arm_base_pose(forecast.pos[idx], forecast.rot[idx])   # (N, 3), (N, 3, 3)
-        return np.einsum("nij,ni->nj", rot, p - origin)
+        fpos, frot = forecast.pos, forecast.rot
+        if len(fpos) >= N:
+            fpos, frot = fpos[:N], frot[:N]
+        else:
+            idx = np.minimum(np.arange(N), len(fpos) - 1)
+            fpos, frot = fpos[idx], frot[idx]
+        # per step: (p - o_i) R_Delta,i with o_i = P_b,i + R_i P_Delta and R_Delta,i = R_i S (S flips
+        # the y and z columns), i.e. S R_i^T (p - o_i), stacked as (N, 1, 3) @ (N, 3, 3). (Also when
+        # every row holds one pose, predictor "none": testing that costs more than this.)
+        d = p - (fpos + frot @ P_DELTA_FLU)
+        y = np.matmul(d[:, None, :], frot)[:, 0, :]
+        y *= _S_DIAG
+        return y
 
     def step(self, meas: Measurement, ref: ReferenceWindow, forecast: Forecast | None) -> ArmCommand:
         if self._pending is not None:
             self._apply_config(self._pending)
             self._pending = None
         cfg, qp, dt = self.cfg, self.qp, self.dt
-        q_meas = np.asarray(meas.q, float)
-        dq = q_meas - self._q_nom
-        p0, jv = self.arm.position_and_jacobian(self._q_nom)
+        q_nom, v0 = self._q_nom, self._v
+        dq = np.asarray(meas.q, float) - q_nom
+        p0, jv = self.arm.position_and_jacobian(q_nom)
         jp = damped_pinv(jv)
-        st = MPCState(p0=p0, v0=self._v, u_prev=self._u_prev, y_ref=self.reference(meas, ref, forecast),
+        st = MPCState(p0=p0, v0=v0, u_prev=self._u_prev, y_ref=self.reference(meas, ref, forecast),
                       q0=self._q_cmd, jv_pinv=jp, dq_corr=cfg.varsigma * dq)
-        u, status = self._solve(st)
-        u0 = u[0]
-        # Remark 3 / eq. 28: apply the first acceleration only
-        self._v = self._v + dt * u0
-        qdot = jp @ self._v
-        self._q_nom = self._q_nom + dt * qdot
-        self._q_cmd = self._q_cmd + dt * (qdot - st.dq_corr)
+        plan = self._shortcut(st) if cfg.shortcut and self.recorder is None else None
+        if plan is None:
+            plan, status = self._solve(st)
+        else:
+            status = "ok"
+        self._plan = self.last_plan = plan
+        self._last_from = (qp.pred, p0, v0)
+        u0 = plan[0]
+        # Remark 3 / eq. 28: apply the first acceleration only (new arrays: st and _last_from keep theirs)
+        v = v0 + dt * u0
+        qdot = jp @ v
+        self._v = v
+        self._q_nom = q_nom + dt * qdot
+        qdot -= st.dq_corr
+        self._q_cmd = self._q_cmd + dt * qdot
         self._u_prev = u0.copy()
         self.last_status = status
         return ArmCommand(q=self._q_cmd.copy(), gripper=ref.gripper)
+
+    def _shortcut(self, st: MPCState) -> np.ndarray | None:
+        """The plan (N, 3) when the unconstrained optimum is provably the tick's answer without
+        building the QP (`MPCQP.shortcut_applies`); None to go through `_solve`. What `_solve`
+        would have returned and counted in that case, bit for bit apart from round-off in u."""
+        t0 = time.perf_counter()
+        qp = self.qp
+        u = qp.unconstrained(st.p0, st.v0, st.u_prev, st.y_ref)
+        if not qp.shortcut_applies(st, u):
+            return None
+        us = (time.perf_counter() - t0) * 1e6
+        self.solves += 1
+        self.shortcuts += 1
+        self.solve_times_us.append(us)
+        self.last_refinements = 0
+        self.last_solve_us = us
+        return u.reshape(self.cfg.horizon, 3)
 
     def _solve(self, st: MPCState) -> tuple[np.ndarray, str]:
         """Solve with iterative refinement; returns the plan (N, 3) to apply from and a status."""
@@ -322,9 +437,6 @@ class MPCController:
             if self._plan is not None:
                 plan[:N - 1] = self._plan[1:N]
             status = "fallback"
-        self._plan = plan
-        self.last_plan = plan
-        self.last_prediction = qp.pred.positions(st.p0, st.v0, plan)
         return plan, status
 
     def _solve_one(self, problem: QPProblem) -> QPResult:

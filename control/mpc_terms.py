@@ -25,7 +25,13 @@ if TYPE_CHECKING:  # control.controllers imports this package's MPC for its regi
     from control.controllers import SafeRegion
 
 __all__ = ["Prediction", "MPCState", "TrackingCost", "SmoothnessCost", "WorkspaceMargin", "AccelerationBounds",
-           "JointLimits"]
+           "JointLimits", "ROOM_TOL"]
+
+_max, _min = np.maximum.reduce, np.minimum.reduce      # the ufunc methods: no wrapper on tiny arrays
+
+ROOM_TOL = 1e-9
+"""Spare room [m or rad] the cheap `may_select` / `may_bind` tests demand before declaring that no
+row can be kept: far above the ~1e-16 round-off of the exact tests they stand in for."""
 
 
 class Prediction:
@@ -137,10 +143,18 @@ class AccelerationBounds:
         """Upper bounds, shape (3N,)."""
         self.abs_max = np.maximum(np.abs(u_min), np.abs(u_max))
         """Largest |u| per axis [m/s^2], shape (3,)."""
+        uniform = bool(np.all(self.lb == self.lb[0]) and np.all(self.ub == self.ub[0]))
+        self._uniform = (float(self.lb[0]), float(self.ub[0])) if uniform else None
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(lb, ub), each shape (3N,)."""
         return self.lb, self.ub
+
+    def contains(self, u: np.ndarray) -> bool:
+        """True if lb <= u <= ub for u of shape (3N,) (False if u has a NaN)."""
+        if self._uniform is not None:           # one bound pair for every axis and step: two reductions
+            return bool(_max(u) <= self._uniform[1] and _min(u) >= self._uniform[0])
+        return bool((u >= self.lb).all() and (u <= self.ub).all())
 
 
 class WorkspaceMargin:
@@ -158,6 +172,18 @@ class WorkspaceMargin:
         self.b = np.asarray(region.b, float)
         self.d0 = d0
         self._reach = 0.5 * pred.t[:, None] ** 2 * (np.abs(self.A) @ abs_max)[None, :]   # (N, m)
+        t_end = float(pred.t[-1])
+        self._room = self.b - self.d0 - self._reach[-1] - ROOM_TOL      # (m,), see `may_select`
+        self._A_end = t_end * self.A                                      # (m, 3)
+
+    def may_select(self, st: MPCState) -> bool:
+        """False guarantees that `select(st)` is empty (cheap: O(m), no (N, m) arrays).
+
+        Each pair's bound in `select` is >= d_j(p0) - t_N max(0, A_j v0) - reach_Nj (t_i and the
+        reach grow with i), so if that is >= d0 + ROOM_TOL for every face no pair is selected;
+        ROOM_TOL keeps round-off in either computation from mattering."""
+        room = self._room - self.A @ st.p0 - np.maximum(self._A_end @ st.v0, 0.0)
+        return not bool(_min(room) >= 0.0) if len(room) else False
 
     def select(self, st: MPCState) -> tuple[np.ndarray, np.ndarray]:
         """Pairs that may become active: (step indices i-1 in 0..N-1, face indices), each shape (n_s,)."""
@@ -210,6 +236,22 @@ class JointLimits:
         """q(t+i) depends on u_k through M[i-1, k] J_v^+ [s^2], shape (N, N)."""
         self._msum = self.M.sum(axis=1)                                 # (N,)
         self.abs_max = abs_max
+        self._q_mid = 0.5 * (self.q_hi + self.q_lo)
+        self._q_room = 0.5 * (self.q_hi - self.q_lo) - ROOM_TOL          # (4,), see `may_bind`
+        self._t_end = float(pred.t[-1])
+        self._reach_end = self._msum[-1] * np.asarray(abs_max, float)   # (3,)
+
+    def may_bind(self, st: MPCState) -> bool:
+        """False guarantees that `rows(st)` is empty (cheap: O(4), no (N, 4) arrays).
+
+        A row is kept when the distance to a limit at step i, >= min(q_hi - q0, q0 - q_lo) -
+        t_N |J_v^+ v0 - varsigma Delta q|, is below its reach, <= msum_N |J_v^+| abs_max (t_i and
+        msum_i grow with i); the bound must hold with ROOM_TOL to spare so round-off cannot matter."""
+        rate = st.jv_pinv @ st.v0
+        rate -= st.dq_corr
+        room = self._q_room - np.abs(st.q0 - self._q_mid) - self._t_end * np.abs(rate) \
+            - np.abs(st.jv_pinv) @ self._reach_end
+        return not bool(_min(room) >= 0.0)
 
     def free(self, st: MPCState) -> np.ndarray:
         """Joint positions with u = 0 [rad], shape (N, 4)."""

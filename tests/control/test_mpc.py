@@ -8,7 +8,8 @@ import pytest
 from control.controllers import CONTROLLERS, ControlContext, SafeRegion, make_controller
 from control.frames import arm_base_to_world, euler_to_mat, world_to_arm_base
 from control.kinematics import ARM
-from control.mpc import MPCConfig, MPCController
+from control.mpc import MPCConfig, MPCController, damped_pinv
+from control.mpc_terms import MPCState
 from control.qp import QPProblem, QPResult, make_backend
 from control.types import ControlConfigError, Forecast, Measurement, ReferenceWindow
 
@@ -77,6 +78,7 @@ def test_solutions_respect_bounds_and_joint_rows():
     c.recorder = []
     q_start = np.array([0.0, ARM.q_max[1] - 0.02, 0.3, -0.6])
     p_far = ARM.position(np.array([0.0, ARM.q_max[1] + 0.3, 0.3, -0.6]))
+    p_near = ARM.position(np.array([0.0, ARM.q_max[1] + 0.01, 0.3, -0.6]))
     ref = window(arm_base_to_world(p_far, HOVER, np.eye(3)))
     q = q_start.copy()
     c.reset(meas(q), ref)
@@ -231,3 +233,230 @@ def test_stats_report_solves_and_solve_times():
     qp = c.stats()["qp"]
     assert qp["solves"] == 10 and qp["failures"] == 0 and qp["iterations_median"] > 0
     assert c.last_solve_us > 0 and len(c.solve_times_us) == 10
+
+
+# -- the fast tick against a straightforward implementation -----------------------------------------
+
+class ReferenceMPC:
+    """The MPC tick written plainly (the pre-optimisation algorithm): every tick builds the full QP
+    from the terms (np.block, no caches), takes -H_u^-1 g_u by a linear solve when `shortcut` and it
+    is feasible, else asks `backend`; refines lambda3 per Remark 4; applies u_0 by eq. 28."""
+
+    def __init__(self, cfg: MPCConfig, region: SafeRegion | None, backend: str, shortcut: bool) -> None:
+        c = MPCController(cfg, ctx(region))          # only for its terms (constant parts)
+        self.cfg, self.qp = cfg, c.qp
+        self.backend = make_backend(backend)
+        self.shortcut = shortcut
+        self.statuses: list[str] = []
+
+    def reset(self, q: np.ndarray) -> None:
+        self.q_cmd, self.q_nom = q.copy(), q.copy()
+        self.v, self.u_prev, self.plan = np.zeros(3), np.zeros(3), None
+
+    def sync(self, state: tuple) -> None:
+        """Continue from another controller's state (q_cmd, q_nom, v, u_prev, plan)."""
+        self.q_cmd, self.q_nom, self.v, self.u_prev, self.plan = (None if a is None else a.copy() for a in state)
+
+    def problem(self, st: MPCState, lam3: float) -> QPProblem:
+        qp = self.qp
+        g_u = qp.tracking.gradient(st) + qp.smoothness.gradient(st)
+        g_j, h_j = qp.joints.rows(st)
+        steps, faces = qp.margin.select(st) if qp.margin is not None else (np.zeros(0, int), np.zeros(0, int))
+        n_s, n_u = len(steps), qp.n_u
+        g_w, h_w = qp.margin.rows(st, steps, faces) if n_s else (np.zeros((0, n_u)), np.zeros(0))
+        H = np.block([[qp.H_u, np.zeros((n_u, n_s))], [np.zeros((n_s, n_u)), 2.0 * lam3 * np.eye(n_s)]])
+        G = np.block([[g_w, -np.eye(n_s)], [g_j, np.zeros((len(h_j), n_s))]])
+        lb_u, ub_u = qp.accel.bounds()
+        return QPProblem(H, np.concatenate([g_u, np.zeros(n_s)]), G, np.concatenate([h_w, h_j]),
+                         np.concatenate([lb_u, np.zeros(n_s)]), np.concatenate([ub_u, np.full(n_s, np.inf)]))
+
+    def step(self, m: Measurement, ref: ReferenceWindow, fc: Forecast | None) -> tuple[np.ndarray, np.ndarray]:
+        cfg, qp, N = self.cfg, self.qp, self.cfg.horizon
+        p0, jv = ARM.position_and_jacobian(self.q_nom)
+        jp = jv.T @ np.linalg.inv(jv @ jv.T + 1e-8 * np.eye(3))
+        rows = np.minimum(np.arange(1, N + 1), len(ref.pos) - 1)
+        if fc is None:
+            y_ref = world_to_arm_base(ref.pos[rows], m.uav_pos, m.uav_rot)
+        else:
+            idx = np.minimum(np.arange(N), len(fc.pos) - 1)
+            y_ref = np.array([world_to_arm_base(ref.pos[r], fc.pos[i], fc.rot[i]) for r, i in zip(rows, idx)])
+        st = MPCState(p0=p0, v0=self.v, u_prev=self.u_prev, y_ref=y_ref, q0=self.q_cmd, jv_pinv=jp,
+                      dq_corr=cfg.varsigma * (m.q - self.q_nom))
+        lam3, refined, solved = cfg.margin_weight, 0, None
+        while True:
+            prob = self.problem(st, lam3)
+            x = np.concatenate([-np.linalg.solve(qp.H_u, prob.g[:qp.n_u]), np.zeros(prob.n - qp.n_u)])
+            if not (self.shortcut and prob.violation(x) <= 0.0):
+                res = self.backend.solve(prob)
+                if not res.ok:
+                    break
+                x = res.x
+            solved = x[:qp.n_u]
+            y = qp.pred.positions(p0, self.v, solved)
+            if qp.margin is None or np.min(qp.margin.distances(y)) >= 0.0 or refined >= cfg.max_refinements:
+                break
+            lam3 *= cfg.refine_factor
+            refined += 1
+        if solved is None:
+            plan = np.zeros((N, 3))
+            if self.plan is not None:
+                plan[:-1] = self.plan[1:]
+            self.statuses.append("fallback")
+        else:
+            plan = solved.reshape(N, 3)
+            self.statuses.append("ok" if refined == 0 else "refined")
+        self.plan = plan
+        self.v = self.v + DT * plan[0]
+        qdot = jp @ self.v
+        self.q_nom = self.q_nom + DT * qdot
+        self.q_cmd = self.q_cmd + DT * (qdot - st.dq_corr)
+        self.u_prev = plan[0].copy()
+        return self.q_cmd.copy(), plan
+
+
+def closed_loop(c: MPCController, q_start: np.ndarray, ref: ReferenceWindow, ticks: int, moving: bool):
+    """Fly the controller with perfect servos, the base swaying when `moving` (a forecast of poses
+    that differ per step), recording every input and output: [(meas, ref, forecast, q_cmd, plan, status)]."""
+    q = q_start.copy()
+    c.reset(meas(q), ref)
+    log = []
+    c.states = []            # the controller's state before each tick, for a reference to start from
+    for k in range(ticks):
+        c.states.append((c._q_cmd.copy(), c._q_nom.copy(), c._v.copy(), c._u_prev.copy(),
+                         None if c._plan is None else c._plan.copy()))
+        t = k * DT
+        if moving:
+            s = np.arange(1, c.cfg.horizon + 1) * DT + t
+            pos = HOVER + 0.01 * np.stack([np.sin(3 * s), np.cos(2 * s) - 1.0, 0.5 * np.sin(s)], axis=1)
+            rot = np.array([euler_to_mat(0.05 * np.sin(2 * si), 0.04 * np.sin(3 * si), 0.02 * si) for si in s])
+            fc, m = Forecast(t, DT, pos, rot), meas(q, t, pos[0], rot[0])
+        else:
+            fc, m = Forecast(t, DT, np.tile(HOVER, (20, 1)), np.tile(np.eye(3), (20, 1, 1))), meas(q, t)
+        cmd = c.step(m, ref, fc)
+        log.append((m, ref, fc, cmd.q.copy(), c.last_plan.copy(), c.last_status))
+        q = cmd.q
+    return log
+
+
+def _scenarios():
+    p0 = ARM.position(Q0)
+    outside = p0.copy()
+    outside[0] = 0.40
+    start = p0.copy()
+    start[0] = 0.345
+    q_face = ARM.ik(start, q_init=Q0)
+    q_joint = np.array([0.0, ARM.q_max[1] - 0.02, 0.3, -0.6])
+    p_far = ARM.position(np.array([0.0, ARM.q_max[1] + 0.3, 0.3, -0.6]))
+    p_near = ARM.position(np.array([0.0, ARM.q_max[1] + 0.01, 0.3, -0.6]))
+    return {
+        "small-step, swaying base": (MPCConfig(), REGION, Q0, window(target_world([0.004, 0.002, -0.003])), True),
+        "2 cm step, bounds saturate": (MPCConfig(), REGION, Q0, window(target_world([0.02, 0.0, 0.01])), False),
+        "joint rows": (MPCConfig(joint_margin=0.0), None, q_joint,
+                       window(arm_base_to_world(p_far, HOVER, np.eye(3))), False),
+        "joint rows, gentle pull": (MPCConfig(joint_margin=0.0), None, q_joint,
+                                    window(arm_base_to_world(p_near, HOVER, np.eye(3))), False),
+        "beyond a face, refinement": (MPCConfig(margin_weight=1e4), REGION, q_face,
+                                      window(arm_base_to_world(outside, HOVER, np.eye(3))), True),
+    }
+
+
+class RecordingBackend:
+    """A named backend that keeps a copy of every problem it is asked."""
+
+    def __init__(self, name: str) -> None:
+        self.inner = make_backend(name)
+        self.name = name
+        self.problems: list[QPProblem] = []
+        self.results: list[QPResult] = []
+
+    def solve(self, problem: QPProblem) -> QPResult:
+        self.problems.append(problem.copy())
+        self.results.append(self.inner.solve(problem))
+        return self.results[-1]
+
+
+def _same_problem(a: QPProblem, b: QPProblem, tol: float) -> bool:
+    if (a.n, a.m) != (b.n, b.m):
+        return False
+    return all(np.allclose(x, y, rtol=tol, atol=tol) for x, y in
+               ((a.H, b.H), (a.g, b.g), (a.G, b.G), (a.h, b.h), (a.lb, b.lb), (a.ub, b.ub)))
+
+
+@pytest.mark.parametrize("name", list(_scenarios()))
+@pytest.mark.parametrize("backend", ["daqp", "piqp"])
+def test_fast_tick_matches_a_straightforward_implementation(name, backend):
+    """Closed-loop runs through each path (shortcut, bounds, joint rows, slacks and refinement),
+    replayed through the plain implementation with the same recorded inputs.
+
+    DAQP (active set: exact up to round-off), the reference never taking the shortcut and running
+    on its own state: commands and plans agree to 1e-9 [rad, m/s^2] over the whole run, so the
+    shortcut is checked against a solver.
+    PIQP (interior point, eps_abs 1e-7), the reference taking the shortcut as the controller does
+    and restarted from the controller's state every tick: the same problems reach the solver (to
+    1e-9, relative), the commands agree to 1e-9 and the plans to SOLUTION_TOL = 1e-4. (On the
+    joint-row problems PIQP's answer moves by ~1e-6 under round-off-sized changes of its data: the
+    solver's accuracy, not the builder's; closed loop, that reaches the next problem via u_prev.)"""
+    cfg, region, q_start, ref, moving = _scenarios()[name]
+    cfg = MPCConfig(**{**cfg.__dict__, "backend": backend})
+    c = MPCController(cfg, ctx(region))
+    c.set_backend(RecordingBackend(backend))
+    log = closed_loop(c, q_start, ref, 150, moving)
+    plain = ReferenceMPC(cfg, region, backend, shortcut=backend == "piqp")
+    plain.backend = RecordingBackend(backend)
+    plain.reset(q_start)
+    worst_q = worst_u = 0.0
+    for (m, r, fc, q_cmd, plan, status), state in zip(log, c.states):
+        if backend == "piqp":
+            plain.sync(state)
+        q_ref, plan_ref = plain.step(m, r, fc)
+        worst_q = max(worst_q, float(np.max(np.abs(q_cmd - q_ref))))
+        worst_u = max(worst_u, float(np.max(np.abs(plan - plan_ref))))
+    assert [s for *_, s in log] == plain.statuses
+    assert worst_q < 1e-9, worst_q
+    ours, theirs = c.backend.problems, plain.backend.problems
+    if backend == "daqp":
+        assert worst_u < 1e-9, worst_u
+    else:
+        assert worst_u < 1e-4, worst_u
+        assert len(ours) == len(theirs) and all(_same_problem(a, b, 1e-9) for a, b in zip(ours, theirs))
+    paths = {"small-step, swaying base": c.shortcuts == c.solves,
+             "2 cm step, bounds saturate": 0 < c.shortcuts < c.solves,
+             "joint rows": any(p.m > 0 for p in ours),
+             "joint rows, gentle pull": any(p.m > 0 and np.all(np.abs(r.x) < cfg.u_max - 1e-3)
+                                            for p, r in zip(ours, c.backend.results)),
+             "beyond a face, refinement": c.refinements > 0 and any(p.n > 45 for p in ours)}
+    assert paths[name]           # the scenario exercised the path it is named after
+
+
+def test_last_prediction_follows_the_last_plan():
+    c = MPCController(MPCConfig(), ctx())
+    assert np.array_equal(c.last_prediction, np.zeros((15, 3)))
+    q = run_open_loop(c, window(target_world([0.003, 0.0, 0.0])), 5)
+    p0, _ = ARM.position_and_jacobian(c._q_nom - DT * damped_pinv(ARM.jacobian_v(Q0)) @ c._v)
+    y = c.last_prediction
+    assert y.shape == (15, 3) and np.all(np.isfinite(y)) and np.all(np.isfinite(q))
+    pred, p0, v0 = c._last_from
+    assert np.array_equal(y, pred.positions(p0, v0, c.last_plan))
+
+
+def test_reference_of_a_held_pose_forecast_is_the_measured_transform():
+    c = MPCController(MPCConfig(), ctx())
+    p_ref = np.array([[0.3, 0.01, 0.8]] * 16) + np.arange(16)[:, None] * 0.001
+    ref = ReferenceWindow(0.0, DT, p_ref, np.zeros((16, 3)))
+    rot = euler_to_mat(0.02, -0.03, 0.4)
+    pos = HOVER + np.array([0.01, -0.02, 0.03])
+    held = c.reference(None, ref, Forecast(0.0, DT, np.tile(pos, (20, 1)), np.tile(rot, (20, 1, 1))))
+    assert np.allclose(held, world_to_arm_base(p_ref[1:], pos, rot), atol=1e-15)
+    short = c.reference(None, ref, Forecast(0.0, DT, np.tile(pos, (3, 1)), np.tile(rot, (3, 1, 1))))
+    assert np.allclose(short, held, atol=1e-15)
+
+
+def test_damped_pinv_matches_the_lapack_formula():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        q = rng.uniform(ARM.q_min, ARM.q_max)
+        _, jv = ARM.position_and_jacobian(q)
+        ref = jv.T @ np.linalg.inv(jv @ jv.T + 1e-8 * np.eye(3))
+        assert np.max(np.abs(damped_pinv(jv) - ref)) < 1e-12 * max(1.0, np.max(np.abs(ref)))
+    j2 = rng.normal(size=(2, 4))
+    assert np.allclose(damped_pinv(j2), j2.T @ np.linalg.inv(j2 @ j2.T + 1e-8 * np.eye(2)), atol=1e-14)

@@ -7,7 +7,7 @@ import pytest
 
 from control.controllers import SafeRegion
 from control.mpc import MPCQP, MPCConfig
-from control.mpc_terms import MPCState
+from control.mpc_terms import ROOM_TOL, MPCState
 from control.kinematics import ARM
 from control.qp import PiqpDenseBackend, QPProblem, benchmark_backends, make_backend
 from control.types import ControlConfigError
@@ -212,3 +212,70 @@ def test_kept_workspaces_give_the_solutions_of_fresh_setups():
         worst = max(worst, float(np.max(np.abs(a.x - b.x))))
     assert len(sizes) > 2 and kept.setups == len(sizes) < 24
     assert worst < 1e-9
+
+
+def test_cheap_row_tests_never_miss_a_row():
+    """`may_select` / `may_bind` False implies `select` / `rows` empty, over states from far inside
+    to beyond the faces and joint limits; and they do answer False far from both."""
+    rng = np.random.default_rng(9)
+    cfg = MPCConfig(horizon=15)
+    qp = MPCQP(cfg, DT, ARM, REGION)
+    answered_false = [0, 0]
+    for _ in range(3000):
+        st = random_state(rng, cfg.horizon, p0=rng.uniform([0.0, -0.2, 0.0], [0.4, 0.2, 0.4]),
+                          v0=rng.normal(0.0, rng.choice([0.01, 0.3]), 3))
+        st.q0 = rng.uniform(ARM.q_min - 0.05, ARM.q_max + 0.05)
+        _, jv = ARM.position_and_jacobian(st.q0)
+        st.jv_pinv = np.linalg.pinv(jv)
+        st.dq_corr = rng.normal(0.0, rng.choice([0.01, 1.0]), 4)
+        if not qp.margin.may_select(st):
+            answered_false[0] += 1
+            assert len(qp.margin.select(st)[0]) == 0
+        if not qp.joints.may_bind(st):
+            answered_false[1] += 1
+            assert len(qp.joints.rows(st)[1]) == 0
+    assert min(answered_false) > 100
+
+
+def test_cheap_row_tests_are_tight_to_their_tolerance():
+    """At rest, a face exactly d0 + reach + 2 ROOM_TOL away selects nothing and may_select says so;
+    a joint 2 ROOM_TOL beyond its reach likewise. Closer than the reach, both say True."""
+    cfg = MPCConfig(horizon=15)
+    qp = MPCQP(cfg, DT, ARM, REGION)
+    rng = np.random.default_rng(10)
+    st = random_state(rng, cfg.horizon, v0=np.zeros(3))
+    reach_x = 0.5 * qp.pred.t[-1] ** 2 * cfg.u_max
+    for extra, expect in ((2 * ROOM_TOL, False), (-1e-6, True)):
+        st.p0 = np.array([0.35 - cfg.d0 - reach_x - extra, 0.0, 0.2])
+        assert qp.margin.may_select(st) == expect
+        assert (len(qp.margin.select(st)[0]) > 0) == expect
+    st.dq_corr = np.zeros(4)
+    st.jv_pinv = np.zeros((4, 3))
+    st.jv_pinv[1, 0] = 1.0                                  # joint 2 moves with u_x only
+    reach_q = qp.joints._msum[-1] * cfg.u_max
+    for extra, expect in ((2 * ROOM_TOL, False), (-1e-6, True)):
+        st.q0 = np.array([0.0, ARM.q_max[1] - cfg.joint_margin - reach_q - extra, 0.0, 0.0])
+        assert qp.joints.may_bind(st) == expect
+        assert (len(qp.joints.rows(st)[1]) > 0) == expect
+
+
+def test_precomputed_unconstrained_optimum_matches_the_built_problem():
+    """-H_u^-1 g_u from the precomputed map equals the built QP's, and shortcut_applies agrees
+    with the built problem's own feasibility test wherever it answers True."""
+    rng = np.random.default_rng(11)
+    cfg = MPCConfig(horizon=15)
+    qp = MPCQP(cfg, DT, ARM, REGION)
+    applied = 0
+    for _ in range(300):
+        st = random_state(rng, cfg.horizon, p0=rng.uniform([0.1, -0.1, 0.1], [0.34, 0.1, 0.34]))
+        st.y_ref = st.p0 + rng.normal(0.0, rng.choice([1e-4, 3e-3]), (cfg.horizon, 3))
+        u = qp.unconstrained(st.p0, st.v0, st.u_prev, st.y_ref)
+        prob, _ = qp.build(st, cfg.margin_weight)
+        x = -np.linalg.solve(qp.H_u, prob.g[:qp.n_u])
+        assert np.max(np.abs(u - x)) < 1e-9 * max(1.0, np.max(np.abs(x)))
+        if qp.shortcut_applies(st, u):
+            applied += 1
+            assert prob.m == 0 and qp.unconstrained_optimum(prob) is not None
+            y = qp.pred.positions(st.p0, st.v0, u)
+            assert np.min(REGION.distances(y)) >= cfg.d0
+    assert 30 < applied < 300
