@@ -913,7 +913,7 @@ applies scene messages once per rendered frame)."""
 
 
 def bench_ui(mission_name: str = "setpoint", clients: int = 3, seconds: float = 60.0, controller: str = "mpc",
-             out: Any = sys.stdout, browser: Any = None) -> dict[str, Any]:
+             out: Any = sys.stdout, browser: Any = None, predictor: str | None = "esn-rls") -> dict[str, Any]:
     """Fly a mission in the console with `clients` headless Chromium browsers connected for
     `seconds` of wall time. Returns (and prints) the real-time factor, missed ticks, the scene
     frames the server pushed, and per browser the websocket messages received, the frames
@@ -925,13 +925,16 @@ def bench_ui(mission_name: str = "setpoint", clients: int = 3, seconds: float = 
         with sync_playwright() as pw:
             b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
             try:
-                return bench_ui(mission_name, clients, seconds, controller, out, b)
+                return bench_ui(mission_name, clients, seconds, controller, out, b, predictor)
             finally:
                 b.close()
     from console.analysis import compute_workspace
     from console.mission import resolve_mission
 
-    mission = load_mission(resolve_mission(mission_name), [f'controller.name="{controller}"'] if controller else None)
+    overrides = [f'controller.name="{controller}"'] if controller else []
+    if predictor:
+        overrides.append(f'predictor.name="{predictor}"')
+    mission = load_mission(resolve_mission(mission_name), overrides)
     mission = replace(mission, duration=max(mission.duration, seconds + 30.0))
     server = make_server("127.0.0.1", 0)
     ws = compute_workspace()
@@ -979,7 +982,7 @@ def bench_ui(mission_name: str = "setpoint", clients: int = 3, seconds: float = 
             "ws_messages_per_s": [(b - a) / wall for a, b in zip(r0, r1)],
             "pose_updates_applied_per_s": [(b[0] - a[0]) / w for a, b, w in zip(p0, p1, page_s)],
             "rendered_fps": [(b[1] - a[1]) / w for a, b, w in zip(p0, p1, page_s)],
-            "controller": st.controller, "state": st.state,
+            "controller": st.controller, "predictor": st.predictor, "state": st.state,
         }
         for page in pages:
             page.close()
@@ -987,7 +990,7 @@ def bench_ui(mission_name: str = "setpoint", clients: int = 3, seconds: float = 
         app.stop()
         server.stop()
     print(f"bench-ui: {clients} browser(s), {result['wall_s']:.1f} s wall, {result['sim_s']:.1f} s sim "
-          f"({result['controller']}): real-time factor {result['realtime_factor']:.3f}, missed ticks "
+          f"({result['controller']} + {result['predictor']}): real-time factor {result['realtime_factor']:.3f}, missed ticks "
           f"{result['missed_ticks']}; scene frames pushed {result['server_frames_per_s']:.1f}/s; per browser: "
           f"websocket messages received {', '.join(f'{v:.1f}' for v in result['ws_messages_per_s'])}/s, "
           f"rendered {', '.join(f'{v:.1f}' for v in result['rendered_fps'])} fps, UAV pose updates applied "

@@ -180,7 +180,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 def _cmd_bench_ui(args: argparse.Namespace) -> int:
     from console.app import bench_ui
 
-    bench_ui(args.mission, clients=args.clients, seconds=args.seconds, controller=args.controller)
+    bench_ui(args.mission, clients=args.clients, seconds=args.seconds, controller=args.controller,
+             predictor=args.predictor)
     return EXIT_OK
 
 
@@ -233,6 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     bu.add_argument("--clients", type=int, default=3, help="browsers to connect (default 3)")
     bu.add_argument("--seconds", type=float, default=60.0, help="wall seconds of flight (default 60)")
     bu.add_argument("--controller", default="mpc", help="controller to fly with (default mpc)")
+    bu.add_argument("--predictor", default="esn-rls", help="predictor (default esn-rls: the full proposed stack)")
     bu.set_defaults(func=_cmd_bench_ui)
 
     tr = sub.add_parser("train", help="collect circle flights, fit the ESN/AR predictor model, print MAE tables")
