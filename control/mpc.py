@@ -11,6 +11,9 @@ One tick:
      enter through Delta q instead.
   3. Build the QP from the terms of control/mpc_terms.py and solve it; if a predicted y_i leaves
      the safe region, multiply lambda3 by `refine_factor` and solve again (Remark 4).
+     The common tick skips all of it: the unconstrained optimum (one precomputed matrix times the
+     tick's vector) is taken when it is within its bounds and cheap conservative tests show that
+     the QP would have no rows (no slack pair, no joint row), which also rules out a refinement.
   4. Apply u_0 only: v0 <- v0 + dt u_0 and, eq. 28,
         q_cmd <- q_cmd + dt (J_v^+ v0 - varsigma Delta q).
 

@@ -29,6 +29,9 @@ __all__ = ["Prediction", "MPCState", "TrackingCost", "SmoothnessCost", "Workspac
 
 _max, _min = np.maximum.reduce, np.minimum.reduce      # the ufunc methods: no wrapper on tiny arrays
 
+SCALAR_FACES = 24
+"""`WorkspaceMargin.may_select` loops in scalar Python up to this many faces, else uses numpy [-]."""
+
 ROOM_TOL = 1e-9
 """Spare room [m or rad] the cheap `may_select` / `may_bind` tests demand before declaring that no
 row can be kept: far above the ~1e-16 round-off of the exact tests they stand in for."""
@@ -175,15 +178,27 @@ class WorkspaceMargin:
         t_end = float(pred.t[-1])
         self._room = self.b - self.d0 - self._reach[-1] - ROOM_TOL      # (m,), see `may_select`
         self._A_end = t_end * self.A                                      # (m, 3)
+        self._faces = tuple(zip(map(tuple, self.A.tolist()), map(tuple, self._A_end.tolist()), self._room.tolist()))
+        """(A_j, t_N A_j, room_j) per face as Python floats, for the scalar `may_select`."""
 
     def may_select(self, st: MPCState) -> bool:
         """False guarantees that `select(st)` is empty (cheap: O(m), no (N, m) arrays).
 
         Each pair's bound in `select` is >= d_j(p0) - t_N max(0, A_j v0) - reach_Nj (t_i and the
         reach grow with i), so if that is >= d0 + ROOM_TOL for every face no pair is selected;
-        ROOM_TOL keeps round-off in either computation from mattering."""
-        room = self._room - self.A @ st.p0 - np.maximum(self._A_end @ st.v0, 0.0)
-        return not bool(_min(room) >= 0.0) if len(room) else False
+        ROOM_TOL keeps round-off in either computation from mattering. Up to SCALAR_FACES faces
+        in scalar Python (a few numpy calls on 3-vectors cost more), stopping at the first face
+        that fails."""
+        if len(self._faces) > SCALAR_FACES:
+            room = self._room - self.A @ st.p0 - np.maximum(self._A_end @ st.v0, 0.0)
+            return not bool(_min(room) >= 0.0)
+        px, py, pz = st.p0.tolist()
+        vx, vy, vz = st.v0.tolist()
+        for (ax, ay, az), (ex, ey, ez), room in self._faces:
+            w = ex * vx + ey * vy + ez * vz
+            if not room - (ax * px + ay * py + az * pz) - (w if w > 0.0 else 0.0) >= 0.0:
+                return True
+        return False
 
     def select(self, st: MPCState) -> tuple[np.ndarray, np.ndarray]:
         """Pairs that may become active: (step indices i-1 in 0..N-1, face indices), each shape (n_s,)."""
@@ -239,19 +254,25 @@ class JointLimits:
         self._q_mid = 0.5 * (self.q_hi + self.q_lo)
         self._q_room = 0.5 * (self.q_hi - self.q_lo) - ROOM_TOL          # (4,), see `may_bind`
         self._t_end = float(pred.t[-1])
-        self._reach_end = self._msum[-1] * np.asarray(abs_max, float)   # (3,)
+        self._reach_end = tuple((self._msum[-1] * np.asarray(abs_max, float)).tolist())   # (3,)
+        self._joints = tuple(zip(self._q_room.tolist(), self._q_mid.tolist()))
 
     def may_bind(self, st: MPCState) -> bool:
         """False guarantees that `rows(st)` is empty (cheap: O(4), no (N, 4) arrays).
 
         A row is kept when the distance to a limit at step i, >= min(q_hi - q0, q0 - q_lo) -
         t_N |J_v^+ v0 - varsigma Delta q|, is below its reach, <= msum_N |J_v^+| abs_max (t_i and
-        msum_i grow with i); the bound must hold with ROOM_TOL to spare so round-off cannot matter."""
-        rate = st.jv_pinv @ st.v0
-        rate -= st.dq_corr
-        room = self._q_room - np.abs(st.q0 - self._q_mid) - self._t_end * np.abs(rate) \
-            - np.abs(st.jv_pinv) @ self._reach_end
-        return not bool(_min(room) >= 0.0)
+        msum_i grow with i); the bound must hold with ROOM_TOL to spare so round-off cannot matter.
+        Scalar Python: on 4 joints it is a few times faster than the dozen numpy calls."""
+        t = self._t_end
+        rx, ry, rz = self._reach_end
+        vx, vy, vz = st.v0.tolist()
+        for (a, b, c), q, corr, (room, mid) in zip(st.jv_pinv.tolist(), st.q0.tolist(), st.dq_corr.tolist(),
+                                                   self._joints):
+            rate = a * vx + b * vy + c * vz - corr
+            if not room - abs(q - mid) - t * abs(rate) - (abs(a) * rx + abs(b) * ry + abs(c) * rz) >= 0.0:
+                return True
+        return False
 
     def free(self, st: MPCState) -> np.ndarray:
         """Joint positions with u = 0 [rad], shape (N, 4)."""

@@ -7,6 +7,7 @@ import pytest
 
 from control.controllers import SafeRegion
 from control.mpc import MPCQP, MPCConfig
+from control import mpc_terms
 from control.mpc_terms import ROOM_TOL, MPCState
 from control.kinematics import ARM
 from control.qp import PiqpDenseBackend, QPProblem, benchmark_backends, make_backend
@@ -214,12 +215,25 @@ def test_kept_workspaces_give_the_solutions_of_fresh_setups():
     assert worst < 1e-9
 
 
-def test_cheap_row_tests_never_miss_a_row():
+def _many_faces(k: int = 40) -> SafeRegion:
+    """A polytope of k faces around (0.2, 0, 0.2), tangent to a 0.15 m sphere (more faces than
+    `may_select` loops over in scalar Python)."""
+    rng = np.random.default_rng(12)
+    a = rng.normal(size=(k, 3))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    return SafeRegion(a, a @ np.array([0.2, 0.0, 0.2]) + 0.15)
+
+
+@pytest.mark.parametrize("region", ["box", "40 faces"])
+@pytest.mark.parametrize("scalar_faces", [24, 0])
+def test_cheap_row_tests_never_miss_a_row(region, scalar_faces, monkeypatch):
     """`may_select` / `may_bind` False implies `select` / `rows` empty, over states from far inside
-    to beyond the faces and joint limits; and they do answer False far from both."""
+    to beyond the faces and joint limits; and they do answer False far from both. Both ways of
+    `may_select` (scalar Python up to SCALAR_FACES faces, numpy beyond) are run on both regions."""
+    monkeypatch.setattr(mpc_terms, "SCALAR_FACES", scalar_faces)
     rng = np.random.default_rng(9)
     cfg = MPCConfig(horizon=15)
-    qp = MPCQP(cfg, DT, ARM, REGION)
+    qp = MPCQP(cfg, DT, ARM, REGION if region == "box" else _many_faces())
     answered_false = [0, 0]
     for _ in range(3000):
         st = random_state(rng, cfg.horizon, p0=rng.uniform([0.0, -0.2, 0.0], [0.4, 0.2, 0.4]),
