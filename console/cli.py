@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from console.mission import MissionError, load_mission, resolve_mission, shipped_missions
+from control.types import ControlConfigError
 
 __all__ = ["main"]
 
@@ -60,6 +61,17 @@ def _progress_printer(stream: Any) -> Any:
     return show
 
 
+def _file_metrics_start(path: Path) -> float:
+    """metrics.start as a mission file gives it (the default 10 s when absent or unreadable)."""
+    import tomllib
+
+    try:
+        start = tomllib.loads(path.read_text()).get("metrics", {}).get("start", 10.0)
+    except (OSError, tomllib.TOMLDecodeError, AttributeError):
+        return 10.0
+    return float(start) if isinstance(start, (int, float)) else 10.0
+
+
 def _cmd_missions(args: argparse.Namespace) -> int:
     for name, path in shipped_missions().items():
         try:
@@ -74,24 +86,35 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from console.runner import Runner, write_metrics
     from control.controllers import controller_names
 
-    overrides = list(args.set or [])
-    if args.seed is not None:
-        overrides.append(f"seed={args.seed}")
-    if args.duration is not None:
-        overrides.append(f"duration={args.duration}")
+    # a controller or predictor chosen on the command line starts from its own defaults; --set
+    # items (applied after) may still tune it
+    overrides: list[str] = []
     if args.controller is not None:
         if args.controller not in controller_names():
             print(f"amc: error: --controller = {args.controller!r}: must be one of {', '.join(controller_names())}",
                   file=sys.stderr)
             return EXIT_INVALID
-        overrides.append(f'controller.name="{args.controller}"')
+        overrides += [f'controller.name="{args.controller}"', "controller.params={}"]
+    if args.predictor is not None:
+        overrides += [f'predictor.name="{args.predictor}"', "predictor.params={}"]
+    if args.seed is not None:
+        overrides.append(f"seed={args.seed}")
+    if args.duration is not None:
+        overrides.append(f"duration={args.duration}")
+    overrides += list(args.set or [])
     try:
-        mission = load_mission(resolve_mission(args.mission), overrides)
-        if args.duration is not None and mission.metrics.start >= mission.duration:
-            mission = load_mission(resolve_mission(args.mission),
-                                   overrides + [f"metrics.start={0.25 * mission.duration}"])
+        path = resolve_mission(args.mission)
+        if args.duration is not None and not any(o.startswith("metrics.start=") for o in overrides):
+            # a shortened run keeps a metrics window: the file's start, or a quarter of the run
+            start = _file_metrics_start(path)
+            if start >= args.duration:
+                overrides.append(f"metrics.start={0.25 * args.duration}")
+        mission = load_mission(path, overrides)
         runner = Runner(mission)
     except MissionError as exc:
+        print(f"amc: invalid mission: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    except ControlConfigError as exc:  # a controller's or predictor's own parameter check
         print(f"amc: invalid mission: {exc}", file=sys.stderr)
         return EXIT_INVALID
     out = Path(args.out) if args.out else Path("runs") / f"{mission.name}-{runner.controller_name}-seed{mission.seed}"
@@ -201,6 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="fly one mission headless")
     r.add_argument("mission", help="a shipped mission name (see `amc missions`) or a TOML file")
     r.add_argument("--controller", help="arm controller by name (overrides the mission's)")
+    r.add_argument("--predictor", help="UAV motion predictor by name (overrides the mission's; 'oracle' is "
+                                       "non-causal, for analysis only)")
     r.add_argument("--seed", type=int, help="random seed (overrides the mission's)")
     r.add_argument("--duration", type=float, help="simulated duration [s] (overrides the mission's)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",

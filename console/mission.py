@@ -31,7 +31,8 @@ import numpy as np
 import tomli_w
 
 from assets import mission_dir
-from control.controllers import controller_names
+from control.controllers import CONTROLLERS, controller_names
+from control.predictors import PREDICTORS, predictor_names
 from control.frames import euler_to_mat, world_to_arm_base
 from control.kinematics import ARM, IKError
 from control.reference import REFERENCE_KINDS, CircleRef, EllipseRef, SetpointRef, WaypointsRef
@@ -255,6 +256,10 @@ def _validate(m: Mission) -> None:
         raise MissionError("seed", m.seed, "must be an integer in [0, 2^32)")
     if m.controller.name not in controller_names():
         raise MissionError("controller.name", m.controller.name, f"must be one of {', '.join(controller_names())}")
+    if m.predictor.name not in predictor_names():
+        raise MissionError("predictor.name", m.predictor.name, f"must be one of {', '.join(predictor_names())}")
+    _check_params("controller", CONTROLLERS[m.controller.name].config_type, m.controller.params)
+    _check_params("predictor", PREDICTORS[m.predictor.name].config_type, m.predictor.params)
     if not 0.0 <= m.metrics.start < m.duration:
         raise MissionError("metrics.start", m.metrics.start, f"must be in [0, duration = {m.duration:g}) s")
     if m.metrics.end is not None and not m.metrics.start < m.metrics.end <= m.duration:
@@ -275,6 +280,21 @@ def _validate(m: Mission) -> None:
         except IKError as exc:
             raise MissionError(_key_point_field(m.reference, i), [round(float(v), 4) for v in p],
                                f"unreachable from the hover pose {list(m.hover)}: {exc}") from exc
+
+
+def _check_params(section: str, config_type: type, params: dict[str, Any]) -> None:
+    """Validate a controller's or predictor's parameters with its own config type."""
+    names = [f.name for f in fields(config_type)]
+    for key, value in params.items():
+        if key not in names:
+            raise MissionError(f"{section}.params.{key}", value,
+                               f"unknown parameter; allowed: {', '.join(names) or 'none'}")
+    try:
+        config_type(**params)
+    except ControlConfigError as exc:
+        raise MissionError(f"{section}.params.{exc.field.split('.', 1)[-1]}", exc.value, exc.allowed) from exc
+    except TypeError as exc:
+        raise MissionError(f"{section}.params", params, f"has a value of the wrong type ({exc})") from exc
 
 
 def _key_point_field(ref: Reference, i: int) -> str:

@@ -18,6 +18,7 @@ from control.frames import mat_to_euler, mats_to_euler, quat_to_mat
 from control.metrics import error_stats, tilt_deg
 from control.predictors import MAX_HORIZON, Predictor, PredictorContext, make_predictor
 from control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow
+import console.oracle  # noqa: F401  (registers the non-causal 'oracle' analysis predictor)
 from console.mission import Mission, initial_joints
 from sim.lab import Lab
 from sim.sensors import Readings
@@ -189,6 +190,9 @@ class Runner:
         self.predictor_name = predictor or mission.predictor.name
         pparams = mission.predictor.params if self.predictor_name == mission.predictor.name else {}
         self.predictor: Predictor = make_predictor(self.predictor_name, pparams, PredictorContext(dt=self.dt))
+        attach = getattr(self.predictor, "attach", None)
+        if attach is not None:  # analysis predictors that read the simulator (oracle): non-causal
+            attach(self)
         self._fc_rows = np.array(PREDICTION_HORIZONS) - 1
         self.on_tick: list[Callable[["Runner"], None]] = []
         """Called after every recorded tick (recorders, live views); must be quick."""
@@ -313,6 +317,7 @@ class Runner:
             "mission": m.name,
             "controller": self.controller_name,
             "predictor": self.predictor_name,
+            "predictor_causal": bool(getattr(self.predictor, "causal", True)),
             "seed": m.seed,
             "status": self.status,
             "sim_time_s": sim_time,

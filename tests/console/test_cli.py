@@ -46,6 +46,11 @@ def test_missions_lists_the_shipped_ones(capsys: pytest.CaptureFixture) -> None:
     (["run", "setpoint", "--set", "reference.position=[2.0, 0.0, 0.7]"], "unreachable"),
     (["run", "setpoint", "--controller", "pid"], "--controller = 'pid'"),
     (["run", "setpoint", "--duration", "-1"], "duration = -1.0"),
+    (["run", "setpoint", "--predictor", "crystal-ball"], "predictor.name = 'crystal-ball': must be one of"),
+    (["run", "setpoint", "--controller", "baseline1", "--set", "controller.params.beta=-1"],
+     "controller.params.beta = -1: must be a number in [0, 10000]"),
+    (["run", "setpoint", "--controller", "mpc", "--set", "controller.params.horizon_steps=3"],
+     "controller.params.horizon_steps = 3: unknown parameter"),
 ])
 def test_invalid_input_exits_2_with_one_message(args: list[str], message: str, tmp_path: Path,
                                                 capsys: pytest.CaptureFixture) -> None:
@@ -88,3 +93,14 @@ def test_same_seed_same_mission_gives_bit_identical_telemetry(tmp_path: Path) ->
     timing = {"tick_us", "controller_us", "predictor_us"}
     for key in set(a.files) - timing:
         assert np.array_equal(a[key], b[key], equal_nan=True), key
+
+
+def test_predictor_flag_and_non_causal_label(tmp_path: Path) -> None:
+    args = ["run", "setpoint", "--controller", "mpc", "--duration", "1", "--set", "metrics.start=0.2", "--quiet"]
+    assert main(args + ["--predictor", "esn-rls", "--out", str(tmp_path / "a")]) == 0
+    m = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert m["predictor"] == "esn-rls" and m["predictor_causal"] is True
+    assert set(m["prediction_mm"]) == {"5", "10", "15", "20"}
+    assert main(args + ["--predictor", "oracle", "--out", str(tmp_path / "b")]) == 0
+    m = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert m["predictor"] == "oracle" and m["predictor_causal"] is False
