@@ -98,8 +98,10 @@ class JointHold:
         self._target: np.ndarray | None = None
 
     def reset(self, meas: Measurement, ref: ReferenceWindow) -> None:
+        # hold the joints where they are until the reference moves: no jump when switched to in
+        # flight (at a mission's start they already are the nominal-hover pose)
         self._q = np.array(meas.q, float)
-        self._target = None
+        self._target = np.array(ref.pos[0], float)
 
     def _solve(self, p_world: np.ndarray) -> np.ndarray:
         p_delta = world_to_arm_base(p_world, self.hover_pos, self.hover_rot)

@@ -450,6 +450,8 @@ class ESNRLSPredictor(ESNPredictor):
         self._count = 0
         self._target = np.empty((h, 6))
         self._steps = np.arange(1, h + 1)
+        self.rls_enabled = True
+        """False freezes W_out at its current value (the operator's RLS switch); forecasts go on."""
 
     def reset(self, meas: Measurement) -> None:
         super().reset(meas)
@@ -462,7 +464,7 @@ class ESNRLSPredictor(ESNPredictor):
         self._xi_ring[slot] = self.xi
         self._pose_ring[slot] = self.features.pose
         self._count += 1
-        if self._count > h:
+        if self._count > h and self.rls_enabled:
             old = self._count % (h + 1)  # slot of tick t - H
             idx = (old + self._steps) % (h + 1)
             y = self._target

@@ -151,3 +151,30 @@ def test_linearized_rate_carries_the_attitude() -> None:
     pred.update(m)
     roll1 = math.atan2(pred.forecast(1).rot[0, 2, 1], pred.forecast(1).rot[0, 2, 2])
     assert roll1 == pytest.approx(0.2 * DT, rel=0.05)
+
+
+def test_rls_switch_freezes_the_readout() -> None:
+    from control.esn import ESNRLSConfig, ESNRLSPredictor
+    from control.predictors import PredictorContext
+    from control.types import Measurement
+
+    p = ESNRLSPredictor(ESNRLSConfig(), PredictorContext(dt=0.002))
+    rng = np.random.default_rng(0)
+
+    def meas(k: int) -> Measurement:
+        pos = np.array([0.0, 0.0, 1.0]) + 0.002 * np.sin(0.01 * k) + 1e-4 * rng.standard_normal(3)
+        return Measurement(0.002 * k, pos, np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3),
+                           np.array([-0.124, -0.231, 0.046, 0.186]), np.zeros(4), 0.02)
+
+    p.reset(meas(0))
+    for k in range(60):
+        p.update(meas(k))
+    p.rls_enabled = False
+    frozen = p.rls.w.copy()
+    for k in range(60, 120):
+        p.update(meas(k))
+    assert np.array_equal(p.rls.w, frozen)
+    p.rls_enabled = True
+    for k in range(120, 180):
+        p.update(meas(k))
+    assert not np.array_equal(p.rls.w, frozen)
