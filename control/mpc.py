@@ -177,6 +177,8 @@ class MPCQP:
         self._e = self._z[:self.n_u].reshape(N, 3)      # a view: e is written straight into z
         self._t_col = self.pred.t[:, None]
         self._slack: dict[tuple[int, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._no_rows = (np.zeros((0, self.n_u)), np.zeros(0))
+        self._no_pairs = np.zeros(0, dtype=int)
 
     def unconstrained(self, p0: np.ndarray, v0: np.ndarray, u_prev: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
         """-H_u^-1 g_u for the tick's p0, v0 [m, m/s] (3,), u_prev [m/s^2] (3,) and y_ref (N, 3) [m]:
@@ -232,11 +234,12 @@ class MPCQP:
         n_u = self.n_u
         g_u = self.tracking.gradient(st) + self.smoothness.gradient(st)
         lb_u, ub_u = self.accel.bounds()
-        g_j, h_j = self.joints.rows(st)
-        if self.margin is not None:
+        # the cheap tests first: when they rule rows out, the (N, 4) / (N, m) selections are skipped
+        g_j, h_j = self.joints.rows(st) if self.joints.may_bind(st) else self._no_rows
+        if self.margin is not None and self.margin.may_select(st):
             steps, faces = self.margin.select(st)
         else:
-            steps = faces = np.zeros(0, dtype=int)
+            steps = faces = self._no_pairs
         n_s = len(steps)
         if n_s == 0:
             return QPProblem(self.H_u, g_u, g_j, h_j, lb_u, ub_u), 0
