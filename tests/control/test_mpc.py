@@ -451,12 +451,19 @@ def test_reference_of_a_held_pose_forecast_is_the_measured_transform():
     assert np.allclose(short, held, atol=1e-15)
 
 
-def test_damped_pinv_matches_the_lapack_formula():
+def test_damped_pinv_matches_the_svd_formula():
+    """Against V diag(s / (s^2 + d^2)) U^T (accurate even near singular configurations). Going
+    through J J^T + d^2 I costs cond(J J^T + d^2 I) digits, with LAPACK's inverse as with ours, so
+    the tolerance is 1e-14 cond max(1, |J^+|) (both stay within ~13 eps cond on 2000 draws)."""
     rng = np.random.default_rng(3)
-    for _ in range(200):
+    for _ in range(500):
         q = rng.uniform(ARM.q_min, ARM.q_max)
         _, jv = ARM.position_and_jacobian(q)
-        ref = jv.T @ np.linalg.inv(jv @ jv.T + 1e-8 * np.eye(3))
-        assert np.max(np.abs(damped_pinv(jv) - ref)) < 1e-12 * max(1.0, np.max(np.abs(ref)))
+        u, s, vt = np.linalg.svd(jv, full_matrices=False)
+        ref = vt.T @ np.diag(s / (s * s + 1e-8)) @ u.T
+        normal = jv @ jv.T + 1e-8 * np.eye(3)
+        tol = 1e-14 * np.linalg.cond(normal) * max(1.0, np.max(np.abs(ref)))
+        assert np.max(np.abs(damped_pinv(jv) - ref)) < tol
+        assert np.max(np.abs(jv.T @ np.linalg.inv(normal) - ref)) < tol      # the tolerance is LAPACK's too
     j2 = rng.normal(size=(2, 4))
     assert np.allclose(damped_pinv(j2), j2.T @ np.linalg.inv(j2 @ j2.T + 1e-8 * np.eye(2)), atol=1e-14)
