@@ -7,6 +7,7 @@
     amc serve [MISSION] [--host H] [--port P]   the web mission console (viser)
     amc bench-ui [MISSION] [--clients N] [--seconds S]   console load test with headless browsers
     amc train [--stage-seconds S] [--seed N] [--out FILE]   fit the ESN/AR predictor model (paper IV-A)
+    amc experiments [table3..table7|all] [--quick] [--out DIR] [--seeds N]   the paper's tables + figures
 
 Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted (diverged).
 """
@@ -214,6 +215,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return main_train(stage_seconds=args.stage_seconds, seed=args.seed, out=args.out, data=args.data, quiet=args.quiet)
 
 
+def _cmd_experiments(args: argparse.Namespace) -> int:
+    from console.experiments import main_experiments
+
+    return main_experiments(args.which, quick=args.quick, out=args.out, seeds=args.seeds)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `amc` argument parser."""
     p = _Parser(prog="amc", description="Aerial manipulation mission console (simulation).")
@@ -270,6 +277,15 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--data", help="npz of recorded flights: reused if it exists, else written")
     tr.add_argument("--quiet", action="store_true", help="no progress display")
     tr.set_defaults(func=_cmd_train)
+
+    ex = sub.add_parser("experiments", help="regenerate the paper's Tables III-VII and Figs. 6-8 (Markdown, CSV, PNG)")
+    ex.add_argument("which", nargs="?", default="all",
+                    choices=["table3", "table4", "table5", "table6", "table7", "all"], help="which table (default all)")
+    ex.add_argument("--quick", action="store_true",
+                    help="short runs, 2 seeds, the shipped model without training (minutes instead of ~half an hour)")
+    ex.add_argument("--out", help="output folder (default runs/experiments or runs/experiments-quick)")
+    ex.add_argument("--seeds", type=int, help="seeds per Table VI/VII cell (default 3; --quick: 2)")
+    ex.set_defaults(func=_cmd_experiments)
     return p
 
 

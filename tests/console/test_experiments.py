@@ -1,0 +1,74 @@
+"""`amc experiments`: the paper's tables regenerated (a seconds-long configuration of --quick)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from console.cli import main
+from console.experiments import (PAPER_TABLE3, TABLES, _improvement, main_experiments, run_experiments,
+                                 smoke_config)
+from console.plots import nice_ticks
+
+
+def test_improvement_as_the_paper_prints_it() -> None:
+    # Table VI, Experiment I setpoint, Baseline I kappa: 5.33 cm -> 2.08 cm is "61 %"
+    assert round(_improvement(5.33, 2.08)) == 61
+    assert math.isnan(_improvement(0.0, 1.0))
+
+
+def test_nice_ticks() -> None:
+    assert nice_ticks(0.0, 10.0, 5) == [0.0, 2.0, 4.0, 6.0, 8.0, 10.0]
+    t = nice_ticks(-0.037, 0.041, 4)
+    assert t[0] >= -0.037 and t[-1] <= 0.041 and len(t) >= 3
+
+
+def test_invalid_choices_exit_2(tmp_path, capsys) -> None:
+    assert main_experiments("table9", out=str(tmp_path)) == 2
+    assert main_experiments("table3", seeds=0, out=str(tmp_path)) == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["experiments", "table9"])
+    assert exc.value.code == 2
+
+
+@pytest.mark.slow
+def test_smoke_run_writes_every_table_and_keeps_the_ordering(tmp_path) -> None:
+    data = run_experiments(TABLES, smoke_config(), tmp_path, log=lambda msg: None)
+    for name in TABLES:
+        md = (tmp_path / f"{name}.md").read_text()
+        assert "paper" in md
+        with open(tmp_path / f"{name}.csv") as fh:
+            rows = list(csv.reader(fh))
+        assert len(rows) > 2 and any("paper" in h for h in rows[0])
+    for fig in ("fig6_forecast.png", "fig7d_errors.png", "fig8_ellipse.png"):
+        assert (tmp_path / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    summary = (tmp_path / "experiments.md").read_text()
+    assert all(f"## Table {n}" in summary for n in ("III", "IV", "V", "VI", "VII"))
+    assert "mean Euclidean error" in summary
+    json.loads((tmp_path / "results.json").read_text())
+
+    t3 = data["tables"]["table3"]
+    assert set(PAPER_TABLE3) - set(t3) == {"gpr", "svr-linear", "svr-rbf"}  # not registered: listed as not run
+    assert "not run" in (tmp_path / "table3.md").read_text()
+    # the learned forecast beats holding the pose at i = 20 on every stage
+    for stage, cell in t3["esn-rls"].items():
+        assert cell["mean_mm"] < t3["none"][stage]["mean_mm"], stage
+    t5 = data["tables"]["table5"]["esn-rls"]
+    assert np.all(np.isfinite(t5["20"])) and t5["20"][0] > t5["5"][0] > 0  # error grows with the horizon
+    t4 = data["tables"]["table4"]
+    assert t4["esn-rls"]["mean_ms"] > t4["none"]["mean_ms"] > 0
+
+    sp = data["tables"]["table6"]["setpoint"]
+    mu = {k: sp[k]["ee_mm"]["mu"]["mean"] for k in ("proposed", "baseline1", "baseline2")}
+    assert mu["proposed"] < mu["baseline2"] < mu["baseline1"], mu
+    assert all(v > 0 for v in sp["baseline1"]["improvement_pct"])
+
+    t7 = data["tables"]["table7"]
+    assert list(t7) == ["I", "II", "III", "IV", "V", "VI", "VII"]
+    for phase in t7.values():  # the arm keeps the end-effector well inside the UAV's excursion
+        assert phase["ee"]["mu"]["mean"] < phase["uav"]["mu"]["mean"]
+        assert phase["ee"]["mu"]["mean"] < 20.0
