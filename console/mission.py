@@ -247,7 +247,7 @@ def initial_joints(mission: Mission) -> np.ndarray:
     return ARM.ik(world_to_arm_base(p0, np.asarray(mission.hover), rot), q_init=np.zeros(4))
 
 
-def _validate(m: Mission) -> None:
+def _validate(m: Mission, check_reach: bool = True) -> None:
     if not m.name or not isinstance(m.name, str):
         raise MissionError("name", m.name, "must be a non-empty string")
     if not 0.1 <= m.duration <= 36000.0:
@@ -269,6 +269,8 @@ def _validate(m: Mission) -> None:
         m.lab_config(np.zeros(4))
     except SimConfigError as exc:
         raise MissionError(exc.field, exc.value, exc.allowed) from exc
+    if not check_reach:
+        return
     # every point of the reference must be reachable from the nominal hover pose
     rot = euler_to_mat(0.0, 0.0, m.yaw)
     traj = m.reference.build()
@@ -429,8 +431,10 @@ def resolve_mission(name_or_path: str) -> Path:
     raise MissionError("mission", name_or_path, f"is neither a shipped mission ({', '.join(shipped)}) nor a file")
 
 
-def with_overrides(m: Mission, **changes: Any) -> Mission:
-    """A validated copy of a mission with top-level fields replaced."""
+def with_overrides(m: Mission, check_reach: bool = True, **changes: Any) -> Mission:
+    """A validated copy of a mission with top-level fields replaced. `check_reach=False` skips
+    the inverse-kinematics check of every reference point (a few ms each), for callers that have
+    already kept the points inside the safe workspace, which lies inside the reachable one."""
     new = replace(m, **changes)
-    _validate(new)
+    _validate(new, check_reach)
     return new

@@ -619,7 +619,9 @@ class Session:
                 if target_is_safe(cand, self.region):
                     new = cand
                     break
-        new = with_overrides(new)   # full validation (IK reachability of every key point)
+        # validated; the points are inside the safe region, itself inside the reachable
+        # workspace, so the slow IK check of every point is skipped: a drag must not stall the tick
+        new = with_overrides(new, check_reach=False)
         self.mission = new
         r = self.runner
         r.mission = new

@@ -293,7 +293,11 @@ def test_concurrent_users_cannot_crash_the_simulation(server, workspace) -> None
             t.start()
         for t in threads:
             t.join()
-        time.sleep(0.3)
+        # the simulation thread may still be applying the last commands it took from the queue
+        # (a reset rebuilds the runner: tens of ms, more on a loaded machine)
+        deadline = time.time() + 20.0
+        while not (s.status.state == "running" and s.status.t > 0.05) and time.time() < deadline:
+            time.sleep(0.05)
         t0 = s.status.t
         time.sleep(0.4)
         assert s.status.t > t0 and s.status.state == "running"

@@ -21,7 +21,7 @@ def test_run_writes_metrics_and_telemetry(tmp_path: Path, capsys: pytest.Capture
                  "--quiet"])
     assert code == 0
     line = capsys.readouterr().out.strip()
-    assert line.startswith("setpoint [hold, seed 0] ok: EE kappa/mu/sigma")
+    assert line.startswith("setpoint [mpc, seed 0] ok: EE kappa/mu/sigma")
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert METRIC_KEYS <= set(m)
     assert m["status"] == "ok" and m["sim_time_s"] == pytest.approx(2.0)
