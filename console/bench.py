@@ -6,7 +6,8 @@ machine. Sections:
   ProxQP where installed) and reports per-solve median and p99 and the largest difference between
   their solutions and ours;
 - `loop`: the real-time factor of the full loop (physics, autopilot, sensors, MPC, predictor
-  `none`) and of the lab alone (`hold`), headless and unpaced.
+  `none`), of the proposed stack (MPC + ESN-RLS) and of the lab alone (`hold`), headless and
+  unpaced.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ __all__ = ["record_problems", "run_bench", "format_bench"]
 def record_problems(seconds: float = 4.0, mission: str = "ellipse", seed: int = 0) -> list[QPProblem]:
     """The QP problems the MPC built over `seconds` of a real run (after 1 s of settling)."""
     m = load_mission(resolve_mission(mission), [f"duration={seconds + 1.0}", "metrics.start=0",
-                                                 f"seed={seed}", 'controller.name="mpc"'])
+                                                 f"seed={seed}", 'controller.name="mpc"', 'predictor.name="none"'])
     runner = Runner(m)
     ctrl = runner.controller
     assert isinstance(ctrl, MPCController)
@@ -40,9 +41,10 @@ def record_problems(seconds: float = 4.0, mission: str = "ellipse", seed: int = 
     return ctrl.recorder
 
 
-def _loop_rtf(mission: str, controller: str, seconds: float) -> float:
+def _loop_rtf(mission: str, controller: str, seconds: float, predictor: str = "none") -> float:
     m = load_mission(resolve_mission(mission), [f"duration={seconds}", "metrics.start=0",
-                                                 f'controller.name="{controller}"'])
+                                                 f'controller.name="{controller}"', "controller.params={}",
+                                                 f'predictor.name="{predictor}"', "predictor.params={}"])
     runner = Runner(m)
     t0 = time.perf_counter()
     while runner.tick():
@@ -73,6 +75,7 @@ def run_bench(seconds: float = 4.0, loop_seconds: float = 10.0) -> dict[str, Any
         mpc["speedup_vs_qpsolvers"] = mpc["qpsolvers_piqp"]["median_us"] / ours["median_us"]
     loop = {
         "realtime_factor": _loop_rtf("ellipse", "mpc", loop_seconds),
+        "proposed_realtime_factor": _loop_rtf("ellipse", "mpc", loop_seconds, "esn-rls"),
         "lab_realtime_factor": _loop_rtf("hold", "hold", loop_seconds),
         "sim_seconds": loop_seconds,
     }
@@ -95,5 +98,6 @@ def format_bench(b: dict[str, Any]) -> str:
         lines.append(f"ours vs qpsolvers-piqp: {mpc['speedup_vs_qpsolvers']:.2f}x faster (median)")
     lp = b["loop"]
     lines.append(f"full loop (ellipse, mpc, predictor none): {lp['realtime_factor']:.1f}x real time; "
+                 f"proposed (mpc + esn-rls): {lp['proposed_realtime_factor']:.1f}x; "
                  f"lab alone (hold): {lp['lab_realtime_factor']:.1f}x")
     return "\n".join(lines)
