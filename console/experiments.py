@@ -156,11 +156,11 @@ def full_config(seeds: int | None = None) -> ExperimentConfig:
 
 
 def quick_config(seeds: int | None = None) -> ExperimentConfig:
-    """Minutes, not half an hour: 15 s runs, 2 seeds (oracle on one), 6 s stages, the shipped model,
-    4 s gain-schedule phases."""
+    """Minutes, not a quarter of an hour: 20 s runs, 2 seeds (oracle on one), 8 s stages, the shipped
+    model, 4 s gain-schedule phases."""
     n = 2 if seeds is None else seeds
-    return ExperimentConfig(mode="quick", seeds=tuple(range(n)), run_duration=15.0, metrics_start=5.0,
-                            stage_seconds=6.0, collect_seed=100, train=False, timing_repeats=10, phase_seconds=4.0,
+    return ExperimentConfig(mode="quick", seeds=tuple(range(n)), run_duration=20.0, metrics_start=5.0,
+                            stage_seconds=8.0, collect_seed=100, train=False, timing_repeats=10, phase_seconds=4.0,
                             phase_settle=5.0, oracle_seeds=1)
 
 
@@ -717,7 +717,7 @@ def fig6_forecast(tel: dict[str, np.ndarray], path: Path, seconds: float) -> Pat
     held = (pos[sel - h] - hover) * 1000.0  # what 'none' would have said
     err = np.linalg.norm(pred - truth, axis=1)
     err_hold = np.linalg.norm(held - truth, axis=1)
-    cv = Canvas(1000, 760, "Fig. 6: online prediction of the UAV motion at i = 10 ahead, Experiment I (setpoint), "
+    cv = Canvas(1000, 700, "Fig. 6: online prediction of the UAV motion at i = 10 ahead, Experiment I (setpoint), "
                 "MPC + ESN-RLS",
                 f"true UAV position vs the forecast made 10 ticks (20 ms) earlier, minus the hover setpoint; mean "
                 f"|error| over the window: ESN-RLS {err.mean():.3f} mm, pose held (none) {err_hold.mean():.3f} mm")
