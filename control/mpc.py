@@ -49,7 +49,7 @@ from control.types import ArmCommand, ControlConfigError, Forecast, Measurement,
 if TYPE_CHECKING:  # control.controllers imports this module for its registry
     from control.controllers import ControlContext, SafeRegion
 
-__all__ = ["MPCConfig", "MPCQP", "MPCController", "damped_pinv"]
+__all__ = ["MPCConfig", "MPCQP", "MPCController", "damped_pinv", "pitch_task_rate"]
 
 _HISTORY = 100_000
 """Per-solve statistics kept (the most recent ones) [-]."""
@@ -103,6 +103,15 @@ class MPCConfig:
     """Skip the solver when the unconstrained optimum -H^-1 g (H on u is constant, factored once)
     satisfies every bound and row: it is then the exact constrained optimum (KKT with zero
     multipliers). False sends every problem to the backend."""
+    tool_pitch: float | None = None
+    """Orientation task in the arm's null space, off (None) by default: hold the tool pitch
+    q2 + q3 + q4 at this value [rad] (-pi/2: pointing down, the peg-in-hole missions). The MPC
+    controls the end-effector position only and J_v^+ leaves the redundant DOF free, so the pitch
+    drifts as the arm moves; with the task, eq. 28's joint rate gets
+    (I - J_v^+ J_v) g k (pitch* - pitch) / (g^T (I - J_v^+ J_v) g), g = [0, 1, 1, 1], which
+    moves the end-effector only to second order."""
+    tool_pitch_gain: float = 5.0
+    """Rate k of the tool-pitch task [1/s]."""
     def __post_init__(self) -> None:
         if not isinstance(self.horizon, int) or isinstance(self.horizon, bool) or not 1 <= self.horizon <= 30:
             raise ControlConfigError("mpc.horizon", self.horizon, "must be an integer in [1, 30]")
@@ -112,6 +121,9 @@ class MPCConfig:
         _check("d0", self.d0, 0.0, 0.1)
         _check("u_max", self.u_max, 0.1, 200.0)
         _check("varsigma", self.varsigma, 0.0, 100.0)
+        if self.tool_pitch is not None:
+            _check("tool_pitch", self.tool_pitch, -math.pi, math.pi)
+        _check("tool_pitch_gain", self.tool_pitch_gain, 0.0, 100.0)
         _check("joint_margin", self.joint_margin, 0.0, 0.5)
         _check("refine_factor", self.refine_factor, 1.0, 1e4)
         if not isinstance(self.shortcut, bool):
@@ -139,6 +151,19 @@ def damped_pinv(j: np.ndarray, damping: float = 1e-4) -> np.ndarray:
     r = 1.0 / (a * c00 + b * c01 + c * c02)
     inv = np.array(((c00 * r, c01 * r, c02 * r), (c01 * r, c11 * r, c12 * r), (c02 * r, c12 * r, c22 * r)))
     return j.T @ inv
+
+
+_PITCH_GRAD = np.array([0.0, 1.0, 1.0, 1.0])
+
+
+def pitch_task_rate(q: np.ndarray, jv: np.ndarray, jp: np.ndarray, pitch: float, gain: float) -> np.ndarray:
+    """Joint rate [rad/s], shape (4,), in the null space of J_v (3, 4) (J_v^+ = jp, (4, 3)) that
+    brings the tool pitch q2 + q3 + q4 to `pitch` [rad] at rate `gain` [1/s] (MPCConfig.tool_pitch)."""
+    n = _PITCH_GRAD - jp @ (jv @ _PITCH_GRAD)
+    g = float(_PITCH_GRAD @ n)
+    if g < 1e-6:                   # the pitch cannot move without moving the end-effector
+        return np.zeros(4)
+    return n * (gain * (pitch - float(q[1] + q[2] + q[3])) / g)
 
 
 class MPCQP:
@@ -380,6 +405,8 @@ class MPCController:
         # Remark 3 / eq. 28: apply the first acceleration only (new arrays: st and _last_from keep theirs)
         v = v0 + dt * u0
         qdot = jp @ v
+        if cfg.tool_pitch is not None:
+            qdot += pitch_task_rate(q_nom, jv, jp, cfg.tool_pitch, cfg.tool_pitch_gain)
         self._v = v
         self._q_nom = q_nom + dt * qdot
         qdot -= st.dq_corr
