@@ -6,6 +6,8 @@
     amc bench [--json]                speed of the MPC's QP path and of the full loop
     amc serve [MISSION] [--host H] [--port P]   the web mission console (viser)
     amc bench-ui [MISSION] [--clients N] [--seconds S]   console load test with headless browsers
+    amc replay SESSION [--port P]     play a recorded session (viser's player on 127.0.0.1)
+    amc report SESSION [--out DIR]    plots (PNG) and summary.md of a recorded session
     amc train [--stage-seconds S] [--seed N] [--out FILE]   fit the ESN/AR predictor model (paper IV-A)
     amc experiments [table3..table7|all] [--quick] [--out DIR] [--seeds N]   the paper's tables + figures
 
@@ -124,6 +126,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"amc: error: --out = {str(out)!r}: cannot create the folder ({exc.strerror})", file=sys.stderr)
         return EXIT_INVALID
+    recorder = _start_recording(args.record, runner) if args.record else None
     progress = None if args.quiet else _progress_printer(sys.stderr)
     try:
         result = runner.run(progress)
@@ -134,6 +137,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from console.runner import RunResult
 
         result = RunResult(runner.metrics(float("nan")), runner.telemetry)
+    if recorder is not None:
+        _stop_recording(recorder, result.metrics)
     write_metrics(result.metrics, out / "metrics.json")
     result.telemetry.save(out / "telemetry.npz")
     m = result.metrics
@@ -146,6 +151,48 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(line + f"  ({m.get('reason', '')})")
         return EXIT_ABORTED
     print(line)
+    return EXIT_OK
+
+
+def _start_recording(folder: str, runner: Any) -> Any:
+    """A SessionRecorder on the runner; a failure is printed and the run goes on."""
+    from console.recording import SessionRecorder
+
+    rec = SessionRecorder(on_error=lambda msg: print(f"amc: recording failed: {msg}", file=sys.stderr, flush=True))
+    rec.start(folder, runner)
+    return rec
+
+
+def _stop_recording(rec: Any, metrics: dict[str, Any]) -> None:
+    try:
+        folder = rec.stop(metrics)
+    except KeyboardInterrupt:   # a second Ctrl-C: the telemetry is readable up to its last flush
+        print("amc: recording interrupted while finishing", file=sys.stderr)
+        return
+    if rec.error is None:
+        print(f"recording: {folder} ({rec.rows} ticks)", file=sys.stderr)
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from console.replay import serve_replay
+
+    try:
+        serve_replay(args.session, port=args.port)
+    except (OSError, ValueError) as exc:
+        print(f"amc: error: replay {args.session!r}: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    return EXIT_OK
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from console.report import write_report
+
+    try:
+        summary = write_report(args.session, args.out)
+    except (OSError, ValueError) as exc:
+        print(f"amc: error: report {args.session!r}: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    print(f"report: {summary}")
     return EXIT_OK
 
 
@@ -239,7 +286,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a mission field, e.g. --set autopilot.kp_xy=5 (repeatable)")
     r.add_argument("--out", help="output folder (default runs/<mission>-<controller>-seed<N>)")
     r.add_argument("--quiet", action="store_true", help="no progress display")
+    r.add_argument("--record", metavar="DIR",
+                   help="also record the session into DIR (mission.toml, metrics.json, telemetry.mcap, scene.viser)")
     r.set_defaults(func=_cmd_run)
+
+    rp = sub.add_parser("replay", help="play a recorded session's scene.viser in the browser (serves 127.0.0.1)")
+    rp.add_argument("session", help="a session folder (from --record or the console) or a .viser file")
+    rp.add_argument("--port", type=int, default=0, help="port (default: a free one)")
+    rp.set_defaults(func=_cmd_replay)
+
+    rr = sub.add_parser("report", help="PNG plots and a Markdown summary of a recorded session")
+    rr.add_argument("session", help="a session folder")
+    rr.add_argument("--out", help="output folder (default SESSION/report)")
+    rr.set_defaults(func=_cmd_report)
 
     a = sub.add_parser("analyze", help="analyses of the model")
     a.add_argument("what", choices=["servo", "amplification", "workspace"],

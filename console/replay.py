@@ -1,0 +1,303 @@
+"""Replay of a recorded session: scene.viser (built from the recorded frames) and a loopback
+server that plays it in viser's own client.
+
+viser ships its client as one self-contained page, `viser/client/build/index.html` inside the
+installed package (the JavaScript is zstd-compressed inside it). Opened with
+`?playbackPath=<url of a .viser file>` it fetches the file and plays it (FilePlayback.tsx:
+play/pause, speed, a time slider, looping) without any websocket. `serve_replay` serves exactly
+two things on 127.0.0.1: that page at `/` and the session's scene at `/scene.viser`, and
+prints `http://127.0.0.1:PORT/?playbackPath=/scene.viser`.
+
+`write_scene` turns recorded `SceneFrames` into the .viser file with viser's scene serializer
+(`ViserServer.get_scene_serializer()`, `insert_sleep(dt)` between frames of simulated time,
+`serialize()`): a private server on a free loopback port that no client ever sees builds the
+scene through the public scene API (console/scene.py's batched bodies included).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import http.server
+import sys
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SceneFrames", "write_scene", "scene_from_mcap", "client_build", "serve_replay", "ReplayServer",
+           "ensure_scene", "SCENE_HZ", "TRAIL_SECONDS"]
+
+SCENE_HZ = 30.0
+"""Scene frames per second of simulated time [Hz]."""
+TRAIL_SECONDS = 0.5
+"""The end-effector's path in the scene is added in pieces of this much simulated time [s]."""
+
+
+@dataclass
+class SceneFrames:
+    """Scene frames of one recording (what scene.viser plays)."""
+
+    body_names: list[str]
+    t: list[float] = field(default_factory=list)
+    xpos: list[np.ndarray] = field(default_factory=list)
+    """Body positions per frame, shape (nbody, 3) [m]."""
+    xquat: list[np.ndarray] = field(default_factory=list)
+    """Body orientations per frame (w, x, y, z), shape (nbody, 4)."""
+    ee: list[np.ndarray] = field(default_factory=list)
+    ee_ref: list[np.ndarray] = field(default_factory=list)
+    forecast: list[np.ndarray] = field(default_factory=list)
+    """Predicted UAV positions, shape (N, 3) [m]."""
+    plan: list[np.ndarray] = field(default_factory=list)
+    """The MPC's end-effector path in the world, shape (N, 3) [m], or (0, 3)."""
+    references: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    """(time [s], reference path (M, 3) [m]) at the start and after each change."""
+
+
+
+# ------------------------------------------------------------------------------ scene.viser
+def _segments(p: np.ndarray) -> np.ndarray:
+    p = np.asarray(p, np.float32)
+    if len(p) < 2:
+        p = np.vstack((p, p)) if len(p) else np.zeros((2, 3), np.float32)
+    return np.stack((p[:-1], p[1:]), axis=1)
+
+
+def write_scene(path: Path | str, model: Any, frames: SceneFrames, workspace: Any = None,
+                hover: tuple[float, float, float] = (0.0, 0.0, 1.0), yaw: float = 0.0) -> Path:
+    """Write scene.viser from recorded frames: the MuJoCo bodies (batched, console/scene.py),
+    the reference path (redrawn after each change), the end-effector's path so far, the
+    forecast, the MPC's plan and the workspace cloud (once), with sleeps of the frames'
+    simulated time so viser's player runs at the real pace. Uses a private viser server on a
+    free loopback port that no client ever sees.
+
+    Args:
+        model: the MuJoCo model the frames' bodies belong to.
+        workspace: anything with `points` (K, 3) in F_Delta [m] and `density` (K,), or None.
+        hover, yaw: the nominal hover pose [m], [rad] the workspace cloud is placed at.
+    """
+    import viser
+
+    from console.scene import BodyScene
+
+    path = Path(path)
+    with contextlib.redirect_stdout(io.StringIO()):   # viser prints a banner whatever `verbose` says
+        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        sc = server.scene
+        n = len(frames.t)
+        if n == 0:
+            raise ValueError("no scene frames recorded")
+        server.initial_camera.position = (1.25, -1.15, 1.3)
+        server.initial_camera.look_at = (0.2, 0.0, 0.85)
+        sc.add_grid("/grid", width=8.0, height=8.0, cell_size=0.25, section_size=1.0, position=(0.0, 0.0, 0.001))
+        bodies = BodyScene(sc, model, frames.xpos[0], frames.xquat[0], root="/mujoco")
+        if workspace is not None:
+            from control.frames import euler_to_mat, mat_to_quat
+
+            from control.frames import arm_base_pose
+
+            origin, rot = arm_base_pose(np.asarray(hover, float), euler_to_mat(0.0, 0.0, float(yaw)))
+            dens = np.asarray(workspace.density, float)
+            dn = (dens - dens.min()) / max(1e-12, float(np.ptp(dens)))
+            cols = (np.stack([dn, 0.3 + 0.4 * (1 - dn), 1.0 - dn], axis=1) * 255).astype(np.uint8)
+            sc.add_point_cloud("/workspace", points=np.asarray(workspace.points, np.float32), colors=cols,
+                               point_size=0.003, point_shape="circle", position=tuple(float(v) for v in origin),
+                               wxyz=tuple(float(v) for v in mat_to_quat(rot)))
+        refs = list(frames.references)
+        ref_i = 0
+        h_ref = None
+
+        def draw_ref(points: np.ndarray) -> Any:
+            return sc.add_line_segments("/trajectories/reference", points=_segments(points), colors=(220, 40, 40),
+                                        thickness=1.5, thickness_units="screen")
+
+        if refs and refs[0][0] <= frames.t[0] + 1e-9:
+            h_ref = draw_ref(refs[0][1])
+            ref_i = 1
+        f0 = np.asarray(frames.forecast[0], np.float32)
+        h_fc = sc.add_point_cloud("/uav_forecast", points=f0, colors=(255, 140, 0), point_size=0.008,
+                                  point_shape="circle")
+        p0 = frames.plan[0] if len(frames.plan) and len(frames.plan[0]) else frames.ee[0][None, :]
+        h_plan = sc.add_point_cloud("/mpc/plan", points=np.asarray(p0, np.float32), colors=(20, 170, 60),
+                                    point_size=0.004, point_shape="circle")
+        h_ee = sc.add_icosphere("/ee/actual", radius=0.006, color=(30, 90, 220), position=tuple(frames.ee[0]))
+        h_des = sc.add_icosphere("/ee/desired", radius=0.006, color=(220, 40, 40), opacity=0.6,
+                                 position=tuple(frames.ee_ref[0]))
+        h_trail = sc.add_line_segments("/trajectories/actual/current", points=_segments(frames.ee[0][None, :]),
+                                       colors=(30, 90, 220), thickness=2.0, thickness_units="screen")
+        ser = server.get_scene_serializer()
+        per_piece = max(2, int(round(TRAIL_SECONDS * SCENE_HZ)))
+        piece_start, pieces = 0, 0
+        for i in range(n):
+            if i > 0:
+                ser.insert_sleep(max(0.0, frames.t[i] - frames.t[i - 1]))
+            with server.atomic():
+                while ref_i < len(refs) and refs[ref_i][0] <= frames.t[i] + 1e-9:
+                    if h_ref is not None:
+                        h_ref.remove()
+                    h_ref = draw_ref(refs[ref_i][1])
+                    ref_i += 1
+                bodies.update(frames.xpos[i], frames.xquat[i])
+                h_ee.position = tuple(float(v) for v in frames.ee[i])
+                h_des.position = tuple(float(v) for v in frames.ee_ref[i])
+                h_fc.points = np.asarray(frames.forecast[i], np.float32)
+                if i < len(frames.plan) and len(frames.plan[i]):
+                    h_plan.points = np.asarray(frames.plan[i], np.float32)
+                if i - piece_start + 1 >= per_piece:   # the path so far grows in fixed pieces
+                    sc.add_line_segments(f"/trajectories/actual/p{pieces:05d}",
+                                         points=_segments(np.asarray(frames.ee[piece_start:i + 1])),
+                                         colors=(30, 90, 220), thickness=2.0, thickness_units="screen")
+                    pieces += 1
+                    piece_start = i
+                    h_trail.points = _segments(np.asarray(frames.ee[i:i + 1]))
+                elif i > piece_start:
+                    h_trail.points = _segments(np.asarray(frames.ee[piece_start:i + 1]))
+        data = ser.serialize()
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
+    path.write_bytes(data)
+    return path
+
+
+def scene_from_mcap(mcap_path: Path | str) -> SceneFrames:
+    """The scene frames recorded in a telemetry.mcap (to rebuild scene.viser after a crash)."""
+    from console.mcap_io import read_mcap
+
+    d = read_mcap(mcap_path, topics=("/scene/frame", "/scene/reference"),
+                  keep_messages=("/scene/frame", "/scene/reference"))
+    names = d.metadata.get("scene", {}).get("body_names", "").split(",")
+    fr = SceneFrames(names)
+    for m in d.messages.get("/scene/frame", []):
+        fr.t.append(float(m["t"]))
+        fr.xpos.append(np.asarray(m["body_position"], float))
+        fr.xquat.append(np.asarray(m["body_orientation"], float))
+        fr.ee.append(np.asarray(m["ee"], float))
+        fr.ee_ref.append(np.asarray(m["ee_desired"], float))
+        fr.forecast.append(np.asarray(m["forecast"], float).reshape(-1, 3))
+        fr.plan.append(np.asarray(m["plan"], float).reshape(-1, 3))
+    for m in d.messages.get("/scene/reference", []):
+        fr.references.append((float(m["t"]), np.asarray(m["points"], float).reshape(-1, 3)))
+    return fr
+
+
+
+
+# ------------------------------------------------------------------------------ serving
+def client_build() -> Path:
+    """viser's built client page (index.html) inside the installed package."""
+    import viser
+
+    p = Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
+    if not p.is_file():
+        raise FileNotFoundError(f"viser's client build is missing ({p}); reinstall viser")
+    return p
+
+
+def ensure_scene(session: Path | str) -> Path:
+    """The session's scene.viser, rebuilt from telemetry.mcap's /scene/frame topic (and the
+    mission file's model) when it is missing, e.g. after the recording process was killed."""
+    folder = Path(session)
+    scene = folder / "scene.viser"
+    if scene.is_file():
+        return scene
+    mcap = folder / "telemetry.mcap"
+    if not mcap.is_file():
+        raise FileNotFoundError(f"{folder}: neither scene.viser nor telemetry.mcap")
+    import mujoco
+
+    from assets import LAB_XML
+    from console.mission import load_mission
+
+    frames = scene_from_mcap(mcap)
+    mission = load_mission(folder / "mission.toml") if (folder / "mission.toml").is_file() else None
+    model = mujoco.MjModel.from_xml_path(str(LAB_XML))
+    if frames.xpos and frames.xpos[0].shape[0] != model.nbody:
+        raise ValueError(f"{mcap}: frames have {frames.xpos[0].shape[0]} bodies, the lab model {model.nbody}")
+    from console.analysis import compute_workspace
+
+    hover, yaw = (mission.hover, mission.yaw) if mission is not None else ((0.0, 0.0, 1.0), 0.0)
+    return write_scene(scene, model, frames, compute_workspace(), hover, yaw)
+
+
+class _Handler(http.server.BaseHTTPRequestHandler):
+    routes: dict[str, tuple[Path, str]] = {}
+
+    def do_GET(self) -> None:  # noqa: N802 (http.server's name)
+        path = self.path.split("?", 1)[0]
+        if path not in self.routes:
+            self.send_error(404, "not part of this replay")
+            return
+        file, ctype = self.routes[path]
+        try:
+            data = file.read_bytes()
+        except OSError as exc:
+            self.send_error(500, f"cannot read {file.name}: {exc.strerror}")
+            return
+        self.send_response(200)
+        self.send_header("Content-Type", ctype)
+        self.send_header("Content-Length", str(len(data)))
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+        try:
+            self.wfile.write(data)
+        except (BrokenPipeError, ConnectionResetError):
+            pass
+
+    def log_message(self, format: str, *args: Any) -> None:  # quiet
+        pass
+
+
+class ReplayServer:
+    """Serves viser's client and one .viser file on 127.0.0.1 (port 0: a free one)."""
+
+    def __init__(self, scene: Path | str, port: int = 0, host: str = "127.0.0.1") -> None:
+        self.scene = Path(scene)
+        routes = {"/": (client_build(), "text/html; charset=utf-8"),
+                  "/index.html": (client_build(), "text/html; charset=utf-8"),
+                  "/scene.viser": (self.scene, "application/octet-stream")}
+        handler = type("ReplayHandler", (_Handler,), {"routes": routes})
+        self.httpd = http.server.ThreadingHTTPServer((host, port), handler)
+        self.httpd.daemon_threads = True
+        self.host = host
+        self.port = int(self.httpd.server_address[1])
+        self._thread: threading.Thread | None = None
+
+    @property
+    def url(self) -> str:
+        """The page that plays the scene."""
+        return f"http://{self.host}:{self.port}/?playbackPath=/scene.viser"
+
+    def start(self) -> "ReplayServer":
+        self._thread = threading.Thread(target=self.httpd.serve_forever, name="amc-replay", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self.httpd.shutdown()
+        self.httpd.server_close()
+        if self._thread is not None:
+            self._thread.join(5.0)
+
+
+def serve_replay(session: Path | str, port: int = 0, block: bool = True, out: Any = sys.stdout) -> ReplayServer:
+    """Serve a session folder's scene (or a .viser file) on loopback and print the URL; with
+    block=True until Ctrl-C."""
+    import time
+
+    p = Path(session)
+    scene = p if p.suffix == ".viser" else ensure_scene(p)
+    srv = ReplayServer(scene, port=port).start()
+    print(f"amc replay: {srv.url}  ({scene}; Ctrl-C to stop)", file=out, flush=True)
+    if block:
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            srv.stop()
+    return srv
