@@ -214,7 +214,12 @@ def ensure_scene(session: Path | str) -> Path:
 
     frames = scene_from_mcap(mcap)
     mission = load_mission(folder / "mission.toml") if (folder / "mission.toml").is_file() else None
-    model = mujoco.MjModel.from_xml_path(str(LAB_XML))
+    xml = LAB_XML
+    if mission is not None and getattr(mission, "scene", None):   # the mission's own MJCF scene
+        from assets import asset_path
+
+        xml = asset_path(mission.scene)
+    model = mujoco.MjModel.from_xml_path(str(xml))
     if frames.xpos and frames.xpos[0].shape[0] != model.nbody:
         raise ValueError(f"{mcap}: frames have {frames.xpos[0].shape[0]} bodies, the lab model {model.nbody}")
     from console.analysis import compute_workspace
