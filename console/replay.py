@@ -34,6 +34,8 @@ SCENE_HZ = 30.0
 """Scene frames per second of simulated time [Hz]."""
 TRAIL_SECONDS = 0.5
 """The end-effector's path in the scene is added in pieces of this much simulated time [s]."""
+WORKSPACE_POINTS = 4000
+"""Points of the workspace cloud drawn in the replay (evenly subsampled)."""
 
 
 @dataclass
@@ -100,11 +102,14 @@ def write_scene(path: Path | str, model: Any, frames: SceneFrames, workspace: An
             from control.frames import arm_base_pose
 
             origin, rot = arm_base_pose(np.asarray(hover, float), euler_to_mat(0.0, 0.0, float(yaw)))
-            dens = np.asarray(workspace.density, float)
+            pts, dens = np.asarray(workspace.points, np.float32), np.asarray(workspace.density, float)
+            if len(pts) > WORKSPACE_POINTS:   # a light cloud: the arm stays visible through it
+                keep = np.linspace(0, len(pts) - 1, WORKSPACE_POINTS).astype(int)
+                pts, dens = pts[keep], dens[keep]
             dn = (dens - dens.min()) / max(1e-12, float(np.ptp(dens)))
-            cols = (np.stack([dn, 0.3 + 0.4 * (1 - dn), 1.0 - dn], axis=1) * 255).astype(np.uint8)
-            sc.add_point_cloud("/workspace", points=np.asarray(workspace.points, np.float32), colors=cols,
-                               point_size=0.003, point_shape="circle", position=tuple(float(v) for v in origin),
+            cols = (np.stack([0.55 + 0.45 * dn, 0.75 - 0.35 * dn, 1.0 - 0.6 * dn], axis=1) * 255).astype(np.uint8)
+            sc.add_point_cloud("/workspace", points=pts, colors=cols,
+                               point_size=0.002, point_shape="circle", position=tuple(float(v) for v in origin),
                                wxyz=tuple(float(v) for v in mat_to_quat(rot)))
         refs = list(frames.references)
         ref_i = 0

@@ -1,0 +1,122 @@
+"""`amc replay`: the loopback server (viser's client page and the session's scene.viser), the
+scene rebuilt from telemetry.mcap after a crash, and a real headless Chromium playing the
+recording until the robot's nodes are in the scene tree and moving.
+
+Without Chromium (or the playwright package) the browser test is skipped with the reason,
+unless CI=true, where a missing browser is a failure."""
+
+from __future__ import annotations
+
+import os
+import urllib.error
+import urllib.request
+from pathlib import Path
+from typing import Any, Iterator
+
+import pytest
+
+from console.recording import SessionRecorder
+from console.replay import ReplayServer, client_build, ensure_scene
+from console.runner import Runner
+
+from tests.conftest import mission as shipped
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", "--no-first-run", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
+UAV_NODE = "/mujoco/uav/opaque"
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 2 s recorded setpoint flight (MPC), scene included."""
+    from console.analysis import compute_workspace
+
+    with pytest.MonkeyPatch.context() as mp:
+        if "AMC_CACHE_DIR" not in os.environ:
+            mp.setenv("AMC_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "amc-cache"))
+        ws = compute_workspace()
+        r = Runner(shipped("setpoint", "duration=2", "metrics.start=0.5"), safe_region=ws.region)
+        rec = SessionRecorder(workspace=ws)
+        folder = tmp_path_factory.mktemp("replay") / "setpoint"
+        assert rec.start(folder, r)
+        r.run()
+        rec.stop()
+        assert rec.error is None, rec.error
+    return folder
+
+
+def _get(url: str) -> tuple[int, bytes]:
+    try:
+        with urllib.request.urlopen(url, timeout=10) as resp:
+            return resp.status, resp.read()
+    except urllib.error.HTTPError as exc:
+        return exc.code, b""
+
+
+def test_the_server_serves_the_client_and_the_scene_on_loopback(session: Path) -> None:
+    srv = ReplayServer(session / "scene.viser").start()
+    try:
+        assert srv.host == "127.0.0.1" and srv.url == f"http://127.0.0.1:{srv.port}/?playbackPath=/scene.viser"
+        status, page = _get(f"http://127.0.0.1:{srv.port}/")
+        assert status == 200 and page == client_build().read_bytes()
+        status, scene = _get(f"http://127.0.0.1:{srv.port}/scene.viser")
+        assert status == 200 and scene == (session / "scene.viser").read_bytes()
+        assert _get(f"http://127.0.0.1:{srv.port}/../metrics.json")[0] == 404
+    finally:
+        srv.stop()
+
+
+def test_a_missing_scene_is_rebuilt_from_the_telemetry(session: Path, tmp_path: Path) -> None:
+    crashed = tmp_path / "crashed"
+    crashed.mkdir()
+    for name in ("telemetry.mcap", "mission.toml"):
+        (crashed / name).write_bytes((session / name).read_bytes())
+    scene = ensure_scene(crashed)
+    size, orig = scene.stat().st_size, (session / "scene.viser").stat().st_size
+    assert scene == crashed / "scene.viser" and 0.5 * orig < size < 1.5 * orig
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    def unavailable(reason: str) -> None:
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(f"{reason} (CI=true: browser tests must run)")
+        pytest.skip(f"{reason}; install it (apt-get install chromium; pip install playwright) or set CI=true")
+
+    if not Path(CHROMIUM).exists():
+        unavailable(f"Chromium not found at {CHROMIUM}")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        unavailable("the playwright Python package is not installed")
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+        yield b
+        b.close()
+
+
+def test_chromium_plays_the_recording_with_the_robot_moving(session: Path, browser: Any) -> None:
+    srv = ReplayServer(session / "scene.viser").start()
+    page = browser.new_page(viewport={"width": 800, "height": 600})
+    try:
+        page.goto(srv.url)
+        page.wait_for_function(
+            f"window.__viserSceneTree && window.__viserSceneTree.getState()['{UAV_NODE}']", timeout=60_000)
+        nodes = set(page.evaluate("Object.keys(window.__viserSceneTree.getState())"))
+        for name in (UAV_NODE, "/workspace", "/trajectories/reference", "/ee/actual", "/ee/desired", "/uav_forecast",
+                     "/mpc/plan"):
+            assert name in nodes, name
+        assert sum(1 for n in nodes if n.startswith("/mujoco/")) >= 5
+        # the player applies the recorded pose updates over time: the UAV's batched positions change
+        read = (f"(() => {{ const n = window.__viserSceneTree.getState()['{UAV_NODE}'];"
+                " return Array.from(n.message.props.batched_positions); })()")
+        first = page.evaluate(read)
+        page.wait_for_function(
+            f"(first) => {{ const n = window.__viserSceneTree.getState()['{UAV_NODE}'];"
+            " const p = Array.from(n.message.props.batched_positions);"
+            " return p.some((v, i) => Math.abs(v - first[i]) > 1e-6); }", arg=first, timeout=30_000)
+        assert page.evaluate(read) != first
+    finally:
+        page.close()
+        srv.stop()
