@@ -107,9 +107,11 @@ class MPCConfig:
     """Orientation task in the arm's null space, off (None) by default: hold the tool pitch
     q2 + q3 + q4 at this value [rad] (-pi/2: pointing down, the peg-in-hole missions). The MPC
     controls the end-effector position only and J_v^+ leaves the redundant DOF free, so the pitch
-    drifts as the arm moves; with the task, eq. 28's joint rate gets
-    (I - J_v^+ J_v) g k (pitch* - pitch) / (g^T (I - J_v^+ J_v) g), g = [0, 1, 1, 1], which
-    moves the end-effector only to second order."""
+    drifts as the arm moves (about 0.13 rad rms with the tool down in hover); with the task, eq. 28's
+    joint rate J_v^+ v gets n k (pitch* - pitch) / (g^T n), n = (I - J_v^+ J_v) g, g = [0, 1, 1, 1],
+    which does not move the end-effector (n is in J_v's null space) and is dropped while it would
+    push a joint past its margin. (Also cancelling the pitch rate of J_v^+ v, full task priority,
+    was tried: the joint motions it asks for destabilise the coupled arm and UAV.)"""
     tool_pitch_gain: float = 5.0
     """Rate k of the tool-pitch task [1/s]."""
     def __post_init__(self) -> None:
@@ -156,14 +158,19 @@ def damped_pinv(j: np.ndarray, damping: float = 1e-4) -> np.ndarray:
 _PITCH_GRAD = np.array([0.0, 1.0, 1.0, 1.0])
 
 
-def pitch_task_rate(q: np.ndarray, jv: np.ndarray, jp: np.ndarray, pitch: float, gain: float) -> np.ndarray:
+def pitch_task_rate(q: np.ndarray, jv: np.ndarray, jp: np.ndarray, pitch: float, gain: float,
+                    q_lo: np.ndarray | None = None, q_hi: np.ndarray | None = None) -> np.ndarray:
     """Joint rate [rad/s], shape (4,), in the null space of J_v (3, 4) (J_v^+ = jp, (4, 3)) that
-    brings the tool pitch q2 + q3 + q4 to `pitch` [rad] at rate `gain` [1/s] (MPCConfig.tool_pitch)."""
+    brings the tool pitch q2 + q3 + q4 to `pitch` [rad] at rate `gain` [1/s] (MPCConfig.tool_pitch).
+    Zero when it would push a joint already at q_lo / q_hi [rad] further out (limits come first)."""
     n = _PITCH_GRAD - jp @ (jv @ _PITCH_GRAD)
     g = float(_PITCH_GRAD @ n)
     if g < 1e-6:                   # the pitch cannot move without moving the end-effector
         return np.zeros(4)
-    return n * (gain * (pitch - float(q[1] + q[2] + q[3])) / g)
+    dq = n * (gain * (pitch - float(q[1] + q[2] + q[3])) / g)
+    if q_lo is not None and q_hi is not None and bool(np.any(((q <= q_lo) & (dq < 0)) | ((q >= q_hi) & (dq > 0)))):
+        return np.zeros(4)
+    return dq
 
 
 class MPCQP:
@@ -406,7 +413,8 @@ class MPCController:
         v = v0 + dt * u0
         qdot = jp @ v
         if cfg.tool_pitch is not None:
-            qdot += pitch_task_rate(q_nom, jv, jp, cfg.tool_pitch, cfg.tool_pitch_gain)
+            qdot += pitch_task_rate(q_nom, jv, jp, cfg.tool_pitch, cfg.tool_pitch_gain, qp.joints.q_lo,
+                                    qp.joints.q_hi)
         self._v = v
         self._q_nom = q_nom + dt * qdot
         qdot -= st.dq_corr
