@@ -654,6 +654,7 @@ def _writer_main(conn: Any, path: str, meta: dict[str, Any]) -> None:
     """The writer process: blocks in, chunks out; on EOF (the recording process died) it still
     finishes the file and the scene."""
     import signal
+    import time
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the recording process's to handle
     try:
@@ -673,7 +674,10 @@ def _writer_main(conn: Any, path: str, meta: dict[str, Any]) -> None:
                 enc.write(payload)
                 continue
             scene = bool(payload.get("scene", True))
+            cpu = time.process_time()
             info = enc.finish(scene)
+            info["writer_cpu_s"] = cpu        # the writer's CPU time for the telemetry [s]
+            info["writer_cpu_total_s"] = time.process_time()   # with the summary and the scene
             try:
                 conn.send(("done", info))
             except OSError:

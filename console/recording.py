@@ -290,6 +290,8 @@ class SessionRecorder:
             if not self._active:
                 return
             i = self._n
+            if self.rows == 0:   # started from another thread between two ticks: align on this row
+                self._k_done = runner.telemetry.k - 1
             if i >= self._cap:
                 self._grow()
             lab = runner.lab
@@ -610,6 +612,9 @@ def benchmark(mission: str = "setpoint", controller: str = "mpc", seconds: float
           f"  control loop thread CPU {bc:.2f} s -> {rc:.2f} s recording ({100 * res['cpu_overhead']:+.1f} %); "
           f"the recorder's hook itself: {res['recorder_in_loop_s']:.2f} s "
           f"({100 * res['recorder_in_loop_s'] / bw:.1f} % of the loop)\n"
+          f"  writer process CPU: {info.get('writer_cpu_s', math.nan):.2f} s for the telemetry "
+          f"({100 * info.get('writer_cpu_s', math.nan) / bc:.1f} % of the loop's CPU), "
+          f"{info.get('writer_cpu_total_s', math.nan):.2f} s with scene.viser\n"
           f"  stop (summary + scene.viser in the writer process): {res['stop_s']:.2f} s\n"
           "  files: " + ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in sizes.items()), file=out)
     return res
