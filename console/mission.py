@@ -10,7 +10,8 @@ Layout of a mission file (every table and key optional unless marked):
     seed = 0
     hover = [0.0, 0.0, 1.0]        # UAV hover setpoint, world frame [m]
     yaw = 0.0                      # [rad]
-    [reference]                    # required; kind = setpoint | ellipse | circle | waypoints
+    scene = "lab.xml"              # MJCF scene in assets/ (lab_peg.xml: the peg-in-hole objects)
+    [reference]                    # required; kind = setpoint | ellipse | circle | waypoints | peg-in-hole
     [controller]  name, [controller.params]
     [predictor]   name, [predictor.params]
     [metrics]     start, end       # metrics window [s]
@@ -30,7 +31,7 @@ from typing import Any, Union
 import numpy as np
 import tomli_w
 
-from assets import mission_dir
+from assets import asset_path, mission_dir
 from control.controllers import CONTROLLERS, controller_names
 from control.predictors import PREDICTORS, predictor_names
 from control.frames import euler_to_mat, world_to_arm_base
@@ -131,6 +132,8 @@ class Mission:
     servo: ServoConfig = field(default_factory=ServoConfig)
     nominal_mass_error: float = 0.0
     """Relative error of the autopilot's nominal mass [-]."""
+    scene: str = "lab.xml"
+    """MJCF scene the sim loads: a file name in assets/ (e.g. lab_peg.xml for the peg-in-hole task)."""
 
     def lab_config(self, q0: np.ndarray) -> LabConfig:
         """The sim's configuration for this mission with the arm starting at q0 [rad]."""
@@ -244,7 +247,9 @@ def initial_joints(mission: Mission) -> np.ndarray:
     """Joint pose [rad] putting the end-effector on the reference at t = 0 at nominal hover."""
     p0 = mission.reference.build().sample(np.zeros(1))[0][0]
     rot = euler_to_mat(0.0, 0.0, mission.yaw)
-    return ARM.ik(world_to_arm_base(p0, np.asarray(mission.hover), rot), q_init=np.zeros(4))
+    # a reference may ask for a tool pitch (q2 + q3 + q4) at the start, e.g. pointing down for a pick
+    pitch = getattr(mission.reference, "tool_pitch", None)
+    return ARM.ik(world_to_arm_base(p0, np.asarray(mission.hover), rot), q_init=np.zeros(4), tool_pitch=pitch)
 
 
 def _validate(m: Mission, check_reach: bool = True) -> None:
@@ -269,6 +274,9 @@ def _validate(m: Mission, check_reach: bool = True) -> None:
         m.lab_config(np.zeros(4))
     except SimConfigError as exc:
         raise MissionError(exc.field, exc.value, exc.allowed) from exc
+    if not isinstance(m.scene, str) or "/" in m.scene or not m.scene.endswith(".xml") or not asset_path(m.scene).is_file():
+        shipped = ", ".join(sorted(p.name for p in asset_path("").glob("*.xml")))
+        raise MissionError("scene", m.scene, f"must name a scene file in assets/ ({shipped})")
     if not check_reach:
         return
     # every point of the reference must be reachable from the nominal hover pose
