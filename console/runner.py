@@ -19,6 +19,7 @@ from control.metrics import error_stats, tilt_deg
 from control.predictors import MAX_HORIZON, Predictor, PredictorContext, make_predictor
 from control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow
 import console.oracle  # noqa: F401  (registers the non-causal 'oracle' analysis predictor)
+from assets import asset_path
 from console.mission import Mission, initial_joints
 from sim.lab import Lab
 from sim.sensors import Readings
@@ -175,9 +176,10 @@ class Runner:
         self.mission = mission
         self.q0 = initial_joints(mission)
         cfg = mission.lab_config(self.q0)
-        self.lab = Lab(cfg) if model_path is None else Lab(cfg, model_path)
+        self.lab = Lab(cfg, asset_path(mission.scene) if model_path is None else model_path)
         self.dt = self.lab.dt
         self.trajectory = mission.reference.build()
+        self._observe = getattr(self.trajectory, "observe", None)
         self.controller_name = controller or mission.controller.name
         params = mission.controller.params if self.controller_name == mission.controller.name else {}
         if safe_region is None:
@@ -216,6 +218,8 @@ class Runner:
         t0 = time.perf_counter_ns()
         lab = self.lab
         meas = self.adapter(lab.readings)
+        if self._observe is not None:  # references that react to measurements (the peg-in-hole sequencer)
+            self._observe(meas)
         ref = self.reference_window(lab.t)
         p0 = time.perf_counter_ns()
         if not self._started:
