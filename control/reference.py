@@ -21,6 +21,7 @@ from typing import Protocol
 
 import numpy as np
 
+from control.sequencer import PegInHoleRef  # the peg-in-hole mission sequencer (reacts to measurements)
 from control.types import ControlConfigError
 
 __all__ = [
@@ -296,5 +297,6 @@ REFERENCE_KINDS: dict[str, type] = {
     "ellipse": EllipseRef,
     "circle": CircleRef,
     "waypoints": WaypointsRef,
+    "peg-in-hole": PegInHoleRef,
 }
 """Reference config type by its `kind`."""

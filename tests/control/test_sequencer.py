@@ -18,8 +18,8 @@ from control.types import ControlConfigError, Measurement, ReferenceWindow
 
 DT = 0.002
 HOVER = np.array([0.0, 0.0, 1.0])
-PICK = (0.295, 0.06, 0.62)
-HOLE = (0.295, -0.06, 0.54)
+PICK = (0.25, 0.06, 0.595)
+HOLE = (0.25, -0.06, 0.493)
 DOWN = -math.pi / 2
 
 
@@ -72,3 +72,110 @@ def test_tool_pitch_option_validated_and_off_by_default() -> None:
     assert MPCConfig().tool_pitch is None
     with pytest.raises(ControlConfigError, match="tool_pitch"):
         MPCConfig(tool_pitch=5.0)
+
+
+# ---------------------------------------------------------------------------- the sequencer
+def _cfg(**kw) -> PegInHoleRef:
+    base = dict(pick=PICK, hole=HOLE, start=(0.25, 0.06, 0.623), tip_below_grasp=0.122, approach_height=0.028,
+                start_settle=0.5)
+    base.update(kw)
+    return PegInHoleRef(**base)
+
+
+def _q_at(p_world: np.ndarray, q_init: np.ndarray) -> np.ndarray:
+    return ARM.ik(world_to_arm_base(p_world, HOVER, np.eye(3)), q_init, tool_pitch=DOWN)
+
+
+def _follow(seq: PegInHoleSequencer, seconds: float, t0: float = 0.0, gripper_of=None) -> float:
+    """A perfect arm on a fixed base: the joints put the end-effector on the reference each tick;
+    the gripper opening is gripper_of(command) (default: a pen is between the fingers when closed)."""
+    q = _q_at(seq.sample(np.array([t0]))[0][0], np.array([0.0, 0.1, -0.3, -1.3]))
+    t = t0
+    grip = gripper_of or (lambda c: 0.0108 if c < 0.011 else 0.03)
+    while t < t0 + seconds and not seq.finished:
+        seq.observe(meas(q, t, grip(seq.gripper(t))))
+        q = _q_at(seq.sample(np.array([t]))[0][0], q)
+        t += DT
+    return t
+
+
+def test_registered_as_a_reference_kind_and_validated() -> None:
+    assert REFERENCE_KINDS["peg-in-hole"] is PegInHoleRef
+    assert GRIPPER_OPEN == 0.03 and GRIPPER_CLOSED == 0.0      # the sequencer's copies match
+    with pytest.raises(ControlConfigError, match="approach_height"):
+        _cfg(approach_height=0.005)                 # the lifted pen would hit the cylinder
+    with pytest.raises(ControlConfigError, match="timeouts.fly"):
+        _cfg(timeouts={"fly": 3.0})
+    assert set(DEFAULT_TIMEOUTS) == set(PHASES) - {"done"}
+
+
+def test_a_perfect_arm_goes_through_every_phase_in_order() -> None:
+    seq = _cfg().build()
+    _follow(seq, 40.0)
+    assert seq.failure is None, seq.log
+    assert seq.phase == "done"
+    entered = [p for p, _ in seq.log]
+    assert entered == list(PHASES)
+    # the tip estimate ends over the bore axis, the gripper open
+    assert seq.tip_lateral_error() < 1e-3
+    assert seq.gripper(0.0) == GRIPPER_OPEN
+
+
+def test_targets_put_the_pen_tip_where_the_task_needs_it() -> None:
+    cfg = _cfg()
+    tg = cfg.targets()
+    tip = np.array([0.0, 0.0, -cfg.tip_below_grasp])
+    assert np.allclose(tg["descend"], PICK)
+    assert (tg["transport"] + tip)[2] > HOLE[2] + cfg.align_height          # clears the rim
+    assert np.isclose((tg["insert"] + tip)[2], HOLE[2] - cfg.insert_depth)
+    assert np.allclose((tg["align"] + tip)[:2], HOLE[:2])
+
+
+def test_grasp_missed_when_the_gripper_closes_on_nothing() -> None:
+    seq = _cfg().build()
+    _follow(seq, 20.0, gripper_of=lambda c: 0.0 if c < 0.011 else 0.03)
+    assert seq.failure == "grasp missed"
+    assert seq.phase == "close"
+
+
+def test_pen_dropped_when_the_opening_collapses_while_carrying() -> None:
+    seq = _cfg().build()
+    state = {"n": 0}
+
+    def grip(c: float) -> float:
+        if c < 0.011:
+            state["n"] += 1
+            return 0.0108 if state["n"] < 600 else 0.002      # held, then slips out during the lift
+        return 0.03
+
+    _follow(seq, 20.0, gripper_of=grip)
+    assert seq.failure == "pen dropped"
+
+
+@pytest.mark.parametrize("phase", ["descend", "lift", "transport"])
+def test_each_phase_times_out(phase: str) -> None:
+    seq = _cfg(timeouts={phase: 0.5}).build()
+    # an arm that never moves: the phase can never complete
+    q = _q_at(np.array([0.25, 0.06, 0.623]), np.array([0.0, 0.1, -0.3, -1.3]))
+    t = 0.0
+    stuck_from = None
+    while t < 30.0 and not seq.finished:
+        if seq.phase == phase and stuck_from is None:
+            stuck_from = t
+        seq.observe(meas(q, t, 0.0108 if seq.gripper(t) < 0.011 else 0.03))
+        if stuck_from is None:
+            q = _q_at(seq.sample(np.array([t]))[0][0], q)
+        t += DT
+    assert seq.failure == "phase time-out", seq.log
+    assert phase in seq.failure_detail
+    assert t - stuck_from == pytest.approx(0.5, abs=0.01)
+
+
+def test_tip_estimate_follows_the_tool_rotation() -> None:
+    q = np.array([0.3, 0.2, -0.4, -1.3708])
+    r = tool_rotation(q)
+    t = ARM.fk(q)
+    assert np.allclose(r, t[:3, :3], atol=1e-12)
+    _, rot = arm_base_pose(HOVER, np.eye(3))
+    down = rot @ tool_rotation(np.array([0.0, 0.3, -0.3, DOWN])) @ np.array([1.0, 0.0, 0.0])
+    assert np.allclose(down, [0.0, 0.0, -1.0], atol=1e-12)
