@@ -1,0 +1,84 @@
+"""The peg-in-hole mission end to end: mission files, the scene field, the runner's observe hook,
+the task metrics, the trials summary and `amc run --trials`."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from console.mission import MissionError, load_mission, resolve_mission
+from console.trials import format_table, run_trial, summarise, wilson95
+from control.sequencer import PegInHoleRef
+
+
+@pytest.fixture(scope="module")
+def peg():
+    return load_mission(resolve_mission("peg-in-hole"))
+
+
+def test_shipped_peg_missions_load_and_match_the_scene(peg) -> None:
+    import mujoco
+
+    from assets import asset_path
+
+    wind = load_mission(resolve_mission("peg-in-hole-wind"))
+    for m in (peg, wind):
+        assert m.scene == "lab_peg.xml"
+        assert isinstance(m.reference, PegInHoleRef)
+        assert m.controller.params["tool_pitch"] == pytest.approx(-math.pi / 2)
+    assert len(wind.wind.fans) == 2 and all(f.speed == 6.0 for f in wind.wind.fans)
+    # the mission's pick and hole are where the scene puts the pen and the cylinder
+    model = mujoco.MjModel.from_xml_path(str(asset_path(peg.scene)))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    ref = peg.reference
+    tip = data.site("pen_tip").xpos
+    assert np.allclose(np.asarray(ref.pick) - [0, 0, ref.tip_below_grasp], tip, atol=1e-9)
+    assert np.allclose(ref.hole, data.body("hole").xpos, atol=1e-9)
+
+
+def test_scene_field_defaults_and_is_validated(tmp_path) -> None:
+    m = load_mission(resolve_mission("setpoint"))
+    assert m.scene == "lab.xml"
+    with pytest.raises(MissionError, match="scene"):
+        load_mission(resolve_mission("setpoint"), ['scene="nope.xml"'])
+    with pytest.raises(MissionError, match="scene"):
+        load_mission(resolve_mission("setpoint"), ['scene="../lab.xml"'])
+
+
+def test_initial_pose_points_the_tool_down(peg) -> None:
+    from console.mission import initial_joints
+
+    q = initial_joints(peg)
+    assert float(q[1] + q[2] + q[3]) == pytest.approx(-math.pi / 2, abs=1e-6)
+
+
+def test_wilson_interval() -> None:
+    lo, hi = wilson95(19, 20)
+    assert lo == pytest.approx(0.7639, abs=1e-3) and hi == pytest.approx(0.9911, abs=1e-3)
+    assert wilson95(0, 0) == (0.0, 1.0)
+
+
+def test_summary_counts_failures(peg) -> None:
+    def r(seed, ok, fail):
+        return {"seed": seed, "controller": "mpc", "predictor": "esn-rls", "wall_time_s": 1.0,
+                "task": {"success": ok, "failure": fail, "phase_reached": "done", "insert_lateral_error_mm": 2.0,
+                         "grasp_offset_mm": 1.0, "duration_s": 20.0}}
+
+    s = summarise([r(0, True, None), r(1, False, "pen on the rim"), r(2, False, "pen on the rim")], 3.0, peg, 2)
+    assert s["trials"] == 3 and s["successes"] == 1
+    assert s["failures"] == {"pen on the rim": 2}
+    assert "1/3 successes" in format_table(s)
+
+
+def test_a_trial_reports_the_task_and_the_arm_never_passes_through_the_objects(peg, tmp_path) -> None:
+    m = run_trial(peg, tmp_path / "t")
+    task = m["task"]
+    saved = json.loads((tmp_path / "t" / "metrics.json").read_text())
+    assert saved["task"]["phase_reached"] == task["phase_reached"]
+    assert set(["success", "failure", "phase_reached", "grasp_offset_mm", "insert_lateral_error_mm",
+                "duration_s"]) <= set(task)
+    assert task["max_penetration_mm"] < 1.0
