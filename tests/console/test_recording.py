@@ -272,3 +272,43 @@ def test_changes_toml_is_valid_toml_without_changes(tmp_path: Path, region) -> N
     rec.stop()
     assert tomllib.loads((tmp_path / "s" / "changes.toml").read_text()) == {"changes": []}
     assert not (tmp_path / "s" / "mission_initial.toml").exists()
+
+
+def test_recording_a_live_console_session_from_another_thread(tmp_path: Path, region) -> None:
+    """What the web console does: the simulation thread ticks, a GUI thread starts the recorder
+    in flight, the operator drags the target and switches the controller, then stops."""
+    from console.commands import SetTarget, Start, SwitchController
+    from console.session import Session
+
+    s = Session(_short("setpoint", 20.0), safe_region=region, paced=True, speed=4.0)
+    s.start()
+    try:
+        s.submit(Start())
+        deadline = time.monotonic() + 30
+        while s.runner.telemetry.k < 300 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        rec = SessionRecorder(scene=False)
+        assert rec.start(tmp_path / "live", s.runner)          # in flight, from this thread
+        k_start = s.runner.telemetry.k
+        time.sleep(0.5)
+        p = np.asarray(s.mission.reference.position) + [0.0, 0.005, 0.0]
+        s.submit(SetTarget(0, tuple(p)))
+        time.sleep(0.3)
+        s.submit(SwitchController("baseline1"))
+        time.sleep(0.5)
+        folder = rec.stop(s.metrics())
+    finally:
+        s.stop()
+    assert rec.error is None, rec.error
+    d = read_telemetry(folder / "telemetry.mcap")
+    a = s.runner.telemetry.arrays
+    k0 = int(round(d["t"][0] / s.runner.dt))
+    assert abs(k0 - k_start) <= 2 and len(d["t"]) > 100
+    np.testing.assert_allclose(np.diff(d["t"]), s.runner.dt, atol=1e-9)      # no tick lost or doubled
+    np.testing.assert_allclose(d["ee_pos"], a["ee_pos"][k0:k0 + len(d["t"])], atol=6e-8)
+    kinds = [e["kind"] for e in d["events"]]
+    assert "mission_change" in kinds and "controller_switch" in kinds
+    assert set(d["controller"]) == {"mpc", "baseline1"}
+    fields = [c["field"] for c in read_changes(folder)]
+    assert "reference.position" in fields and "controller.name" in fields
+    assert load_mission(folder / "mission.toml").controller.name == "baseline1"
