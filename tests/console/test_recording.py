@@ -312,3 +312,31 @@ def test_recording_a_live_console_session_from_another_thread(tmp_path: Path, re
     fields = [c["field"] for c in read_changes(folder)]
     assert "reference.position" in fields and "controller.name" in fields
     assert load_mission(folder / "mission.toml").controller.name == "baseline1"
+
+
+def test_ctrl_c_ends_the_recording_with_every_file_complete(tmp_path: Path) -> None:
+    """SIGINT to the whole process group (a terminal's Ctrl-C): the writer process ignores it,
+    the CLI stops the recorder, and every file is complete."""
+    rec_dir = tmp_path / "rec"
+    proc = subprocess.Popen([sys.executable, "-m", "console.cli", "run", "setpoint", "--duration", "30", "--quiet",
+                             "--out", str(tmp_path / "out"), "--record", str(rec_dir)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.5)
+            p = rec_dir / "telemetry.mcap"
+            if p.is_file() and len(read_telemetry(p)["t"]) >= 300:
+                break
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 3, err.decode()          # the run was aborted by the user
+    assert "interrupted by the user" in out.decode() and "recording: " in err.decode()
+    d = read_telemetry(rec_dir / "telemetry.mcap")
+    assert not d["truncated"] and len(d["t"]) >= 300
+    assert [e["kind"] for e in d["events"]][-2:] == ["failure", "stop"]
+    assert json.loads((rec_dir / "metrics.json").read_text())["reason"] == "interrupted by the user"
+    assert (rec_dir / "scene.viser").stat().st_size > 10_000
