@@ -2,6 +2,7 @@
 
     amc missions                      list the shipped missions
     amc run MISSION [options]         fly one mission headless, write metrics.json + telemetry.npz
+    amc run peg-in-hole --trials K --seed S   K peg-in-hole trials on two workers, summary.json
     amc analyze servo|amplification|workspace
     amc bench [--json]                speed of the MPC's QP path and of the full loop
     amc serve [MISSION] [--host H] [--port P]   the web mission console (viser)
@@ -113,6 +114,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             if start >= args.duration:
                 overrides.append(f"metrics.start={0.25 * args.duration}")
         mission = load_mission(path, overrides)
+        if args.trials is not None:
+            return _cmd_trials(args, path, overrides, mission)
         runner = Runner(mission)
     except MissionError as exc:
         print(f"amc: invalid mission: {exc}", file=sys.stderr)
@@ -127,6 +130,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"amc: error: --out = {str(out)!r}: cannot create the folder ({exc.strerror})", file=sys.stderr)
         return EXIT_INVALID
     recorder = _start_recording(args.record, runner) if args.record else None
+    from console.trials import attach_task
+
+    task = attach_task(runner)      # the peg-in-hole referee, when the scene has the task objects
     progress = None if args.quiet else _progress_printer(sys.stderr)
     try:
         result = runner.run(progress)
@@ -137,6 +143,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from console.runner import RunResult
 
         result = RunResult(runner.metrics(float("nan")), runner.telemetry)
+    if task is not None:
+        result.metrics["task"] = task.task()
     if recorder is not None:
         _stop_recording(recorder, result.metrics)
     write_metrics(result.metrics, out / "metrics.json")
@@ -151,6 +159,31 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(line + f"  ({m.get('reason', '')})")
         return EXIT_ABORTED
     print(line)
+    return EXIT_OK
+
+
+def _cmd_trials(args: argparse.Namespace, path: Path, overrides: list[str], mission: Any) -> int:
+    """`amc run MISSION --trials K [--seed S]`: K peg-in-hole trials, seeds S..S+K-1, two workers."""
+    import mujoco
+
+    from assets import asset_path
+    from console.trials import format_table, progress_bar, run_trials
+    from sim.task import TaskGeometry
+
+    if args.trials < 1:
+        print(f"amc: error: --trials = {args.trials}: must be at least 1", file=sys.stderr)
+        return EXIT_INVALID
+    if TaskGeometry.of(mujoco.MjModel.from_xml_path(str(asset_path(mission.scene)))) is None:
+        print(f"amc: error: --trials: mission {mission.name!r} has no peg-in-hole task (scene {mission.scene})",
+              file=sys.stderr)
+        return EXIT_INVALID
+    seed = mission.seed
+    base = [o for o in overrides if not o.startswith("seed=")]
+    out = Path(args.out) if args.out else (Path("runs") / f"{mission.name}-{mission.controller.name}-"
+                                           f"{mission.predictor.name}-trials{args.trials}-seed{seed}")
+    summary = run_trials(path, args.trials, seed, out, base, progress=None if args.quiet else progress_bar())
+    print(format_table(summary))
+    print(f"-> {out}/summary.json")
     return EXIT_OK
 
 
@@ -288,6 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress display")
     r.add_argument("--record", metavar="DIR",
                    help="also record the session into DIR (mission.toml, metrics.json, telemetry.mcap, scene.viser)")
+    r.add_argument("--trials", type=int, metavar="K",
+                   help="peg-in-hole missions: run K trials with seeds S..S+K-1 (S = --seed or the mission's) on "
+                        "two worker processes; writes each trial's metrics.json and summary.json")
     r.set_defaults(func=_cmd_run)
 
     rp = sub.add_parser("replay", help="play a recorded session's scene.viser in the browser (serves 127.0.0.1)")

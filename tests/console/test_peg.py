@@ -82,3 +82,27 @@ def test_a_trial_reports_the_task_and_the_arm_never_passes_through_the_objects(p
     assert set(["success", "failure", "phase_reached", "grasp_offset_mm", "insert_lateral_error_mm",
                 "duration_s"]) <= set(task)
     assert task["max_penetration_mm"] < 1.0
+
+
+@pytest.mark.slow
+def test_amc_run_trials_writes_each_trial_and_the_summary(tmp_path, capsys) -> None:
+    from console.cli import main
+
+    out = tmp_path / "trials"
+    rc = main(["run", "peg-in-hole", "--trials", "2", "--seed", "3", "--quiet", "--out", str(out)])
+    assert rc == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["trials"] == 2 and summary["seeds"] == [3, 4]
+    assert 0.0 <= summary["wilson95"][0] <= summary["wilson95"][1] <= 1.0
+    assert sum(summary["failures"].values()) == 2 - summary["successes"]
+    for s in (3, 4):
+        m = json.loads((out / f"seed{s}" / "metrics.json").read_text())
+        assert m["seed"] == s and "task" in m
+    assert "successes" in capsys.readouterr().out
+
+
+def test_trials_rejects_a_mission_without_the_task(capsys) -> None:
+    from console.cli import main
+
+    assert main(["run", "setpoint", "--trials", "2", "--quiet"]) == 2
+    assert "no peg-in-hole task" in capsys.readouterr().err
