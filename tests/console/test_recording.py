@@ -340,3 +340,18 @@ def test_ctrl_c_ends_the_recording_with_every_file_complete(tmp_path: Path) -> N
     assert [e["kind"] for e in d["events"]][-2:] == ["failure", "stop"]
     assert json.loads((rec_dir / "metrics.json").read_text())["reason"] == "interrupted by the user"
     assert (rec_dir / "scene.viser").stat().st_size > 10_000
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full (every write fails with ENOSPC)")
+def test_a_full_disk_in_the_writer_process_is_reported_and_the_flight_goes_on(tmp_path: Path, region) -> None:
+    folder = tmp_path / "s"
+    folder.mkdir()
+    (folder / "telemetry.mcap").symlink_to("/dev/full")   # a disk that is full, even for root
+    errors: list[str] = []
+    r = Runner(_short("hold", 3.0), safe_region=region)
+    rec = SessionRecorder(on_error=errors.append, scene=False)
+    assert rec.start(folder, r)                              # the writer fails on its own process
+    assert r.run().ok and r.telemetry.k == 1500
+    rec.stop()
+    assert len(errors) == 1 and "No space left on device" in errors[0], errors
+    assert rec.error == errors[0] and not rec.active
