@@ -81,7 +81,8 @@ def default_session_folder(mission_name: str, root: Path | str = "recordings", n
 
 
 def mission_phase(runner: Runner) -> str:
-    """The mission phase in words: settling / metrics window / after, gain phase, waypoint."""
+    """The mission phase in words: settling / metrics window / after, gain phase, task phase,
+    waypoint."""
     m, t = runner.mission, runner.lab.t
     if runner.status != "ok":
         return f"aborted: {runner.reason}"
@@ -92,6 +93,10 @@ def mission_phase(runner: Runner) -> str:
         ph = m.gain_schedule[k]
         parts.append(f"gains {ph.label or k} (x{ph.translational:g}/x{ph.rotational:g})")
     traj = runner.trajectory
+    task_phase = getattr(traj, "phase", None)   # a sequenced task (peg-in-hole): its own phase
+    if isinstance(task_phase, str):
+        failure = getattr(traj, "failure", None)
+        parts.append(f"task: {task_phase}" + (f" (failed: {failure})" if failure else ""))
     if hasattr(traj, "end_hold") and hasattr(traj, "points"):
         i = int(np.clip(np.searchsorted(traj.end_hold, t, side="right"), 0, len(traj.points) - 1))
         parts.append(f"waypoint {i + 1}/{len(traj.points)}")
