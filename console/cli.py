@@ -377,7 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("which", nargs="?", default="all",
                     choices=["table3", "table4", "table5", "table6", "table7", "all"], help="which table (default all)")
     ex.add_argument("--quick", action="store_true",
-                    help="short runs, 2 seeds, the shipped model without training (minutes instead of ~half an hour)")
+                    help="short runs, 2 seeds, the shipped model without training (3-5 min instead of about 14)")
     ex.add_argument("--out", help="output folder (default runs/experiments or runs/experiments-quick)")
     ex.add_argument("--seeds", type=int, help="seeds per Table VI/VII cell (default 3; --quick: 2)")
     ex.set_defaults(func=_cmd_experiments)

@@ -23,6 +23,11 @@ the 110 s gain schedule), several seeds, and fits the ESN/AR model afresh from 3
 `amc train` default: it reproduces the shipped model). `--quick` (`quick_config`) flies shorter
 runs, fewer seeds, 6 s stages, compressed gain-schedule phases, and evaluates the shipped model
 (assets/esn_default.npz) without training, on flights of another seed than it was trained on.
+
+Wall time on the shared 2-core development machine: the full run (`amc experiments`, 3 seeds)
+818 s (about 14 min: Tables III-V 1.5 min, Table VI 11 min of which the oracle rows take 7,
+Table VII 1 min); `--quick` 2.5-4.5 min (272 s wall with the machine busy); the tests' smoke
+configuration about 20 s. Each experiments.md records its own wall time.
 """
 
 from __future__ import annotations
