@@ -30,6 +30,7 @@ import sys
 import textwrap
 import threading
 import time
+import types
 import typing
 from dataclasses import fields, replace
 from typing import Any, Callable
@@ -45,6 +46,7 @@ from console.commands import (
     SetFan,
     SetGainScale,
     SetPredictorFlag,
+    SetRecording,
     SetRotorNoise,
     SetSensorNoise,
     SetSpeed,
@@ -189,6 +191,15 @@ def _segments(p: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ the app
+def _optional_float(tp: Any) -> bool:
+    """True for an annotation `float | None`."""
+    return typing.get_origin(tp) in (typing.Union, types.UnionType) and set(typing.get_args(tp)) == {float, type(None)}
+
+
+RLS_FLAG = "rls_enabled"
+"""The ESN-RLS predictor's online-learning switch (control/esn.py)."""
+
+
 class ConsoleApp:
     """The panels, the scene and the render loop over one session.
 
@@ -207,6 +218,7 @@ class ConsoleApp:
 
             workspace = compute_workspace()
         self.workspace = workspace
+        session.workspace = workspace  # a recording's scene carries the workspace cloud
         self._local = threading.local()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -452,6 +464,10 @@ class ConsoleApp:
         h["speed"] = gui.add_slider("Speed", min=SPEED_RANGE[0], max=SPEED_RANGE[1], step=0.05,
                                     initial_value=st.speed, hint="simulated seconds per wall second")
         h["save"] = gui.add_button("Save mission (TOML)", hint="the current mission with your edits, as a download")
+        h["record"] = gui.add_checkbox("Record session", initial_value=st.recording,
+                                       hint="write telemetry.mcap, scene.viser, mission.toml and metrics.json to a "
+                                            "timestamped folder under the server's recordings folder")
+        h["download"] = gui.add_button("Download recording (zip)", hint="the last finished recording")
         h["targets_md"] = gui.add_markdown("**Targets** (world frame, m): drag the gizmos, or type and press "
                                            "Apply (or Enter)")
         self._targets_form = gui.add_form("Targets")
@@ -501,6 +517,21 @@ class ConsoleApp:
             if ev.client is not None:
                 ev.client.send_file_download(f"{m.name}.toml", data, save_immediately=True)
             self.last_download = (f"{m.name}.toml", data)
+
+        h["record"].on_update(self._guard(lambda ev: s.submit(SetRecording(bool(h["record"].value), self._cid(ev)))))
+
+        @h["download"].on_click
+        @self._guard
+        def _(ev: Any) -> None:
+            rec = self.session.last_recording
+            if self.session.settings.recording:
+                raise CommandError("download", "recording", "untick Record session first: the files are still open")
+            if rec is None:
+                raise CommandError("download", "none", "nothing recorded yet: tick Record session, fly, then untick it")
+            data = rec.zip_bytes()
+            if ev.client is not None:
+                ev.client.send_file_download(rec.zip_name, data, save_immediately=True)
+            self.last_download = (rec.zip_name, data)
 
     def _build_targets(self, st: Settings) -> None:
         """(Re)create the target gizmos and fields for the mission's reference."""
@@ -567,13 +598,14 @@ class ConsoleApp:
         h["controller_desc"] = gui.add_markdown(CONTROLLERS[st.controller].description)
         h["predictor"] = gui.add_dropdown("Predictor", list(PREDICTORS), initial_value=st.predictor,
                                           hint="UAV motion predictor feeding the MPC's reference transform")
-        h["rls"] = gui.add_checkbox("Online learning (RLS)", initial_value=bool(st.predictor_flags.get("rls", False)),
-                                    visible="rls" in st.predictor_flags)
+        h["rls"] = gui.add_checkbox("Online learning (RLS)",
+                                    initial_value=bool(st.predictor_flags.get(RLS_FLAG, False)),
+                                    visible=RLS_FLAG in st.predictor_flags)
         h["controller"].on_update(self._guard(lambda ev: s.submit(SwitchController(h["controller"].value,
                                                                                     self._cid(ev)))))
         h["predictor"].on_update(self._guard(lambda ev: s.submit(SwitchPredictor(h["predictor"].value,
                                                                                   self._cid(ev)))))
-        h["rls"].on_update(self._guard(lambda ev: s.submit(SetPredictorFlag("rls", bool(h["rls"].value),
+        h["rls"].on_update(self._guard(lambda ev: s.submit(SetPredictorFlag(RLS_FLAG, bool(h["rls"].value),
                                                                              self._cid(ev)))))
         docs = _field_docs(MPCConfig)
         hints = typing.get_type_hints(MPCConfig)
@@ -595,6 +627,9 @@ class ConsoleApp:
                     hd = gui.add_number(f.name, initial_value=int(v), step=1, hint=hint)
                 elif tp is float:   # text: weights span 1e-9 .. 1e14, typed as 1e6
                     hd = gui.add_text(f.name, initial_value=f"{v:g}", hint=hint)
+                elif _optional_float(tp):   # empty: off
+                    hd = gui.add_text(f.name, initial_value="" if v is None else f"{v:g}",
+                                      hint=(hint or "") + " (empty: off)")
                 else:
                     hd = gui.add_text(f.name, initial_value=str(v), hint=hint)
                 self.mpc_fields[f.name] = hd
@@ -623,6 +658,17 @@ class ConsoleApp:
             return int(raw)
         if tp is bool:
             return bool(raw)
+        if _optional_float(tp):
+            text = str(raw).strip()
+            if text == "" or text.lower() == "none":
+                return None
+            try:
+                v = float(text)
+            except ValueError:
+                raise ControlConfigError(f"mpc.{name}", raw, "must be a number, or empty for off") from None
+            if not math.isfinite(v):
+                raise ControlConfigError(f"mpc.{name}", raw, "must be a finite number, or empty for off")
+            return v
         return str(raw)
 
     def _mpc_apply(self, ev: Any) -> None:
@@ -758,17 +804,18 @@ class ConsoleApp:
             self._set(h["mission"], m.name)
             h["mission_desc"].content = m.description
             self._set(h["speed"], float(st.speed))
+            self._set(h["record"], bool(st.recording))
             self._set(h["controller"], st.controller)
             h["controller_desc"].content = CONTROLLERS[st.controller].description
             self._set(h["predictor"], st.predictor)
-            h["rls"].visible = "rls" in st.predictor_flags
-            if "rls" in st.predictor_flags:
-                self._set(h["rls"], bool(st.predictor_flags["rls"]))
+            h["rls"].visible = RLS_FLAG in st.predictor_flags
+            if RLS_FLAG in st.predictor_flags:
+                self._set(h["rls"], bool(st.predictor_flags[RLS_FLAG]))
             if st.mpc != self._shown_mpc:     # not on every change: a user may be typing in the form
                 self._shown_mpc = st.mpc
                 for name, hd in self.mpc_fields.items():
                     v = getattr(st.mpc, name)
-                    self._set(hd, f"{v:g}" if isinstance(v, float) else v)
+                    self._set(hd, f"{v:g}" if isinstance(v, float) else ("" if v is None else v))
             pts = targets(m)
             for i, p in enumerate(pts):
                 if i < len(self._target_handles):

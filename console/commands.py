@@ -219,5 +219,17 @@ class SetGainScale:
         object.__setattr__(self, "rotational", finite("rotational gain scale", self.rotational, 0.5, 1.5))
 
 
+@dataclass(frozen=True)
+class SetRecording:
+    """Start (True) or stop (False) recording the session to a folder under the recordings root."""
+
+    on: bool
+    client: int | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.on, bool):
+            raise CommandError("record", self.on, "must be true or false")
+
+
 Command = Union[Start, Pause, Step, Reset, SetSpeed, LoadMission, SetTarget, SwitchController, SwitchPredictor,
-                SetPredictorFlag, UpdateMPC, SetFan, SetRotorNoise, SetSensorNoise, SetGainScale]
+                SetPredictorFlag, UpdateMPC, SetFan, SetRotorNoise, SetSensorNoise, SetGainScale, SetRecording]

@@ -24,11 +24,13 @@ from __future__ import annotations
 
 import collections
 import math
+import os
 import queue
 import threading
 import time
 import traceback
 from dataclasses import dataclass, fields, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -39,6 +41,7 @@ from console.commands import (
     LoadMission,
     Pause,
     Reset,
+    SetRecording,
     SetFan,
     SetGainScale,
     SetPredictorFlag,
@@ -53,6 +56,7 @@ from console.commands import (
     UpdateMPC,
 )
 from console.mission import ControllerSpec, Mission, PredictorSpec, with_overrides
+from console.recording import SessionRecorder, default_session_folder
 from console.runner import PREDICTION_HORIZONS, Runner
 from control.controllers import CONTROLLERS, SafeRegion, make_controller
 from control.frames import arm_base_to_world, euler_to_mat, mat_to_quat, quat_to_mat, world_to_arm_base
@@ -207,7 +211,9 @@ class Settings:
     gain_scale: tuple[float, float]
     """Translational and rotational autopilot gain scales [-]."""
     predictor_flags: dict[str, bool]
-    """Boolean switches the running predictor exposes (e.g. {'rls': True})."""
+    """Boolean switches the running predictor exposes (e.g. {'rls_enabled': True})."""
+    recording: bool = False
+    """A session recording is being written."""
 
 
 @dataclass(frozen=True)
@@ -303,7 +309,7 @@ class _PredictorHandover:
         return self.inner.stats()
 
 
-PREDICTOR_FLAGS = ("rls", "rls_enabled", "online")
+PREDICTOR_FLAGS = ("rls_enabled",)
 """Boolean predictor attributes the console offers as switches, when a predictor has them."""
 
 
@@ -347,6 +353,15 @@ class Session:
         self._version = 0
         self.ticks_total = 0
         """Control ticks run since the session started (all missions) [-]."""
+        self.recordings_root = Path(os.environ.get("AMC_RECORDINGS_DIR", "recordings"))
+        """Where recordings are saved, one timestamped folder each."""
+        self.workspace: Any = None
+        """The workspace (its cloud goes into a recording's scene); set by the app."""
+        self.recorder: SessionRecorder | None = None
+        """The recording in progress, if any."""
+        self.last_recording: SessionRecorder | None = None
+        """The last finished recording (for the download button)."""
+        self._finishing: list[threading.Thread] = []
         self._load(mission)
 
     # -- public, any thread ----------------------------------------------------------------------
@@ -383,11 +398,15 @@ class Session:
         self._thread.start()
 
     def stop(self, timeout: float = 5.0) -> None:
-        """Stop the simulation thread."""
+        """Stop the simulation thread; a recording in progress is closed with all its files."""
         self._stop.set()
         self._wake.set()
         if self._thread is not None:
             self._thread.join(timeout)
+        if self.recorder is not None:
+            self._stop_recording(background=False)
+        for t in self._finishing:
+            t.join(timeout)
             self._thread = None
 
     # -- simulation thread -----------------------------------------------------------------------
@@ -426,8 +445,12 @@ class Session:
 
     # -- internals -------------------------------------------------------------------------------
     def _load(self, mission: Mission) -> None:
-        """(Re)build the runner for `mission`, paused at t = 0."""
+        """(Re)build the runner for `mission`, paused at t = 0. A recording in progress is closed
+        and a new one started for the new run (one recording covers one run)."""
         runner = Runner(mission, safe_region=self.region)
+        recording = getattr(self, "recorder", None) is not None
+        if recording:
+            self._stop_recording()
         self.runner = runner
         self.mission = mission
         self._params = {mission.controller.name: dict(mission.controller.params)}
@@ -446,8 +469,42 @@ class Session:
         self._seq = getattr(self, "_seq", 0)
         self._last_snap = self._last_status = self._last_plot = -math.inf
         self.gain_scale = (1.0, 1.0)
+        if recording:
+            self._start_recording()
         self._publish(force=True)
         self._publish_settings()
+
+    # -- recording -------------------------------------------------------------------------------
+    def _start_recording(self) -> None:
+        if self.recorder is not None:
+            return
+        rec = SessionRecorder(on_error=lambda msg: self._notify("error", "Recording failed", msg),
+                              workspace=self.workspace)
+        folder = default_session_folder(self.mission.name, root=self.recordings_root)
+        if not rec.start(folder, self.runner):
+            raise CommandError("record", str(folder), f"cannot record there: {rec.error}")
+        self.recorder = rec
+        self._notify("info", "Recording", f"to {folder}")
+
+    def _stop_recording(self, background: bool = True) -> None:
+        """Close the recording; its scene file takes a second or two, so by default off this thread."""
+        rec, self.recorder = self.recorder, None
+        if rec is None:
+            return
+        metrics = self.runner.metrics(self._tick_wall)
+
+        def finish() -> None:
+            folder = rec.stop(metrics)
+            if rec.error is None and folder is not None:
+                self.last_recording = rec
+                self._notify("info", "Recording saved", f"{folder} (Download gives it as a zip)")
+
+        if background:
+            t = threading.Thread(target=finish, name="amc-recording-stop", daemon=True)
+            self._finishing = [x for x in self._finishing if x.is_alive()] + [t]
+            t.start()
+        else:
+            finish()
 
     def _loop(self) -> None:
         last = time.perf_counter()
@@ -587,6 +644,11 @@ class Session:
             self._set_rotor_noise(cmd)
         elif isinstance(cmd, SetSensorNoise):
             self._set_sensor_noise(cmd.enabled)
+        elif isinstance(cmd, SetRecording):
+            if cmd.on:
+                self._start_recording()
+            else:
+                self._stop_recording()
         elif isinstance(cmd, SetGainScale):
             r.lab.set_gain_scale(cmd.translational, cmd.rotational)
             self.gain_scale = (cmd.translational, cmd.rotational)
@@ -713,7 +775,7 @@ class Session:
         self._settings = Settings(
             version=self._version, mission=self.mission, controller=r.controller_name, predictor=r.predictor_name,
             mpc=self.mpc_config, speed=self.speed, running=self._state == "running", gain_scale=self.gain_scale,
-            predictor_flags=_predictor_flags(pred),
+            predictor_flags=_predictor_flags(pred), recording=getattr(self, "recorder", None) is not None,
         )
 
     def _publish(self, force: bool = False) -> None:

@@ -116,7 +116,7 @@ def test_serve_prints_the_url_and_runs(capsys) -> None:
 
 # ------------------------------------------------------------------------------ panels
 def test_panels_reach_the_session(server, workspace) -> None:
-    app = _app(server, workspace)
+    app = _app(server, workspace, "setpoint", 'controller.name="hold"', 'predictor.name="none"')
     s, h = app.session, app.handles
     _fire(h["start"])
     h["controller"].value = "mpc"
@@ -130,7 +130,7 @@ def test_panels_reach_the_session(server, workspace) -> None:
     _fire(h["mpc_apply"])
     s.advance(1)
     cfg = s.runner.controller.cfg
-    assert (cfg.track_weight, cfg.horizon, cfg.shortcut) == (2e6, 12, False)
+    assert (cfg.track_weight, cfg.horizon, cfg.shortcut) == (2e6, 12, False), (app.messages[-3:], list(s.notices)[-3:])
     h["speed"].value = 2.0
     s.advance(1)
     assert s.speed == 2.0
@@ -305,3 +305,34 @@ def test_concurrent_users_cannot_crash_the_simulation(server, workspace) -> None
     finally:
         app.stop()
     del rng
+
+
+def test_record_toggle_and_download_give_a_complete_session(server, workspace, tmp_path, monkeypatch) -> None:
+    import io
+    import zipfile
+
+    monkeypatch.setenv("AMC_RECORDINGS_DIR", str(tmp_path / "recordings"))
+    app = _app(server, workspace, "setpoint", 'predictor.name="none"')
+    s = app.session
+    assert s.recordings_root == tmp_path / "recordings"
+    _fire(app.handles["download"])
+    assert "nothing recorded yet" in app.messages[-1][2]
+    app.handles["record"].value = True
+    _fire(app.handles["record"])
+    s.submit(Start())
+    s.advance(600)
+    assert s.settings.recording
+    _fire(app.handles["download"])
+    assert "untick Record session first" in app.messages[-1][2]
+    app.handles["record"].value = False
+    _fire(app.handles["record"])
+    s.advance(1)
+    for t in s._finishing:
+        t.join(30)
+    assert not s.settings.recording and s.last_recording is not None
+    _fire(app.handles["download"])
+    name, data = app.last_download
+    assert name.endswith(".zip")
+    files = set(zipfile.ZipFile(io.BytesIO(data)).namelist())
+    assert {"mission.toml", "metrics.json", "telemetry.mcap", "scene.viser"} <= {f.split("/")[-1] for f in files}
+    s.stop()

@@ -129,7 +129,7 @@ def test_drag_updates_are_coalesced(region) -> None:
 
 
 def test_switch_controller_in_flight_without_a_jump(region) -> None:
-    s = _session(region)
+    s = _session(region, "setpoint", 'controller.name="hold"', 'predictor.name="none"')
     s.submit(Start())
     s.advance(500)                                # 1 s on the joint hold: the servos have settled
     before = s.runner.last_command.q.copy()
@@ -223,7 +223,9 @@ def test_snapshot_and_plots(region) -> None:
 
 
 def test_paced_thread_keeps_real_time(region) -> None:
-    s = Session(_mission("setpoint"), safe_region=region, paced=True)
+    # the pacing, not the machine's speed: the cheap joint hold keeps up with 2x on a loaded machine
+    s = Session(_mission("setpoint", 'controller.name="hold"', 'predictor.name="none"'), safe_region=region,
+                paced=True)
     s.start()
     try:
         s.submit(SetSpeed(2.0))

@@ -90,7 +90,7 @@ def test_oracle_is_exact_with_a_held_command() -> None:
     from console.runner import Runner
 
     assert "oracle" in PREDICTORS and not PREDICTORS["oracle"].causal
-    runner = Runner(mission("setpoint", "duration=0.3", "metrics.start=0.05"))
+    runner = Runner(mission("setpoint", "duration=0.3", "metrics.start=0.05", 'controller.name="hold"'))
     attach_oracle(runner)
     assert isinstance(runner.predictor, OraclePredictor)
     result = runner.run()
