@@ -403,11 +403,11 @@ class Session:
         self._wake.set()
         if self._thread is not None:
             self._thread.join(timeout)
+            self._thread = None
         if self.recorder is not None:
             self._stop_recording(background=False)
         for t in self._finishing:
             t.join(timeout)
-            self._thread = None
 
     # -- simulation thread -----------------------------------------------------------------------
     def advance(self, ticks: int) -> int:
