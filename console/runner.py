@@ -51,8 +51,11 @@ class MeasurementAdapter:
             self._vel += self.alpha * ((p - self._prev) / self.dt - self._vel)
         self._prev = p
         rot = quat_to_mat(r.mocap_quat)
+        # roll and pitch from the matrix; yaw is the reading's (the same quaternion)
+        pitch = math.asin(max(-1.0, min(1.0, -float(rot[2, 0]))))
+        roll = math.atan2(float(rot[2, 1]), float(rot[2, 2]))
         return Measurement(
-            t=r.t, uav_pos=p, uav_vel=self._vel.copy(), uav_rot=rot, uav_rpy=np.array(mat_to_euler(rot)),
+            t=r.t, uav_pos=p, uav_vel=self._vel.copy(), uav_rot=rot, uav_rpy=np.array((roll, pitch, r.mocap_yaw)),
             uav_omega=r.gyro, q=r.q, qd=r.qd, gripper=r.gripper,
         )
 

@@ -109,7 +109,8 @@ class JointHold:
 
     def step(self, meas: Measurement, ref: ReferenceWindow, forecast: Forecast | None) -> ArmCommand:
         target = ref.pos[0]
-        if self._target is None or not np.array_equal(target, self._target):
+        if self._target is None or not (target[0] == self._target[0] and target[1] == self._target[1]
+                                        and target[2] == self._target[2]):
             self._q = self._solve(target)
             self._target = target.copy()
         return ArmCommand(q=self._q.copy(), gripper=ref.gripper)

@@ -256,7 +256,7 @@ class Lab:
                                      (float(r.gyro[0]), float(r.gyro[1]), float(r.gyro[2])))
         self.rotor_thrust_cmd[:] = thrust
         noisy = self.rotor_thrust_cmd + self.rotor_noise.step()
-        np.clip(noisy, 0.0, idx.rotor_max, out=noisy)
+        np.minimum(np.maximum(noisy, 0.0, out=noisy), idx.rotor_max, out=noisy)  # np.clip's wrapper costs more
         d.ctrl[idx.act_rotors] = noisy
         d.ctrl[idx.act_servos] = self.servos.step(q_cmd, self.q)
         half = 0.5 * min(max(float(gripper_cmd), 0.0), 0.05)

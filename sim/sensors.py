@@ -133,10 +133,12 @@ class SensorSuite:
         # attitude noise as a small body-frame rotation: q (x) (1, n/2)
         w, x, y, z = float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3])
         hx, hy, hz = 0.5 * float(n[3]), 0.5 * float(n[4]), 0.5 * float(n[5])
-        mq = np.array([w - x * hx - y * hy - z * hz, w * hx + x + y * hz - z * hy,
-                       w * hy - x * hz + y + z * hx, w * hz + x * hy - y * hx + z])
-        mq /= math.sqrt(float(mq @ mq))
-        yaw = math.atan2(2.0 * (mq[0] * mq[3] + mq[1] * mq[2]), 1.0 - 2.0 * (mq[2] * mq[2] + mq[3] * mq[3]))
+        qw, qx = w - x * hx - y * hy - z * hz, w * hx + x + y * hz - z * hy
+        qy, qz = w * hy - x * hz + y + z * hx, w * hz + x * hy - y * hx + z
+        inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        qw, qx, qy, qz = qw * inv, qx * inv, qy * inv, qz * inv
+        mq = np.array((qw, qx, qy, qz))
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         return Readings(
             t=t,
             mocap_pos=pos + n[0:3],

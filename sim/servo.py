@@ -47,8 +47,10 @@ class ServoBus:
             arrived = self._queue.popleft()
         else:
             arrived = np.asarray(q_cmd, float)
-        self.target += np.clip(arrived - self.target, -self._max_step, self._max_step)
+        # (np.minimum/np.maximum: np.clip's Python wrapper costs more than the work on 4 numbers)
+        step = arrived - self.target
+        self.target += np.minimum(np.maximum(step, -self._max_step, out=step), self._max_step, out=step)
         enc = np.rint(q_true * COUNTS_PER_RAD) * (1.0 / COUNTS_PER_RAD)
         self.integral += self._ki_dt * (self.target - enc)
-        np.clip(self.integral, -0.3, 0.3, out=self.integral)
+        np.minimum(np.maximum(self.integral, -0.3, out=self.integral), 0.3, out=self.integral)
         return self.target + self.integral
