@@ -14,7 +14,7 @@ from typing import Any, Callable
 import numpy as np
 
 from control.controllers import ControlContext, Controller, SafeRegion, make_controller
-from control.frames import mat_to_euler, mats_to_euler, quat_to_mat
+from control.frames import mats_to_euler, quat_to_mat
 from control.metrics import error_stats, tilt_deg
 from control.predictors import MAX_HORIZON, Predictor, PredictorContext, make_predictor
 from control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow
