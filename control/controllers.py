@@ -15,7 +15,8 @@ from control.baselines import Baseline1Config, Baseline2Config, BaselineI, Basel
 from control.frames import world_to_arm_base
 from control.kinematics import ARM, ArmModel
 from control.mpc import MPCConfig, MPCController
-from control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow
+from control.registry import build_registered
+from control.types import ArmCommand, Forecast, Measurement, ReferenceWindow
 
 __all__ = ["Controller", "ControlContext", "ControllerInfo", "JointHold", "CONTROLLERS", "make_controller",
            "controller_names", "SafeRegion"]
@@ -149,11 +150,4 @@ def controller_names() -> list[str]:
 
 def make_controller(name: str, params: Mapping[str, Any], ctx: ControlContext) -> Controller:
     """Build a registered controller from its parameters (validated by its config type)."""
-    if name not in CONTROLLERS:
-        raise ControlConfigError("controller", name, f"must be one of {', '.join(CONTROLLERS)}")
-    info = CONTROLLERS[name]
-    try:
-        cfg = info.config_type(**dict(params))
-    except TypeError as exc:
-        raise ControlConfigError(f"controller.{name}", dict(params), f"unknown or missing parameter ({exc})") from exc
-    return info.build(cfg, ctx)
+    return build_registered("controller", CONTROLLERS, name, params, ctx)

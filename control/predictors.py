@@ -11,7 +11,8 @@ from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
 
-from control.types import ControlConfigError, Forecast, Measurement
+from control.registry import build_registered
+from control.types import Forecast, Measurement
 
 __all__ = ["Predictor", "PredictorContext", "PredictorInfo", "HoldPose", "PREDICTORS", "make_predictor",
            "predictor_names", "MAX_HORIZON"]
@@ -105,14 +106,7 @@ def predictor_names(causal_only: bool = False) -> list[str]:
 
 def make_predictor(name: str, params: Mapping[str, Any], ctx: PredictorContext) -> Predictor:
     """Build a registered predictor from its parameters (validated by its config type)."""
-    if name not in PREDICTORS:
-        raise ControlConfigError("predictor", name, f"must be one of {', '.join(PREDICTORS)}")
-    info = PREDICTORS[name]
-    try:
-        cfg = info.config_type(**dict(params))
-    except TypeError as exc:
-        raise ControlConfigError(f"predictor.{name}", dict(params), f"unknown or missing parameter ({exc})") from exc
-    return info.build(cfg, ctx)
+    return build_registered("predictor", PREDICTORS, name, params, ctx)
 
 
 # Learned and comparison predictors (imported here, after the registry exists, so that their
