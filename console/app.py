@@ -59,7 +59,7 @@ from console.commands import (
     finite,
 )
 from console.mission import MissionError, load_mission, mission_to_toml, parse_mission, shipped_missions
-from console.scene import BodyScene
+from console.scene import BodyScene, model_structure
 from console.session import Session, Settings, targets
 from control.controllers import CONTROLLERS
 from control.frames import arm_base_pose, euler_to_mat, mat_to_quat
@@ -199,6 +199,9 @@ def _optional_float(tp: Any) -> bool:
 RLS_FLAG = "rls_enabled"
 """The ESN-RLS predictor's online-learning switch (control/esn.py)."""
 
+PEG_LABELS = ("pick (pen grasp point)", "hole (rim centre)")
+"""Names of the peg-in-hole task's targets, in `console.session.targets` order."""
+
 
 class ConsoleApp:
     """The panels, the scene and the render loop over one session.
@@ -321,6 +324,7 @@ class ConsoleApp:
         self.server.initial_camera.look_at = OVERVIEW[1]
         sc.add_grid("/grid", width=8.0, height=8.0, cell_size=0.25, section_size=1.0, position=(0.0, 0.0, 0.001))
         self.bodies = BodyScene(sc, model, snap.xpos, snap.xquat, root="/mujoco")
+        self._shown_layout = snap.layout
         ws = self.workspace
         self.h_workspace = sc.add_point_cloud("/workspace", points=np.asarray(ws.points, np.float32),
                                               colors=_colormap(ws.density), point_size=0.004, point_shape="circle",
@@ -379,6 +383,8 @@ class ConsoleApp:
             return False
         self._last_seq = snap.seq
         with self.server.atomic():
+            if snap.layout != self._shown_layout and snap.model is not None:
+                self._refresh_world(snap)
             self.bodies.update(snap.xpos, snap.xquat)
             self.h_forecast.points = snap.forecast_pos.astype(np.float32)
             self.h_forecast_axes.batched_positions = snap.forecast_axes_pos.astype(np.float32)
@@ -403,6 +409,16 @@ class ConsoleApp:
                 self.h_fans.colors = cols
         self.frames += 1
         return True
+
+    def _refresh_world(self, snap: Any) -> None:
+        """The static bodies after a layout change (the peg-in-hole objects moved, a new run's
+        model); a model with other bodies (a mission on another scene) gets a new BodyScene."""
+        if model_structure(snap.model) != self.bodies.structure:
+            self.bodies.remove()
+            self.bodies = BodyScene(self.server.scene, snap.model, snap.xpos, snap.xquat, root="/mujoco")
+        else:
+            self.bodies.refresh_static(snap.model, snap.xpos, snap.xquat)
+        self._shown_layout = snap.layout
 
     def _update_cameras(self, snap: Any) -> None:
         for cid, mode in list(self._camera_mode.items()):
@@ -545,13 +561,16 @@ class ConsoleApp:
         pts = targets(st.mission)
         kind = st.mission.reference.kind
         label = {"setpoint": "setpoint", "ellipse": "ellipse centre", "circle": "circle centre"}.get(kind, "waypoint")
+        hint = "world frame [m]; outside the safe workspace it is clamped"
+        if kind == "peg-in-hole":
+            hint = ("world frame [m]; moves the object too, before the approach starts (at t = 0 or while the "
+                    "vehicle settles); a spot outside the safe workspace or overlapping is refused")
         for i, p in enumerate(pts):
-            name = label if len(pts) == 1 else f"{label} {i + 1}"
+            name = PEG_LABELS[i] if kind == "peg-in-hole" else label if len(pts) == 1 else f"{label} {i + 1}"
             gizmo = self.server.scene.add_transform_controls(f"/targets/t{i}", scale=0.12, disable_rotations=True,
                                                              depth_test=False, position=p)
             with self._targets_form:
-                field_ = self.server.gui.add_vector3(name, initial_value=p, step=0.001,
-                                                     hint="world frame [m]; outside the safe workspace it is clamped")
+                field_ = self.server.gui.add_vector3(name, initial_value=p, step=0.001, hint=hint)
             gizmo.on_update(self._guard(self._gizmo_cb(i)))
             self._target_handles.append((gizmo, field_))
         with self._targets_form:
@@ -564,7 +583,7 @@ class ConsoleApp:
             if ev.phase == "start":
                 self._dragging.add(i)
             p = tuple(float(v) for v in ev.target.position)
-            self.session.submit(SetTarget(i, p, self._cid(ev)))
+            self.session.submit(SetTarget(i, p, self._cid(ev), dragging=ev.phase != "end"))
             if ev.phase == "end":
                 self._dragging.discard(i)
                 self._shown_version = -1   # show where the target ended up (snapped or clamped)
@@ -873,6 +892,9 @@ class ConsoleApp:
         while q:
             n = q.popleft()
             self._notify(n.level, n.title, n.text, n.client)
+            if n.level == "error" and n.title.startswith("SetTarget"):
+                self._shown_targets = None   # a refused target: fields and gizmos back to the mission's
+                self._shown_version = -1
 
     def tick_ui(self, now: float | None = None) -> None:
         """One pass of the render loop (tests call it directly)."""

@@ -125,11 +125,15 @@ class LoadMission:
 @dataclass(frozen=True)
 class SetTarget:
     """Move one target of the reference: index 0 for a setpoint or an ellipse/circle centre,
-    the waypoint index for waypoints. Position in the world frame [m]."""
+    the waypoint index for waypoints, 0 (pick) or 1 (hole) for the peg-in-hole task (its
+    objects move with it). Position in the world frame [m]."""
 
     index: int
     position: tuple[float, float, float]
     client: int | None = None
+    dragging: bool = False
+    """Sent while a gizmo is being dragged (not its last position): a peg-in-hole object that
+    cannot go there stays where it is without a notification; the drag's end reports it."""
 
     def __post_init__(self) -> None:
         if isinstance(self.index, bool) or not isinstance(self.index, int) or self.index < 0:

@@ -180,6 +180,17 @@ class Runner:
         self.q0 = initial_joints(mission)
         cfg = mission.lab_config(self.q0)
         self.lab = Lab(cfg, asset_path(mission.scene) if model_path is None else model_path)
+        if mission.reference.kind == "peg-in-hole":   # the pen and the cylinder stand where the mission says
+            from console.mission import MissionError
+            from sim.config import SimConfigError
+            from sim.peg_scene import has_task_objects, place_task_objects
+
+            if has_task_objects(self.lab.model):
+                ref = mission.reference
+                try:
+                    place_task_objects(self.lab.model, self.lab.data, ref.pick, ref.hole, ref.tip_below_grasp)
+                except SimConfigError as exc:
+                    raise MissionError(exc.field, exc.value, exc.allowed) from exc
         self.dt = self.lab.dt
         self.trajectory = mission.reference.build()
         self._observe = getattr(self.trajectory, "observe", None)

@@ -5,7 +5,10 @@ geoms' rgba), split into an opaque part and a translucent one (viser's GLB path 
 vertex colours; translucent parts get one colour and an opacity). Bodies with identical geometry
 share one batched mesh handle, one instance per body (STYLE item 9, after mjviser's scene.py):
 a frame update is then one `batched_positions` and one `batched_wxyzs` message per group, all
-inside `server.atomic()`. Bodies welded to the world are sent once and never updated.
+inside `server.atomic()`. Bodies welded to the world are not part of the frame update: they are
+sent once, and again only by `refresh_static` (called when the world's layout changes, e.g. the
+peg-in-hole objects placed by the operator): a moved one gets its new pose, one whose geoms changed
+(a stand's post stretched to the floor) is drawn anew.
 
 Whatever bodies the model has are drawn (the lab, the vehicle, future mission objects).
 """
@@ -98,10 +101,11 @@ class BodyGeometry:
     """Hash of the geometry (bodies with equal keys share one batched handle)."""
 
 
-def body_geometry(model: mujoco.MjModel, groups: tuple[int, ...] = VISIBLE_GROUPS) -> list[BodyGeometry]:
-    """Every body that has a visible geom, with its geoms merged (body frame)."""
+def body_geometry(model: mujoco.MjModel, groups: tuple[int, ...] = VISIBLE_GROUPS,
+                  bodies: list[int] | None = None) -> list[BodyGeometry]:
+    """Every body (of `bodies`, default all) that has a visible geom, with its geoms merged (body frame)."""
     out = []
-    for b in range(model.nbody):
+    for b in (range(model.nbody) if bodies is None else bodies):
         opaque, clear, clear_rgba = [], [], []
         for g in np.nonzero(model.geom_bodyid == b)[0]:
             if int(model.geom_group[g]) not in groups:
@@ -145,6 +149,24 @@ class GeomGroup:
     geometry: BodyGeometry
     static: bool
     handles: list = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+    """Scene-tree names of the handles."""
+
+
+def geometry_signature(model: mujoco.MjModel, bodies: list[int]) -> bytes:
+    """What the drawn meshes of these bodies depend on (their geoms' types, sizes, placements,
+    colours), as bytes: equal signatures draw equal meshes."""
+    g = np.nonzero(np.isin(model.geom_bodyid, bodies))[0]
+    parts = (model.geom_type[g], model.geom_size[g], model.geom_pos[g], model.geom_quat[g], model.geom_rgba[g],
+             model.geom_dataid[g], model.geom_group[g], model.geom_bodyid[g])
+    return b"".join(np.ascontiguousarray(a).tobytes() for a in parts)
+
+
+def model_structure(model: mujoco.MjModel) -> tuple:
+    """The bodies and geoms a model has (names, parents, counts): equal structures index the
+    same bodies, so a scene built for one draws the other's poses."""
+    return (model.nbody, model.ngeom, tuple(model.body(b).name for b in range(model.nbody)),
+            model.body_parentid.tobytes(), model.body_weldid.tobytes(), model.geom_bodyid.tobytes())
 
 
 def group_bodies(geoms: list[BodyGeometry]) -> list[GeomGroup]:
@@ -171,32 +193,97 @@ class BodyScene:
 
     def __init__(self, scene, model: mujoco.MjModel, xpos: np.ndarray, xquat: np.ndarray, root: str = "/mujoco") -> None:
         self.root = root
+        self.scene = scene
+        self.structure = model_structure(model)
+        """The model structure drawn (`model_structure`); another one needs a new BodyScene."""
         self.geometry = body_geometry(model)
         self.groups = group_bodies(self.geometry)
         self.node_names: list[str] = []
         self._moving = [g for g in self.groups if not g.static]
         self.updates = 0
         """Pose updates pushed (one per moving group and frame) [-]."""
+        self.static_updates = 0
+        """Static groups re-posed or redrawn by `refresh_static` [-]."""
+        self._signature: dict[int, bytes] = {}
+        self._static_pose: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for gr in self.groups:
+            self._add(model, gr, xpos, xquat)
+        self.node_names = [n for g in self.groups for n in g.names]
+        self._last: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def _add(self, model: mujoco.MjModel, gr: GeomGroup, xpos: np.ndarray, xquat: np.ndarray) -> None:
+        """Create the handles of one group at the given poses."""
+        ids = np.array(gr.bodies)
+        pos, quat = xpos[ids].astype(np.float32), xquat[ids].astype(np.float32)
+        name = f"{self.root}/{'_'.join(model.body(b).name or f'body{b}' for b in gr.bodies[:3])}"
+        geo = gr.geometry
+        gr.handles, gr.names = [], []
+        if geo.opaque is not None:
+            h = self.scene.add_batched_meshes_trimesh(f"{name}/opaque", geo.opaque, batched_wxyzs=quat,
+                                                      batched_positions=pos, lod="off")
+            gr.handles.append(h)
+            gr.names.append(f"{name}/opaque")
+        if geo.translucent is not None:
+            r, g_, b_, a = geo.translucent_rgba
+            colour = (int(255 * r), int(255 * g_), int(255 * b_))
+            h = self.scene.add_batched_meshes_simple(f"{name}/translucent", geo.translucent.vertices,
+                                                     geo.translucent.faces, batched_wxyzs=quat, batched_positions=pos,
+                                                     batched_colors=colour, opacity=float(a), lod="off",
+                                                     cast_shadow=False)
+            gr.handles.append(h)
+            gr.names.append(f"{name}/translucent")
+        if gr.static:
+            self._signature[id(gr)] = geometry_signature(model, gr.bodies)
+            self._static_pose[id(gr)] = (pos, quat)
+
+    def _drop(self, gr: GeomGroup) -> None:
+        for h in gr.handles:
+            try:
+                h.remove()
+            except Exception:   # already gone with its server
+                pass
+        gr.handles, gr.names = [], []
+        self._signature.pop(id(gr), None)
+        self._static_pose.pop(id(gr), None)
+
+    def remove(self) -> None:
+        """Remove every handle from the scene."""
+        for gr in self.groups:
+            self._drop(gr)
+        self.node_names = []
+
+    def refresh_static(self, model: mujoco.MjModel, xpos: np.ndarray, xquat: np.ndarray, tol: float = 1e-6) -> int:
+        """Bring the bodies welded to the world up to date (call inside `server.atomic()`): a
+        group whose geoms changed is drawn anew, one that moved by more than `tol` gets its new
+        poses. `model` must have this scene's structure. Returns the groups updated."""
+        if model_structure(model) != self.structure:
+            raise ValueError("refresh_static: the model has other bodies than the scene drawn; build a new BodyScene")
+        n = 0
+        for gr in list(self.groups):
+            if not gr.static:
+                continue
+            if geometry_signature(model, gr.bodies) != self._signature.get(id(gr)):
+                self._drop(gr)
+                new = group_bodies(body_geometry(model, bodies=gr.bodies))
+                i = self.groups.index(gr)
+                self.groups[i:i + 1] = new
+                for g in new:
+                    self._add(model, g, xpos, xquat)
+                self.node_names = [nm for g in self.groups for nm in g.names]
+                n += 1
+                continue
             ids = np.array(gr.bodies)
             pos, quat = xpos[ids].astype(np.float32), xquat[ids].astype(np.float32)
-            name = f"{root}/{'_'.join(model.body(b).name or f'body{b}' for b in gr.bodies[:3])}"
-            geo = gr.geometry
-            if geo.opaque is not None:
-                h = scene.add_batched_meshes_trimesh(f"{name}/opaque", geo.opaque, batched_wxyzs=quat,
-                                                     batched_positions=pos, lod="off")
-                gr.handles.append(h)
-                self.node_names.append(f"{name}/opaque")
-            if geo.translucent is not None:
-                r, g_, b_, a = geo.translucent_rgba
-                colour = (int(255 * r), int(255 * g_), int(255 * b_))
-                h = scene.add_batched_meshes_simple(f"{name}/translucent", geo.translucent.vertices,
-                                                    geo.translucent.faces, batched_wxyzs=quat, batched_positions=pos,
-                                                    batched_colors=colour, opacity=float(a), lod="off",
-                                                    cast_shadow=False)
-                gr.handles.append(h)
-                self.node_names.append(f"{name}/translucent")
-        self._last: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+            last = self._static_pose.get(id(gr))
+            if last is not None and np.max(np.abs(last[0] - pos)) < tol and np.max(np.abs(last[1] - quat)) < tol:
+                continue
+            self._static_pose[id(gr)] = (pos, quat)
+            for h in gr.handles:
+                h.batched_positions = pos
+                h.batched_wxyzs = quat
+            n += 1
+        self.static_updates += n
+        return n
 
     def update(self, xpos: np.ndarray, xquat: np.ndarray, tol: float = 1e-5) -> int:
         """Push the moving bodies' poses (call inside `server.atomic()`); a group whose bodies

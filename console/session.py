@@ -64,7 +64,9 @@ from control.metrics import error_stats
 from control.mpc import MPCConfig
 from control.predictors import PREDICTORS, PredictorContext, make_predictor
 from control.reference import EllipseRef, CircleRef, SetpointRef, WaypointsRef
-from sim.config import RotorNoiseConfig
+from control.sequencer import PegInHoleRef
+from sim.config import RotorNoiseConfig, SimConfigError
+from sim.peg_scene import has_task_objects, place_task_objects
 from sim.sensors import SensorSuite
 
 __all__ = [
@@ -144,6 +146,11 @@ class Snapshot:
     """Recent desired end-effector positions, shape (K, 3)."""
     fans: tuple[tuple[np.ndarray, np.ndarray, bool, float], ...]
     """Per fan: (origin, unit jet axis, enabled, speed at the target [m/s])."""
+    layout: int = 0
+    """Increases whenever bodies welded to the world move or change shape (the peg-in-hole
+    objects placed, a new run's model): the scene then redraws them."""
+    model: Any = None
+    """The compiled model the poses belong to (read only: the scene takes its geometry)."""
 
 
 @dataclass(frozen=True)
@@ -227,9 +234,15 @@ class Notice:
 
 
 # ------------------------------------------------------------------------------ targets
+PEG_TARGETS = ("pick", "hole")
+"""The peg-in-hole reference's editable points, in `targets()` order: the pen's grasp point and
+the rim centre (each moves its physical object too)."""
+
+
 def targets(mission: Mission) -> list[tuple[float, float, float]]:
     """The reference's editable points, world frame [m]: the setpoint, the ellipse or circle
-    centre, or every waypoint."""
+    centre, every waypoint, or the peg-in-hole task's pick (the pen's grasp point) and hole (the
+    rim centre)."""
     ref = mission.reference
     if isinstance(ref, SetpointRef):
         return [tuple(ref.position)]
@@ -237,6 +250,8 @@ def targets(mission: Mission) -> list[tuple[float, float, float]]:
         return [tuple(ref.centre)]
     if isinstance(ref, WaypointsRef):
         return [tuple(w.position) for w in ref.waypoints]
+    if isinstance(ref, PegInHoleRef):
+        return [tuple(getattr(ref, name)) for name in PEG_TARGETS]
     return []
 
 
@@ -251,6 +266,8 @@ def with_target(mission: Mission, index: int, p: tuple[float, float, float]) -> 
         new = replace(ref, position=p)
     elif isinstance(ref, (EllipseRef, CircleRef)):
         new = replace(ref, centre=p)
+    elif isinstance(ref, PegInHoleRef):
+        new = replace(ref, **{PEG_TARGETS[index]: p})   # validated by PegInHoleRef (ControlConfigError)
     else:
         wps = list(ref.waypoints)
         wps[index] = replace(wps[index], position=p)
@@ -362,6 +379,9 @@ class Session:
         self.last_recording: SessionRecorder | None = None
         """The last finished recording (for the download button)."""
         self._finishing: list[threading.Thread] = []
+        self.layout = 0
+        """Version of the static world: bumped when the task objects move or a run starts on a
+        new model (Snapshot.layout)."""
         self._load(mission)
 
     # -- public, any thread ----------------------------------------------------------------------
@@ -453,6 +473,7 @@ class Session:
             self._stop_recording()
         self.runner = runner
         self.mission = mission
+        self.layout += 1                  # a new model: the scene redraws the static bodies
         self._params = {mission.controller.name: dict(mission.controller.params)}
         if mission.controller.name == "mpc":
             self.mpc_config = MPCConfig(**mission.controller.params)
@@ -656,6 +677,13 @@ class Session:
             raise CommandError("command", type(cmd).__name__, "is not a console command")
 
     def _set_target(self, cmd: SetTarget) -> None:
+        if isinstance(self.mission.reference, PegInHoleRef):
+            try:
+                self._move_task_object(cmd)
+            except ValueError:
+                if not cmd.dragging:
+                    raise
+            return
         old = targets(self.mission)
         if not 0 <= cmd.index < len(old):
             raise CommandError("target index", cmd.index, f"must be in [0, {len(old) - 1}]")
@@ -694,6 +722,48 @@ class Session:
                          f"{[round(v, 3) for v in cmd.position]} m is outside the arm's safe workspace at nominal "
                          f"hover{' (the whole ellipse must fit)' if cmd.index == 0 and len(old) == 1 and not isinstance(new.reference, SetpointRef) else ''}; "
                          f"clamped to {[round(v, 3) for v in got]} m", cmd.client)
+
+    def _move_task_object(self, cmd: SetTarget) -> None:
+        """Move the peg-in-hole task's pick (index 0) or hole (1): the mission's point and the
+        physical object with it (the bracket with the pen, or the hollow cylinder).
+
+        Allowed before the approach starts: paused at t = 0 (also after a Reset) or while the
+        vehicle settles at its start point (sequencer phase `settle`). Later the pen may be in
+        the fingers, so the move is refused; a Reset goes back to t = 0 with the edited mission.
+        A point that puts the task outside the safe workspace, or objects that would overlap
+        each other, the floor or the vehicle, are refused too; nothing moves then (CommandError,
+        ControlConfigError or SimConfigError naming the field)."""
+        if not 0 <= cmd.index < len(PEG_TARGETS):
+            raise CommandError("target index", cmd.index,
+                               f"must be in [0, {len(PEG_TARGETS) - 1}] for a peg-in-hole reference")
+        name = PEG_TARGETS[cmd.index]
+        field_ = f"reference.{name}"
+        shown = [round(float(v), 4) for v in cmd.position]
+        r = self.runner
+        phase = getattr(r.trajectory, "phase", "settle")
+        started = r.telemetry.k > 0
+        if self._state in ("finished", "aborted", "error") or \
+                (started and (phase != "settle" or getattr(r.trajectory, "failure", None) is not None)):
+            raise CommandError(field_, shown, f"the task objects can be moved only before the approach starts "
+                                              f"(now: {phase}); press Reset to move them at t = 0")
+        p = tuple(round(float(v), 6) for v in cmd.position)     # a micrometre: a round number for the file
+        want = with_target(self.mission, cmd.index, p)                 # ControlConfigError if invalid
+        if not target_is_safe(want, self.region):
+            raise CommandError(field_, shown, "puts a point of the task (grasp, lift, transport, insert) outside the "
+                                              "arm's safe workspace at nominal hover; not moved")
+        want = with_overrides(want, check_reach=False)   # inside the safe region, itself inside the reachable one
+        ref = want.reference
+        if has_task_objects(r.lab.model):
+            try:
+                place_task_objects(r.lab.model, r.lab.data, ref.pick, ref.hole, ref.tip_below_grasp)
+            except SimConfigError as exc:          # nothing moved
+                raise CommandError(exc.field, exc.value, exc.allowed) from exc
+        self.mission = want
+        r.mission = want
+        r.trajectory = ref.build()
+        r._observe = r.trajectory.observe          # the runner feeds the new sequencer from the next tick
+        self.layout += 1
+        self._publish(force=True)
 
     def _switch_controller(self, name: str) -> None:
         if name not in CONTROLLERS:
@@ -830,7 +900,7 @@ class Session:
         return Snapshot(seq=self._seq, t=float(lab.t), xpos=d.xpos.copy(), xquat=d.xquat.copy(),
                         ee_pos=np.array(lab.ee_pos), ee_ref=ee_ref, forecast_pos=fpos, forecast_axes_pos=fax_pos,
                         forecast_axes_quat=fax_quat, plan=plan, reference_tf=ref_tf, trace_actual=tr_a,
-                        trace_desired=tr_d, fans=fans)
+                        trace_desired=tr_d, fans=fans, layout=self.layout, model=lab.model)
 
     def _phase(self) -> str:
         m, r = self.mission, self.runner
@@ -854,6 +924,10 @@ class Session:
             traj = r.trajectory
             i = int(np.clip(np.searchsorted(traj.end_hold, t, side="right"), 0, len(traj.points) - 1))
             parts.append(f"waypoint {i + 1}/{len(traj.points)}")
+        task_phase = getattr(r.trajectory, "phase", None)     # the peg-in-hole sequencer
+        if isinstance(task_phase, str):
+            failure = getattr(r.trajectory, "failure", None)
+            parts.append(f"task: {task_phase}" + (f" (failed: {failure})" if failure else ""))
         return ", ".join(parts)
 
     def _make_status(self, now: float) -> Status:
