@@ -245,11 +245,14 @@ def _build(cls: type, data: dict[str, Any], path: str) -> Any:
 # ---------------------------------------------------------------------------- validation
 def initial_joints(mission: Mission) -> np.ndarray:
     """Joint pose [rad] putting the end-effector on the reference at t = 0 at nominal hover."""
-    p0 = mission.reference.build().sample(np.zeros(1))[0][0]
+    traj = mission.reference.build()
+    p0 = traj.sample(np.zeros(1))[0][0]
     rot = euler_to_mat(0.0, 0.0, mission.yaw)
-    # a reference may ask for a tool pitch (q2 + q3 + q4) at the start, e.g. pointing down for a pick
+    # a reference may ask for a tool pitch (q2 + q3 + q4) at the start, e.g. the tool horizontal for
+    # a pick, and be for a point of the tool other than the end-effector (ReferenceWindow.tool)
     pitch = getattr(mission.reference, "tool_pitch", None)
-    return ARM.ik(world_to_arm_base(p0, np.asarray(mission.hover), rot), q_init=np.zeros(4), tool_pitch=pitch)
+    arm = ARM.with_tool(getattr(traj, "tool_point", None))
+    return arm.ik(world_to_arm_base(p0, np.asarray(mission.hover), rot), q_init=np.zeros(4), tool_pitch=pitch)
 
 
 def _validate(m: Mission, check_reach: bool = True) -> None:

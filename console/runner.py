@@ -79,7 +79,8 @@ class Telemetry:
     UNITS = {
         "t": "s", "uav_pos": "m world", "uav_quat": "wxyz world-from-body", "uav_vel": "m/s world",
         "uav_pos_meas": "m world (mocap)", "uav_rpy_meas": "rad (mocap attitude as the companion computer sees it)", "imu_rp": "rad roll, pitch from the autopilot's complementary filter",
-        "ee_pos": "m world", "ee_ref": "m world", "q": "rad (true)", "qd": "rad/s (true)", "q_meas": "rad (encoders)",
+        "ee_pos": "m world, true position of the controlled point (the end-effector, or the tool point the reference names: the held pen's tip)",
+        "ee_ref": "m world, reference of that point", "q": "rad (true)", "qd": "rad/s (true)", "q_meas": "rad (encoders)",
         "q_cmd": "rad (controller command)", "servo_target": "rad (after bus latency and profile)",
         "gripper": "m opening", "gripper_cmd": "m opening", "rotor_cmd": "N (autopilot, before noise)",
         "wind": "m/s world at the vehicle", "drag": "N world",
@@ -223,7 +224,8 @@ class Runner:
     def reference_window(self, t: float) -> ReferenceWindow:
         """The world-frame reference over the horizon from time t [s]."""
         pos, vel = self.trajectory.sample(t + self._offsets)
-        return ReferenceWindow(t=t, dt=self.dt, pos=pos, vel=vel, gripper=self.trajectory.gripper(t))
+        return ReferenceWindow(t=t, dt=self.dt, pos=pos, vel=vel, gripper=self.trajectory.gripper(t),
+                               tool=getattr(self.trajectory, "tool_point", None))
 
     def tick(self) -> bool:
         """One control tick. Returns False when the run has ended (finished or aborted)."""
@@ -267,7 +269,8 @@ class Runner:
         rows = self._fc_rows
         self.telemetry.append((
             (lab.t,), lab.uav_pos, lab.uav_quat, lab.uav_vel, meas.uav_pos, meas.uav_rpy,
-            (lab.readings.roll, lab.readings.pitch), lab.ee_pos, ref.pos[0],
+            (lab.readings.roll, lab.readings.pitch), lab.ee_pos if ref.tool is None else lab.tool_point(ref.tool),
+            ref.pos[0],
             lab.q, lab.qd, meas.q, cmd.q, lab.servo_target, (lab.gripper_opening,), (cmd.gripper,),
             lab.rotor_thrust_cmd, lab.wind.last_wind, lab.drag_force, forecast.pos[rows].ravel(),
             forecast.rot[rows].ravel(), (pred_us,), (ctrl_us,),

@@ -114,6 +114,7 @@ class _JointRateBaseline:
     def __init__(self, ctx: "ControlContext") -> None:
         self.dt = float(ctx.dt)
         self.arm = ctx.arm
+        self._arm_tool: Any = None
         self._q_cmd = np.zeros(4)
         self.last_error = np.zeros(3)
         """DeltaP_e of the last tick, world [m], shape (3,)."""
@@ -123,12 +124,18 @@ class _JointRateBaseline:
     def reset(self, meas: Measurement, ref: ReferenceWindow) -> None:
         self._q_cmd = np.array(meas.q, float)
 
+    def _tool_arm(self, tool: tuple[float, float, float]) -> Any:
+        if self._arm_tool is None or self._arm_tool.tool != tuple(tool):
+            self._arm_tool = self.arm.with_tool(tool)
+        return self._arm_tool
+
     def qdot(self, t2: np.ndarray, dp: np.ndarray, vd: np.ndarray) -> np.ndarray:
         """qdot_re [rad/s], shape (4,), from T2 (3, 4), DeltaP_e (3,) [m] and Pdot_e^d (3,) [m/s]."""
         raise NotImplementedError
 
     def step(self, meas: Measurement, ref: ReferenceWindow, forecast: Forecast | None) -> ArmCommand:
-        p_e, t2 = end_effector_world(self.arm, np.asarray(meas.q, float), meas.uav_pos, meas.uav_rot)
+        arm = self.arm if ref.tool is None else self._tool_arm(ref.tool)   # the point the reference is for
+        p_e, t2 = end_effector_world(arm, np.asarray(meas.q, float), meas.uav_pos, meas.uav_rot)
         dp = p_e - ref.pos[0]
         # the servos' speed and the joint limits bound what any command can do (XM430 46 rpm)
         qd = np.clip(self.qdot(t2, dp, ref.vel[0]), -QDOT_MAX, QDOT_MAX)

@@ -14,7 +14,7 @@ T_0 = (I, [0.274, 0, 0.205]).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -93,6 +93,10 @@ class ArmModel:
     """A point r_i on each joint axis [m], shape (4, 3)."""
     ee_offset: float = 0.126
     """End-effector point beyond joint 4 along the tool axis [m]."""
+    tool: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Offset of the controlled point from the end-effector point in the tool frame [m] (a tool
+    centre point, e.g. the tip of a held pen; zero: the end-effector point itself). The tool frame
+    is F_Delta at q = 0, turned by `tool_rotation(q)`."""
     link_masses: tuple[float, ...] = (0.210, 0.146, 0.138, 0.236)
     """Link masses [kg] (Table II)."""
     q_min: np.ndarray = field(default_factory=lambda: np.array([-2.6, -1.2, -1.6, -1.8]))
@@ -101,7 +105,7 @@ class ArmModel:
     """Upper joint limits [rad]."""
 
     def __post_init__(self) -> None:
-        t0 = self.points[3] + np.array([self.ee_offset, 0.0, 0.0])
+        t0 = self._t0_point()
         object.__setattr__(self, "_fast", _Cached(
             omegas_t=tuple(tuple(float(v) for v in w) for w in self.omegas),
             points_t=tuple(tuple(float(v) for v in r) for r in self.points),
@@ -112,12 +116,31 @@ class ArmModel:
         """xi_i = (omega_i, r_i x omega_i), shape (4, 6) (paper eq. 1)."""
         return np.hstack([self.omegas, np.cross(self.points, self.omegas)])
 
+    def _t0_point(self) -> np.ndarray:
+        return self.points[3] + np.array([self.ee_offset, 0.0, 0.0]) + np.asarray(self.tool, float)
+
     @property
     def t0(self) -> np.ndarray:
-        """End-effector pose in F_Delta at q = 0, shape (4, 4)."""
+        """Pose of the controlled point (end-effector point plus `tool`) in F_Delta at q = 0, shape (4, 4)."""
         t = np.eye(4)
-        t[:3, 3] = self.points[3] + np.array([self.ee_offset, 0.0, 0.0])
+        t[:3, 3] = self._t0_point()
         return t
+
+    def with_tool(self, tool: "tuple[float, float, float] | np.ndarray | None") -> "ArmModel":
+        """The same arm controlling the point `tool` [m] (tool frame) from the end-effector point;
+        None or zero: the end-effector point."""
+        t = (0.0, 0.0, 0.0) if tool is None else tuple(float(v) for v in tool)
+        if len(t) != 3 or not all(math.isfinite(v) for v in t):
+            raise ValueError(f"tool offset must be 3 finite numbers [m], got {tool!r}")
+        return self if t == tuple(self.tool) else replace(self, tool=t)
+
+    def tool_rotation(self, q: np.ndarray) -> np.ndarray:
+        """Rotation of the tool frame in F_Delta, Rz(q1) Ry(q2 + q3 + q4), shape (3, 3) (joint 1
+        about z, joints 2-4 about y, T_0 without rotation)."""
+        c1, s1 = math.cos(float(q[0])), math.sin(float(q[0]))
+        p = float(q[1] + q[2] + q[3])
+        cp, sp = math.cos(p), math.sin(p)
+        return np.array([[c1 * cp, -s1, c1 * sp], [s1 * cp, c1, s1 * sp], [-sp, 0.0, cp]])
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         """T_E^Delta(q) = Theta_1 ... Theta_4 T_0, shape (4, 4) (paper eq. 4)."""

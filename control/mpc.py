@@ -302,6 +302,7 @@ class MPCController:
         self.ctx = ctx
         self.dt = float(ctx.dt)
         self.arm = ctx.arm
+        """The arm model of the controlled point (ctx.arm with the reference's tool, `_use_tool`)."""
         self.region = ctx.safe_region
         self.recorder: list[QPProblem] | None = None
         self._pending: MPCConfig | None = None
@@ -367,6 +368,7 @@ class MPCController:
         self._v = np.zeros(3)
         self._u_prev = np.zeros(3)
         self._plan = None
+        self.arm = self.ctx.arm.with_tool(ref.tool)
 
     def reference(self, meas: Measurement | None, ref: ReferenceWindow, forecast: Forecast | None) -> np.ndarray:
         """y_ref(t+i), i = 1..N, in F_Delta [m], shape (N, 3) (eq. 10). Rows beyond the window
@@ -394,13 +396,16 @@ class MPCController:
         if self._pending is not None:
             self._apply_config(self._pending)
             self._pending = None
+        if ref.tool is not None or self.arm is not self.ctx.arm:
+            self._use_tool(ref.tool)
         cfg, qp, dt = self.cfg, self.qp, self.dt
         q_nom, v0 = self._q_nom, self._v
         dq = np.asarray(meas.q, float) - q_nom
         p0, jv = self.arm.position_and_jacobian(q_nom)
         jp = damped_pinv(jv)
+        shift = None if self.arm is self.ctx.arm else self.arm.tool_rotation(q_nom) @ np.asarray(self.arm.tool)
         st = MPCState(p0=p0, v0=v0, u_prev=self._u_prev, y_ref=self.reference(meas, ref, forecast),
-                      q0=self._q_cmd, jv_pinv=jp, dq_corr=cfg.varsigma * dq)
+                      q0=self._q_cmd, jv_pinv=jp, dq_corr=cfg.varsigma * dq, shift=shift)
         plan = self._shortcut(st) if cfg.shortcut and self.recorder is None else None
         if plan is None:
             plan, status = self._solve(st)
@@ -422,6 +427,18 @@ class MPCController:
         self._u_prev = u0.copy()
         self.last_status = status
         return ArmCommand(q=self._q_cmd.copy(), gripper=ref.gripper)
+
+    def _use_tool(self, tool: "tuple[float, float, float] | None") -> None:
+        """Control the point `tool` of the tool frame (ReferenceWindow.tool) from this tick on.
+        On a change the nominal velocity is re-expressed for the new point (the same joint rates),
+        so the command does not jump."""
+        arm = self.ctx.arm.with_tool(tool)
+        if arm.tool == self.arm.tool:
+            return
+        _, jv_old = self.arm.position_and_jacobian(self._q_nom)
+        _, jv_new = arm.position_and_jacobian(self._q_nom)
+        self._v = jv_new @ (damped_pinv(jv_old) @ self._v)
+        self.arm = arm
 
     def _shortcut(self, st: MPCState) -> np.ndarray | None:
         """The plan (N, 3) when the unconstrained optimum is provably the tick's answer without
@@ -460,7 +477,7 @@ class MPCController:
                 break
             solved = res.x[:qp.n_u]
             y = qp.pred.positions(st.p0, st.v0, solved)
-            if qp.margin is None or np.min(qp.margin.distances(y)) >= 0.0:
+            if qp.margin is None or np.min(qp.margin.distances(y, st.shift)) >= 0.0:
                 break
             if refined >= cfg.max_refinements:
                 self.unsafe += 1

@@ -85,6 +85,14 @@ class MPCState:
     """J_v^+ at the current configuration [rad/m], shape (4, 3)."""
     dq_corr: np.ndarray
     """varsigma * Delta q, the eq.-28 correction rate [rad/s], shape (4,)."""
+    shift: np.ndarray | None = None
+    """Offset of the controlled point from the end-effector point [m], shape (3,), held over the
+    horizon (a tool centre point: `ArmModel.tool`); the safe region bounds the end-effector point,
+    y - shift. None: the controlled point is the end-effector point."""
+
+    def region_point(self) -> np.ndarray:
+        """The end-effector point at t, which the safe region bounds [m], shape (3,)."""
+        return self.p0 if self.shift is None else self.p0 - self.shift
 
 
 class TrackingCost:
@@ -190,9 +198,9 @@ class WorkspaceMargin:
         in scalar Python (a few numpy calls on 3-vectors cost more), stopping at the first face
         that fails."""
         if len(self._faces) > SCALAR_FACES:
-            room = self._room - self.A @ st.p0 - np.maximum(self._A_end @ st.v0, 0.0)
+            room = self._room - self.A @ st.region_point() - np.maximum(self._A_end @ st.v0, 0.0)
             return not bool(_min(room) >= 0.0)
-        px, py, pz = st.p0.tolist()
+        px, py, pz = st.region_point().tolist()
         vx, vy, vz = st.v0.tolist()
         for (ax, ay, az), (ex, ey, ez), room in self._faces:
             w = ex * vx + ey * vy + ez * vz
@@ -202,7 +210,7 @@ class WorkspaceMargin:
 
     def select(self, st: MPCState) -> tuple[np.ndarray, np.ndarray]:
         """Pairs that may become active: (step indices i-1 in 0..N-1, face indices), each shape (n_s,)."""
-        d = self.b - self.A @ st.p0                                     # (m,)
+        d = self.b - self.A @ st.region_point()                         # (m,)
         lower = d[None, :] - self.pred.t[:, None] * (self.A @ st.v0)[None, :] - self._reach
         steps, faces = np.nonzero(lower < self.d0)
         return steps, faces
@@ -211,13 +219,14 @@ class WorkspaceMargin:
         """Slack rows on u: G_u u - s <= h for the selected pairs: (G_u shape (n_s, 3N), h shape (n_s,))."""
         a = self.A[faces]                                               # (n_s, 3)
         gu = (self.pred.gamma[steps][:, :, None] * a[:, None, :]).reshape(len(steps), -1)
-        f = self.pred.free(st.p0, st.v0)[steps]                         # (n_s, 3)
+        f = self.pred.free(st.region_point(), st.v0)[steps]             # (n_s, 3)
         h = self.b[faces] - self.d0 - np.einsum("ij,ij->i", a, f)
         return gu, h
 
-    def distances(self, y: np.ndarray) -> np.ndarray:
-        """Distance of each predicted point to each face [m], shape (N, m): negative is outside."""
-        return self.b - y @ self.A.T
+    def distances(self, y: np.ndarray, shift: np.ndarray | None = None) -> np.ndarray:
+        """Distance of each predicted point y (N, 3) to each face [m], shape (N, m): negative is
+        outside. With `shift` (MPCState.shift) y are tool points and y - shift is bounded."""
+        return self.b - (y if shift is None else y - shift) @ self.A.T
 
     def value(self, y: np.ndarray, lam3: float) -> float:
         """Q3 = lambda3 sum_i sum_j F(d_j(y_i)) for predicted points y (N, 3)."""

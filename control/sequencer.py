@@ -18,15 +18,18 @@ the pen sits in the grip where the fingers met it: its lower end stays where it 
 bracket while the fingers close (the pen tilts about it if the fingers are off-centre). So when the
 gripper has closed, the tip's offset from the end-effector is known in the tool frame:
     tip_tool = R_tool^T (pick - [0, 0, tip_below_grasp] - ee_meas)
-and from then on the tip is estimated as ee_meas + R_tool_meas tip_tool. The reference of the
-end-effector is shifted so that this estimated tip, not the end-effector, follows the align and
-insert targets (`compensate_tip`): that takes out both the grasp error and the tool's tilt with the
-UAV's roll (which a 4-joint arm cannot cancel by orientation: 1 deg of roll moves a tip 0.11 m
-below the fingers by 1.9 mm). The shift is faded in over the lift so the reference does not jump.
+and from then on the reference is the path of the pen's tip, not of the end-effector: the
+sequencer names that point (`tool_point` = tip_tool, passed on as ReferenceWindow.tool) and the
+controllers track it through the kinematics of the arm with that tool offset (ArmModel.with_tool).
+That takes out both the grasp error and the tool's tilt with the UAV's roll, which a 4-joint arm
+cannot cancel by orientation (1 deg of roll moves a tip 0.12 m below the fingers by 2 mm): the
+arm moves the fingers so that the tip, not the fingers, stays on the path, and the forecast of the
+UAV's attitude enters through eq. 10 as for any point. The tip is estimated as
+ee_meas + R_tool_meas tip_tool for the phase conditions.
 
 Insertion: the tip is first aligned `align_height` above the rim until its estimated lateral
 error stays under `align_tol` for `align_settle`; then it goes down at `slow_speed`. If the
-end-effector stays more than `blocked_error` above its reference while going down (the pen stands
+tip stays more than `blocked_error` above its reference while going down (the pen stands
 on the rim), it goes back up to align again, up to `retries` times.
 
 Frames: world z up (control/frames.py). The tool rotation in F_Delta is Rz(q1) Ry(q2 + q3 + q4)
@@ -45,7 +48,7 @@ from control.frames import arm_base_pose
 from control.kinematics import ARM, ArmModel
 from control.types import ControlConfigError, Measurement
 
-__all__ = ["PHASES", "PegInHoleRef", "PegInHoleSequencer", "DEFAULT_TIMEOUTS", "tool_rotation"]
+__all__ = ["PHASES", "PegInHoleRef", "PegInHoleSequencer", "DEFAULT_TIMEOUTS"]
 
 PHASES = ("settle", "approach", "descend", "close", "lift", "transport", "align", "insert", "open", "retreat",
           "done")
@@ -71,22 +74,12 @@ def _vec3(name: str, v: Any) -> None:
         _num(f"{name}[{i}]", x, -20.0, 20.0)
 
 
-def tool_rotation(q: np.ndarray) -> np.ndarray:
-    """Rotation of the tool frame in F_Delta, Rz(q1) Ry(q2 + q3 + q4), shape (3, 3)."""
-    c1, s1 = math.cos(float(q[0])), math.sin(float(q[0]))
-    p = float(q[1] + q[2] + q[3])
-    cp, sp = math.cos(p), math.sin(p)
-    rz = np.array([[c1, -s1, 0.0], [s1, c1, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    return rz @ ry
-
-
 @dataclass(frozen=True)
 class PegInHoleRef:
     """The pick and peg-in-hole mission (reference kind `peg-in-hole`). Positions are world frame."""
 
     pick: tuple[float, float, float]
-    """Grasp point on the pen's axis: where the end-effector (the fingertips) closes [m]."""
+    """Grasp point on the pen's axis, world [m]: where `grasp_point` closes on the pen."""
     hole: tuple[float, float, float]
     """Centre of the hollow cylinder's rim [m]."""
     kind: str = "peg-in-hole"
@@ -130,18 +123,19 @@ class PegInHoleRef:
     """Time the opening must stay on the pen's diameter to complete the close [s]."""
     open_time: float = 0.3
     """Time the opening must stay open to complete the release [s]."""
-    compensate_tip: bool = True
-    """Shift the end-effector reference so the estimated pen tip follows the targets."""
-    correction_tau: float = 0.3
-    """Time constant of the low-pass on that shift [s]."""
-    max_correction: float = 0.02
-    """Largest shift [m]."""
     retries: int = 2
     """Re-alignments allowed when the insertion is blocked [-]."""
     blocked_error: float = 0.006
     """End-effector height above its insert reference that means the pen stands on the rim [m]."""
-    tool_pitch: float = -math.pi / 2
-    """Tool pitch q2 + q3 + q4 of the start pose [rad] (-pi/2: pointing down)."""
+    tool_pitch: float = 0.0
+    """Tool pitch q2 + q3 + q4 of the start pose [rad] (0: the tool horizontal, the arm's "L"
+    pose, with the pen upright across the fingers; -pi/2: pointing down)."""
+    grasp_point: tuple[float, float, float] = (-0.018, 0.0, 0.0)
+    """The point of the tool frame, from the end-effector point [m], where the pen's axis sits
+    when the fingers close on it: the middle of the finger pads (40 mm long, 18 mm tall, ending
+    2 mm beyond the end-effector point). The reference is for this point until the grasp. With
+    the tool horizontal the pads' slot is open upwards and downwards, so the gripper comes down
+    over the standing pen and the pen's top passes up through the slot."""
     timeouts: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_TIMEOUTS))
     """Time-out per phase [s]; phases not named keep DEFAULT_TIMEOUTS."""
 
@@ -150,6 +144,10 @@ class PegInHoleRef:
         _vec3("reference.hole", self.hole)
         if self.start is not None:
             _vec3("reference.start", self.start)
+        if not isinstance(self.grasp_point, (tuple, list)) or len(self.grasp_point) != 3:
+            raise ControlConfigError("reference.grasp_point", self.grasp_point, "must be a list of 3 numbers [m]")
+        for i, x in enumerate(self.grasp_point):
+            _num(f"reference.grasp_point[{i}]", x, -0.1, 0.1)
         for name, lo, hi in (("tip_below_grasp", 0.0, 0.5), ("pen_diameter", 0.002, 0.025),
                              ("approach_height", 0.005, 0.2), ("align_height", 0.0, 0.05),
                              ("insert_depth", 0.0, 0.2), ("retreat_height", 0.0, 0.2), ("speed", 1e-3, 0.5),
@@ -157,10 +155,8 @@ class PegInHoleRef:
                              ("grasp_tol", 1e-4, 0.05), ("align_tol", 1e-4, 0.05), ("settle_time", 0.0, 10.0),
                              ("align_settle", 0.0, 10.0), ("start_settle", 0.0, 60.0), ("close_time", 0.0, 10.0),
                              ("open_time", 0.0, 10.0), ("blocked_error", 1e-3, 0.1),
-                             ("correction_tau", 0.0, 10.0), ("max_correction", 0.0, 0.1), ("tool_pitch", -math.pi, math.pi)):
+                             ("tool_pitch", -math.pi, math.pi)):
             _num(f"reference.{name}", getattr(self, name), lo, hi)
-        if not isinstance(self.compensate_tip, bool):
-            raise ControlConfigError("reference.compensate_tip", self.compensate_tip, "must be true or false")
         if isinstance(self.retries, bool) or not isinstance(self.retries, int) or not 0 <= self.retries <= 10:
             raise ControlConfigError("reference.retries", self.retries, "must be an integer in [0, 10]")
         if not isinstance(self.timeouts, dict):
@@ -182,7 +178,8 @@ class PegInHoleRef:
 
     # nominal end-effector targets (pen hanging straight down below the fingertips)
     def targets(self) -> dict[str, np.ndarray]:
-        """End-effector target of each moving phase, world [m], with the pen hanging vertically."""
+        """Target of the grasp point (`grasp_point`) in each moving phase, world [m], with the pen
+        upright in the fingers."""
         pick, hole = np.asarray(self.pick, float), np.asarray(self.hole, float)
         up = np.array([0.0, 0.0, 1.0])
         lift = pick + self.approach_height * up
@@ -221,13 +218,17 @@ class _Move:
 class PegInHoleSequencer:
     """The running sequencer (a Trajectory with `observe`). See the module docstring."""
 
+    TIP_PHASES = ("lift", "transport", "align", "insert", "retreat")
+    """Phases whose targets are for the pen's tip (once the gripper has closed on it)."""
+
     def __init__(self, cfg: PegInHoleRef, arm: ArmModel = ARM) -> None:
         self.cfg = cfg
         self.arm = arm
+        self.tip_nominal = np.array([0.0, 0.0, -cfg.tip_below_grasp])
         self._targets = cfg.targets()
+        self._tip_targets = {k: self._targets[k] + self.tip_nominal for k in self.TIP_PHASES}
         self.pick = np.asarray(cfg.pick, float)
         self.hole = np.asarray(cfg.hole, float)
-        self.tip_nominal = np.array([0.0, 0.0, -cfg.tip_below_grasp])
         self.phase = "settle"
         self.t_phase = 0.0
         self.log: list[tuple[str, float]] = [("settle", 0.0)]
@@ -236,28 +237,25 @@ class PegInHoleSequencer:
         self.retries_used = 0
         self.ee = self._targets["settle"].copy()
         """Measured end-effector position, world [m]."""
-        self.tip_tool: np.ndarray | None = None
-        """Pen tip offset from the end-effector in the tool frame [m], set when the gripper closes."""
+        self.tool_point: tuple[float, float, float] = tuple(float(v) for v in cfg.grasp_point)
+        """The point the reference is for, offset from the end-effector in the tool frame [m]
+        (ReferenceWindow.tool): the grasp point until the gripper closes, then the pen's tip."""
         self.tip_est: np.ndarray | None = None
-        """Estimated pen tip, world [m]."""
+        """Estimated pen tip, world [m] (None before the grasp)."""
+        self.point = self._targets["settle"].copy()
+        """Measured position of the point the reference is for (grasp point, then tip), world [m]."""
         self.grasp_error = math.nan
-        """End-effector distance from the pick when the gripper closed [m]."""
-        self.correction = np.zeros(3)
-        """Shift added to the end-effector reference (tip compensation), world [m]."""
-        self._move = _Move(self.ee, self.ee, 0.0, 1.0)
+        """Grasp point's distance from the pick when the gripper closed [m]."""
+        self._holding = False
+        self._move = _Move(self.point, self.point, 0.0, 1.0)
         self._ok_since: float | None = None
         self._blocked_since: float | None = None
         self._grip = GRIPPER_OPEN
         self._t = 0.0
-        self._t_corr = 0.0
-        self._corr_lp = np.zeros(3)
 
     # ------------------------------------------------------------------ Trajectory protocol
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pos, vel = self._move.sample(np.asarray(t, float))
-        if self.cfg.compensate_tip:
-            pos = pos + self.correction
-        return pos, vel
+        return self._move.sample(np.asarray(t, float))
 
     def gripper(self, t: float) -> float:
         return self._grip
@@ -274,40 +272,16 @@ class PegInHoleSequencer:
         p_delta, _ = self.arm.position_and_jacobian(q)
         origin, rot = arm_base_pose(np.asarray(meas.uav_pos, float), np.asarray(meas.uav_rot, float))
         self.ee = origin + rot @ p_delta
-        r_tool = rot @ tool_rotation(q)
-        if self.tip_tool is not None:
-            self.tip_est = self.ee + r_tool @ self.tip_tool
-            self._update_correction(t)
+        r_tool = rot @ self.arm.tool_rotation(q)
+        self.point = self.ee + r_tool @ np.asarray(self.tool_point)
+        if self._holding:
+            self.tip_est = self.point
         if self.phase in ("done",) or self.failure is not None:
             return
         if t - self.t_phase > self.cfg.timeout(self.phase):
             self._fail("phase time-out", f"{self.phase} did not complete within {self.cfg.timeout(self.phase):g} s")
             return
         getattr(self, f"_phase_{self.phase}")(t, float(meas.gripper), r_tool)
-
-    def _update_correction(self, t: float) -> None:
-        """The shift that puts the estimated tip where the nominal (vertical) pen's tip would be,
-        faded in over the lift."""
-        if self.phase in ("open", "retreat", "done"):
-            return                                      # released: keep the last shift
-        full = (self.ee + self.tip_nominal) - self.tip_est
-        # low-passed and bounded: the shift depends on the tool's orientation, which the arm's own
-        # motion changes (joint 1, the drifting pitch), so a fast shift closes an unstable loop
-        n = float(np.linalg.norm(full))
-        if n > self.cfg.max_correction:
-            full = full * (self.cfg.max_correction / n)
-        a = min(1.0, max(0.0, t - self._t_corr) / self.cfg.correction_tau) if self.cfg.correction_tau > 0 else 1.0
-        self._t_corr = t
-        self._corr_lp += a * (full - self._corr_lp)
-        full = self._corr_lp
-        if self.phase == "lift":
-            m = self._move
-            w = min(1.0, max(0.0, (t - m.t0) / m.T)) if m.T > 0 else 1.0
-        elif self.phase in ("close", "descend"):
-            w = 0.0
-        else:
-            w = 1.0
-        self.correction = w * full
 
     # ------------------------------------------------------------------ phases
     def _go(self, phase: str, t: float, speed: float | None = None) -> None:
@@ -316,9 +290,10 @@ class PegInHoleSequencer:
         self.log.append((phase, t))
         self._ok_since = None
         self._blocked_since = None
-        if phase in self._targets:
+        targets = self._tip_targets if self._holding else self._targets
+        if phase in targets:
             start = self._move.sample(np.array([t]))[0][0]
-            self._move = _Move(start, self._targets[phase], t, speed or self.cfg.speed)
+            self._move = _Move(start, targets[phase], t, speed or self.cfg.speed)
 
     def _fail(self, reason: str, detail: str) -> None:
         self.failure = reason
@@ -334,8 +309,7 @@ class PegInHoleSequencer:
         return t - self._ok_since >= needed
 
     def _arrived(self, t: float, tol: float) -> bool:
-        target = self._move.b + (self.correction if self.cfg.compensate_tip else 0.0)
-        near = t >= self._move.end() and float(np.linalg.norm(self.ee - target)) <= tol
+        near = t >= self._move.end() and float(np.linalg.norm(self.point - self._move.b)) <= tol
         return self._held(t, near, self.cfg.settle_time)
 
     def _phase_settle(self, t: float, opening: float, r_tool: np.ndarray) -> None:
@@ -349,7 +323,7 @@ class PegInHoleSequencer:
     def _phase_descend(self, t: float, opening: float, r_tool: np.ndarray) -> None:
         # close at the first tick within tolerance: waiting with the pen between the open fingers
         # lets the floating base bump them into it (a free-standing pen topples at 4.5 deg)
-        near = t >= self._move.end() and float(np.linalg.norm(self.ee - self._move.b)) <= self.cfg.grasp_tol
+        near = t >= self._move.end() and float(np.linalg.norm(self.point - self._move.b)) <= self.cfg.grasp_tol
         if near:
             self._grip = GRIPPER_CLOSED
             self._go("close", t)
@@ -361,9 +335,12 @@ class PegInHoleSequencer:
             return
         if self._held(t, opening <= d + 0.0015, self.cfg.close_time):
             tip_world = self.pick + self.tip_nominal     # the pen's lower end stood here while the fingers closed
-            self.tip_tool = r_tool.T @ (tip_world - self.ee)
-            self.tip_est = tip_world.copy()
-            self.grasp_error = float(np.linalg.norm(self.ee - self.pick))
+            self.grasp_error = float(np.linalg.norm(self.point - self.pick))
+            self.tool_point = tuple(float(v) for v in r_tool.T @ (tip_world - self.ee))
+            self.tip_est = self.point = tip_world.copy()
+            self._holding = True
+            # from here the reference is the tip's path, starting where the tip is
+            self._move = _Move(tip_world, tip_world, t, 1.0)
             self._go("lift", t, self.cfg.lift_speed)
 
     def _check_grip(self, opening: float) -> bool:
@@ -392,7 +369,7 @@ class PegInHoleSequencer:
             return
         if t < self._move.end():
             return
-        err = self.tip_lateral_error() if self.tip_est is not None else float(np.linalg.norm((self.ee - self._move.b)[:2]))
+        err = self.tip_lateral_error() if self.tip_est is not None else float(np.linalg.norm((self.point - self._move.b)[:2]))
         if self._held(t, err <= self.cfg.align_tol, self.cfg.align_settle):
             self._go("insert", t, self.cfg.insert_speed)
 
@@ -400,7 +377,7 @@ class PegInHoleSequencer:
         if not self._check_grip(opening):
             return
         ref_now = self.sample(np.array([t]))[0][0]
-        blocked = float(self.ee[2] - ref_now[2]) > self.cfg.blocked_error
+        blocked = float(self.point[2] - ref_now[2]) > self.cfg.blocked_error
         if blocked:
             if self._blocked_since is None:
                 self._blocked_since = t

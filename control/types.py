@@ -91,3 +91,6 @@ class ReferenceWindow:
     """Desired end-effector velocity [m/s], shape (N + 1, 3)."""
     gripper: float = 0.02
     """Desired gripper opening [m]."""
+    tool: tuple[float, float, float] | None = None
+    """The point whose path `pos` and `vel` describe, as an offset from the end-effector point in
+    the tool frame [m] (e.g. the tip of a held pen: `ArmModel.tool`); None: the end-effector point."""

@@ -199,6 +199,12 @@ class Lab:
         """True end-effector position in the world frame [m], shape (3,) (a view)."""
         return self.data.site_xpos[self.idx.ee_site]
 
+    def tool_point(self, offset: "tuple[float, float, float] | np.ndarray") -> np.ndarray:
+        """True world position [m], shape (3,), of the point `offset` [m] from the end-effector in the
+        tool frame (the end-effector site's frame: x along the tool axis), e.g. a held pen's tip."""
+        i = self.idx.ee_site
+        return self.data.site_xpos[i] + self.data.site_xmat[i].reshape(3, 3) @ np.asarray(offset, float)
+
     @property
     def q(self) -> np.ndarray:
         """True joint positions [rad], shape (4,)."""

@@ -212,8 +212,10 @@ class TaskMonitor:
         return float(self.d.qpos[a] + self.d.qpos[b])
 
     def grip_offset(self) -> float:
-        """Distance of the end-effector point from the pen's axis line [m]."""
-        e = self.d.site_xpos[self.geo.ee_site] - self.d.xpos[self.geo.pen_body]
+        """Distance of the finger pads' centre (the midpoint of the two pads) from the pen's axis
+        line [m]: 0 for a pen held square in the middle of the pads."""
+        f0, f1 = self.geo.finger_geoms
+        e = 0.5 * (self.d.geom_xpos[f0] + self.d.geom_xpos[f1]) - self.d.xpos[self.geo.pen_body]
         ax = self.axis
         return float(np.linalg.norm(e - ax * float(e @ ax)))
 

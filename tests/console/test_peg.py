@@ -28,7 +28,7 @@ def test_shipped_peg_missions_load_and_match_the_scene(peg) -> None:
     for m in (peg, wind):
         assert m.scene == "lab_peg.xml"
         assert isinstance(m.reference, PegInHoleRef)
-        assert m.controller.params["tool_pitch"] == pytest.approx(-math.pi / 2)
+        assert m.controller.params["tool_pitch"] == pytest.approx(0.0)      # the tool horizontal
     assert len(wind.wind.fans) == 2 and all(f.speed == 6.0 for f in wind.wind.fans)
     # the mission's pick and hole are where the scene puts the pen and the cylinder
     model = mujoco.MjModel.from_xml_path(str(asset_path(peg.scene)))
@@ -49,11 +49,16 @@ def test_scene_field_defaults_and_is_validated(tmp_path) -> None:
         load_mission(resolve_mission("setpoint"), ['scene="../lab.xml"'])
 
 
-def test_initial_pose_points_the_tool_down(peg) -> None:
+def test_initial_pose_holds_the_tool_horizontal_with_the_grasp_point_at_the_start(peg) -> None:
     from console.mission import initial_joints
+    from control.frames import world_to_arm_base
+    from control.kinematics import ARM
 
     q = initial_joints(peg)
-    assert float(q[1] + q[2] + q[3]) == pytest.approx(-math.pi / 2, abs=1e-6)
+    assert float(q[1] + q[2] + q[3]) == pytest.approx(0.0, abs=1e-6)
+    grasp = ARM.with_tool(peg.reference.grasp_point).position(q)
+    assert np.allclose(grasp, world_to_arm_base(np.asarray(peg.reference.start), np.asarray(peg.hover), np.eye(3)),
+                       atol=1e-6)
 
 
 def test_wilson_interval() -> None:
@@ -74,9 +79,12 @@ def test_summary_counts_failures(peg) -> None:
     assert "1/3 successes" in format_table(s)
 
 
-def test_a_trial_reports_the_task_and_the_arm_never_passes_through_the_objects(peg, tmp_path) -> None:
+def test_a_trial_succeeds_reports_the_task_and_the_arm_never_passes_through_the_objects(peg, tmp_path) -> None:
+    """The shipped mission flown with its own seed (0) by the proposed scheme: the pen ends in the bore."""
     m = run_trial(peg, tmp_path / "t")
     task = m["task"]
+    assert task["success"], (task["failure"], task["detail"], task["phases"])
+    assert task["grasp_offset_mm"] < 5.0 and task["insert_lateral_error_mm"] < 8.0
     saved = json.loads((tmp_path / "t" / "metrics.json").read_text())
     assert saved["task"]["phase_reached"] == task["phase_reached"]
     assert set(["success", "failure", "phase_reached", "grasp_offset_mm", "insert_lateral_error_mm",

@@ -90,3 +90,27 @@ def test_ik_round_trip_and_unreachable(rng) -> None:
         assert np.all(sol >= ARM.q_min) and np.all(sol <= ARM.q_max)
     with pytest.raises(IKError, match="unreachable"):
         ARM.ik(np.array([0.6, 0.0, 0.2]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-1.5, 1.5), min_size=4, max_size=4),
+       st.lists(st.floats(-0.15, 0.15), min_size=3, max_size=3))
+def test_a_tool_point_is_the_end_effector_plus_the_rotated_offset(qs: list[float], tool: list[float]) -> None:
+    """ArmModel.with_tool: FK of a tool centre point (e.g. a held pen's tip) = p_e + R_tool(q) tool,
+    and its Jacobian (fast scalar path) matches finite differences."""
+    q = np.array(qs)
+    arm = ARM.with_tool(tool)
+    t = ARM.fk(q)
+    np.testing.assert_allclose(ARM.tool_rotation(q), t[:3, :3], atol=1e-12)
+    p, jv = arm.position_and_jacobian(q)
+    np.testing.assert_allclose(p, t[:3, 3] + t[:3, :3] @ np.array(tool), atol=1e-12)
+    np.testing.assert_allclose(arm.position(q), p, atol=1e-12)
+    h = 1e-6
+    for i in range(4):
+        dq = np.zeros(4)
+        dq[i] = h
+        fd = (arm.position(q + dq) - arm.position(q - dq)) / (2 * h)
+        np.testing.assert_allclose(jv[:, i], fd, atol=1e-8)
+    assert ARM.with_tool(None) is ARM and ARM.with_tool((0.0, 0.0, 0.0)) is ARM
+    with pytest.raises(ValueError, match="tool offset"):
+        ARM.with_tool((0.0, float("nan"), 0.0))

@@ -467,3 +467,52 @@ def test_damped_pinv_matches_the_svd_formula():
         assert np.max(np.abs(jv.T @ np.linalg.inv(normal) - ref)) < tol      # the tolerance is LAPACK's too
     j2 = rng.normal(size=(2, 4))
     assert np.allclose(damped_pinv(j2), j2.T @ np.linalg.inv(j2 @ j2.T + 1e-8 * np.eye(2)), atol=1e-14)
+
+
+TOOL = (-0.018, 0.0, 0.122)     # a pen's tip held in the gripper (control/sequencer.py)
+
+
+def test_the_mpc_tracks_the_tool_point_the_reference_names():
+    """ReferenceWindow.tool: the reference is for a tool centre point; fixed base, perfect servos,
+    the point converges onto it, and switching the point mid-flight does not jump the command."""
+    arm = ARM.with_tool(TOOL)
+    c = MPCController(MPCConfig(), ctx(None))
+    ref_ee = window(target_world([0.0, 0.0, 0.0]))
+    q = Q0.copy()
+    c.reset(meas(q), ref_ee)
+    for k in range(50):
+        q_prev, q = q, c.step(meas(q, k * DT), ref_ee, None).q
+    goal = arm_base_to_world(arm.position(Q0) + np.array([0.01, -0.008, 0.006]), HOVER, np.eye(3))
+    ref_tip = ReferenceWindow(0.0, DT, np.tile(goal, (16, 1)), np.zeros((16, 3)), tool=TOOL)
+    q_next = c.step(meas(q, 50 * DT), ref_tip, None).q
+    assert np.max(np.abs(q_next - q)) < 1e-3              # no jump at the switch
+    q = q_next
+    for k in range(51, 400):
+        q = c.step(meas(q, k * DT), ref_tip, None).q
+    assert np.linalg.norm(arm_base_to_world(arm.position(q), HOVER, np.eye(3)) - goal) < 1e-4
+    assert c.arm.tool == TOOL
+    c.step(meas(q, 0.8), ref_ee, None)                     # back to the end-effector point
+    assert c.arm is c.ctx.arm
+
+
+def test_with_a_tool_point_the_safe_region_still_bounds_the_end_effector():
+    """The region holds the end-effector point, not the tool point 0.12 m below it: a tool target
+    whose end-effector lies inside needs no slack and no refinement, and one whose end-effector
+    would leave it is pulled back (MPCState.shift)."""
+    arm = ARM.with_tool(TOOL)
+    ee0 = ARM.position(Q0)
+    region = SafeRegion(np.vstack([np.eye(3), -np.eye(3)]),
+                        np.array([ee0[0] + 0.02, 0.15, ee0[2] + 0.02, -0.05, 0.15, -0.05]))
+    assert not region.contains(arm.position(Q0))            # the tip itself is outside the region
+    c = MPCController(MPCConfig(), ctx(region))
+    inside = arm_base_to_world(arm.position(Q0) + np.array([0.0, 0.005, 0.0]), HOVER, np.eye(3))
+    ref = ReferenceWindow(0.0, DT, np.tile(inside, (16, 1)), np.zeros((16, 3)), tool=TOOL)
+    q = run_open_loop(c, ref, 300)
+    assert c.refinements == 0 and c.unsafe == 0
+    assert np.linalg.norm(arm_base_to_world(arm.position(q), HOVER, np.eye(3)) - inside) < 1e-4
+    # a tip target that would put the end-effector 30 mm beyond the x face: held near the face
+    beyond = arm_base_to_world(arm.position(Q0) + np.array([0.05, 0.0, 0.0]), HOVER, np.eye(3))
+    ref = ReferenceWindow(0.0, DT, np.tile(beyond, (16, 1)), np.zeros((16, 3)), tool=TOOL)
+    c = MPCController(MPCConfig(), ctx(region))
+    q = run_open_loop(c, ref, 600)
+    assert ARM.position(q)[0] < region.b[0] + 0.002

@@ -13,13 +13,15 @@ from control.frames import arm_base_pose, world_to_arm_base
 from control.kinematics import ARM
 from control.mpc import MPCConfig, MPCController, pitch_task_rate
 from control.reference import GRIPPER_CLOSED, GRIPPER_OPEN, REFERENCE_KINDS
-from control.sequencer import DEFAULT_TIMEOUTS, PHASES, PegInHoleRef, PegInHoleSequencer, tool_rotation
+from control.sequencer import DEFAULT_TIMEOUTS, PHASES, PegInHoleRef, PegInHoleSequencer
 from control.types import ControlConfigError, Measurement, ReferenceWindow
+
+tool_rotation = ARM.tool_rotation
 
 DT = 0.002
 HOVER = np.array([0.0, 0.0, 1.0])
-PICK = (0.25, 0.06, 0.595)
-HOLE = (0.25, -0.06, 0.493)
+PICK = (0.27, 0.06, 0.630)         # as in assets/missions/peg-in-hole.toml
+HOLE = (0.27, -0.06, 0.498)
 DOWN = -math.pi / 2
 
 
@@ -76,25 +78,26 @@ def test_tool_pitch_option_validated_and_off_by_default() -> None:
 
 # ---------------------------------------------------------------------------- the sequencer
 def _cfg(**kw) -> PegInHoleRef:
-    base = dict(pick=PICK, hole=HOLE, start=(0.25, 0.06, 0.623), tip_below_grasp=0.122, approach_height=0.028,
+    base = dict(pick=PICK, hole=HOLE, start=(0.27, 0.06, 0.658), tip_below_grasp=0.122, approach_height=0.028,
                 start_settle=0.5)
     base.update(kw)
     return PegInHoleRef(**base)
 
 
-def _q_at(p_world: np.ndarray, q_init: np.ndarray) -> np.ndarray:
-    return ARM.ik(world_to_arm_base(p_world, HOVER, np.eye(3)), q_init, tool_pitch=DOWN)
+def _q_at(p_world: np.ndarray, q_init: np.ndarray, tool=None) -> np.ndarray:
+    return ARM.with_tool(tool).ik(world_to_arm_base(p_world, HOVER, np.eye(3)), q_init, tool_pitch=DOWN)
 
 
 def _follow(seq: PegInHoleSequencer, seconds: float, t0: float = 0.0, gripper_of=None) -> float:
-    """A perfect arm on a fixed base: the joints put the end-effector on the reference each tick;
-    the gripper opening is gripper_of(command) (default: a pen is between the fingers when closed)."""
+    """A perfect arm on a fixed base: the joints put the point the reference names (the
+    end-effector, then the pen tip: `tool_point`) on the reference each tick; the gripper opening
+    is gripper_of(command) (default: a pen is between the fingers when closed)."""
     q = _q_at(seq.sample(np.array([t0]))[0][0], np.array([0.0, 0.1, -0.3, -1.3]))
     t = t0
     grip = gripper_of or (lambda c: 0.0108 if c < 0.011 else 0.03)
     while t < t0 + seconds and not seq.finished:
         seq.observe(meas(q, t, grip(seq.gripper(t))))
-        q = _q_at(seq.sample(np.array([t]))[0][0], q)
+        q = _q_at(seq.sample(np.array([t]))[0][0], q, seq.tool_point)
         t += DT
     return t
 
@@ -103,7 +106,7 @@ def test_registered_as_a_reference_kind_and_validated() -> None:
     assert REFERENCE_KINDS["peg-in-hole"] is PegInHoleRef
     assert GRIPPER_OPEN == 0.03 and GRIPPER_CLOSED == 0.0      # the sequencer's copies match
     with pytest.raises(ControlConfigError, match="approach_height"):
-        _cfg(approach_height=0.005)                 # the lifted pen would hit the cylinder
+        _cfg(hole=(0.27, -0.06, 0.53), approach_height=0.01)     # the lifted pen would hit the cylinder
     with pytest.raises(ControlConfigError, match="timeouts.fly"):
         _cfg(timeouts={"fly": 3.0})
     assert set(DEFAULT_TIMEOUTS) == set(PHASES) - {"done"}
@@ -156,7 +159,7 @@ def test_pen_dropped_when_the_opening_collapses_while_carrying() -> None:
 def test_each_phase_times_out(phase: str) -> None:
     seq = _cfg(timeouts={phase: 0.5}).build()
     # an arm that never moves: the phase can never complete
-    q = _q_at(np.array([0.25, 0.06, 0.623]), np.array([0.0, 0.1, -0.3, -1.3]))
+    q = _q_at(np.array([0.27, 0.06, 0.658]), np.array([0.0, 0.1, -0.3, -1.3]))
     t = 0.0
     stuck_from = None
     while t < 30.0 and not seq.finished:
@@ -164,7 +167,7 @@ def test_each_phase_times_out(phase: str) -> None:
             stuck_from = t
         seq.observe(meas(q, t, 0.0108 if seq.gripper(t) < 0.011 else 0.03))
         if stuck_from is None:
-            q = _q_at(seq.sample(np.array([t]))[0][0], q)
+            q = _q_at(seq.sample(np.array([t]))[0][0], q, seq.tool_point)
         t += DT
     assert seq.failure == "phase time-out", seq.log
     assert phase in seq.failure_detail

@@ -129,7 +129,7 @@ def test_pen_stands_on_the_bracket(clamped) -> None:
 def test_released_away_from_the_hole_is_a_drop() -> None:
     m, d = _clamped()
     geo = TaskGeometry.of(m)
-    _place_pen(m, d, geo.rim + np.array([0.0, 0.06, 0.06]))  # between the objects, in the air
+    _place_pen(m, d, geo.rim + np.array([0.0, 0.25, 0.0]))   # aside from the objects and the arm, in the air
     mon = _released_monitor(m, d)
     _run(m, d, mon, 3.0)
     assert mon.outcome == "pen dropped"
@@ -162,7 +162,7 @@ def test_pen_dropped_from_closed_fingers() -> None:
     mon.grasped = True                                   # it was held; the fingers are closed
     for a in geo.finger_actuators:
         d.ctrl[a] = 0.0
-    _place_pen(m, d, geo.rim + np.array([0.0, 0.06, 0.06]))
+    _place_pen(m, d, geo.rim + np.array([0.0, 0.25, 0.0]))
     _run(m, d, mon, 0.5)
     assert mon.outcome == "pen dropped"
 
