@@ -24,6 +24,9 @@
 -->
 <mujoco model="lab_peg">
   <include file="lab.xml"/>
+  <!-- elliptic friction cones with a high impratio, as MuJoCo advises for grasping: with the default
+       pyramidal cone the squeezed pen crept down the pads by mm over a few seconds -->
+  <option cone="elliptic" impratio="10"/>
   <default>
     <default class="peg_wall">
       <geom type="box" friction="0.4 0.005 0.0005" condim="3" rgba="0.75 0.75 0.78 1"/>

@@ -247,6 +247,8 @@ class PegInHoleSequencer:
         self.grasp_error = math.nan
         """Grasp point's distance from the pick when the gripper closed [m]."""
         self._holding = False
+        self._contact: tuple[tuple[float, float, float], float] | None = None
+        """(tip offset in the tool frame [m], grasp error [m]) when the pads met the pen."""
         self._move = _Move(self.point, self.point, 0.0, 1.0)
         self._ok_since: float | None = None
         self._blocked_since: float | None = None
@@ -333,11 +335,20 @@ class PegInHoleSequencer:
         if opening < d - 0.0025:
             self._fail("grasp missed", f"the gripper closed to {1000 * opening:.1f} mm: no pen between the fingers")
             return
-        if self._held(t, opening <= d + 0.0015, self.cfg.close_time):
-            tip_world = self.pick + self.tip_nominal     # the pen's lower end stood here while the fingers closed
-            self.grasp_error = float(np.linalg.norm(self.point - self.pick))
-            self.tool_point = tuple(float(v) for v in r_tool.T @ (tip_world - self.ee))
-            self.tip_est = self.point = tip_world.copy()
+        on_pen = opening <= d + 0.0015
+        if on_pen and self._contact is None:
+            # the pads have just met the pen, which still stands upright on the bracket: its lower end
+            # is where it stood. (Later in the close the floating base drags the gripper by mm and
+            # tilts the pen about that end, so the offset is taken now.)
+            tip_world = self.pick + self.tip_nominal
+            self._contact = (tuple(float(v) for v in r_tool.T @ (tip_world - self.ee)),
+                             float(np.linalg.norm(self.point - self.pick)))
+        elif not on_pen:
+            self._contact = None
+        if self._held(t, on_pen, self.cfg.close_time):
+            self.tool_point, self.grasp_error = self._contact
+            tip_world = self.ee + r_tool @ np.asarray(self.tool_point)
+            self.tip_est = self.point = tip_world
             self._holding = True
             # from here the reference is the tip's path, starting where the tip is
             self._move = _Move(tip_world, tip_world, t, 1.0)
