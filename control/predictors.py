@@ -105,7 +105,10 @@ def predictor_names(causal_only: bool = False) -> list[str]:
 
 
 def make_predictor(name: str, params: Mapping[str, Any], ctx: PredictorContext) -> Predictor:
-    """Build a registered predictor from its parameters (validated by its config type)."""
+    """Build a registered predictor from its parameters (validated by its config type). A GPR /
+    SVR name without scikit-learn installed: MissingDependencyError naming the package and extra."""
+    if name not in PREDICTORS and name in LEARNED_PREDICTORS:
+        require_sklearn(name)
     return build_registered("predictor", PREDICTORS, name, params, ctx)
 
 
@@ -122,3 +125,8 @@ PREDICTORS.update({
     "linearized": PredictorInfo("linearized", "linearised hover dynamics with the nominal autopilot loops",
                                 LinearizedConfig, LinearizedPredictor),
 })
+
+# GPR / SVR (paper Table III): registered only when the optional scikit-learn is installed.
+from control.predictors_learn import LEARNED_PREDICTORS, registry_entries, require_sklearn  # noqa: E402
+
+PREDICTORS.update({n: PredictorInfo(n, d, c, b) for n, (d, c, b) in registry_entries().items()})
