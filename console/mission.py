@@ -37,6 +37,7 @@ from control.predictors import PREDICTORS, predictor_names
 from control.frames import euler_to_mat, world_to_arm_base
 from control.kinematics import ARM, IKError
 from control.reference import REFERENCE_KINDS, CircleRef, EllipseRef, SetpointRef, WaypointsRef
+from control.sequencer import PegInHoleRef
 from control.types import ControlConfigError
 from sim.config import (
     AutopilotGains,
@@ -315,6 +316,10 @@ def _key_point_field(ref: Reference, i: int) -> str:
         return "reference.position"
     if isinstance(ref, WaypointsRef):
         return f"reference.waypoints[{i}].position"
+    if isinstance(ref, PegInHoleRef):   # key points: the phase targets, each from the start, pick or hole
+        phase = list(ref.targets())[i]
+        return {"settle": "reference.start", "approach": "reference.pick", "descend": "reference.pick",
+                "lift": "reference.pick"}.get(phase, "reference.hole")
     return "reference.centre"
 
 

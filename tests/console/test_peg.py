@@ -114,3 +114,10 @@ def test_trials_rejects_a_mission_without_the_task(capsys) -> None:
 
     assert main(["run", "setpoint", "--trials", "2", "--quiet"]) == 2
     assert "no peg-in-hole task" in capsys.readouterr().err
+
+
+def test_an_unreachable_hole_is_refused_naming_the_field() -> None:
+    with pytest.raises(MissionError, match=r"reference\.hole.*unreachable"):
+        load_mission(resolve_mission("peg-in-hole"), ["reference.hole=[0.9, -0.06, 0.638]"])
+    with pytest.raises(MissionError, match=r"reference\.pick.*unreachable"):
+        load_mission(resolve_mission("peg-in-hole"), ["reference.pick=[0.9, 0.06, 0.77]"])
