@@ -8,7 +8,8 @@ What each table is here:
   (console/train.py's protocol; ESN-RLS adapts along each pass from the offline weights). The
   paper's "MSE" column is in mm and behaves like a mean error, so ours is stated explicitly: the
   *mean Euclidean error* ||P_b forecast(t + 20 | t) - P_b(t + 20)|| of the UAV position [mm] and its
-  standard deviation, against the true pose.
+  standard deviation, against the true pose. GPR / SVR (control/predictors_learn.py, with the optional
+  scikit-learn) are fitted here on the flights' training stages, a seeded subsample of them.
 - Table IV (time to estimate the UAV motion for one second of data): 500 ticks (1 s at 500 Hz)
   of update + 20-step forecast on recorded measurements, min/mean/max over repeats [ms].
 - Table V (per-axis forecast MAE of ESN-RLS at N = 5, 10, 15, 20, on the 1.5 rad/s stage).
@@ -139,6 +140,10 @@ class ExperimentConfig:
     missions: tuple[str, ...] = tuple(m for m, _ in T6_MISSIONS)
     figure_seconds: float = 4.0
     """Length of the time windows drawn in Figs. 6 and 8 [s]."""
+    learn_points: int = 3000
+    """GPR / SVR: training ticks kept (seeded subsample of the training stages) [-]."""
+    learn_hyper_points: int = 1000
+    """GPR: ticks of those on which the kernel hyperparameters are optimised [-]."""
 
     def describe(self) -> str:
         runs = ("the missions' own duration (40 s), metrics from 10 s" if self.run_duration is None
@@ -148,7 +153,8 @@ class ExperimentConfig:
         return (f"mode **{self.mode}**; seeds {list(self.seeds)} (oracle: the first {self.oracle_seeds}); "
                 f"Tables VI: {runs}; Table VII: phases of {self.phase_seconds:g} s from {self.phase_settle:g} s; "
                 f"Tables III-V: collection flights of {self.stage_seconds:g} s per stage (both planes), "
-                f"sim seeds {self.collect_seed}/{self.collect_seed + 1}, {model}; "
+                f"sim seeds {self.collect_seed}/{self.collect_seed + 1}, {model}; GPR/SVR (if scikit-learn is "
+                f"installed) fitted on {self.learn_points} ticks of the training stages; "
                 f"Table IV: {self.timing_repeats} repeats")
 
 
@@ -245,9 +251,9 @@ def _extras_status() -> dict[str, str]:
 # ---------------------------------------------------------------------------- Tables III-V
 def prediction_study(cfg: ExperimentConfig, replay_needed: bool, log: Log) -> dict[str, Any]:
     """Collect the circle flights, (fit the model,) replay every predictor, time them."""
-    from console.train import collect, default_builders, fit_model
+    from console.train import _prepare, collect, default_builders, fit_model
     from control.esn import ESNHyper, ESNModel, default_model_path
-    from control.predictors import PredictorContext, make_predictor
+    from control.predictors import PredictorContext
 
     t0 = time.perf_counter()
     log(f"Tables III-V: collecting the circle flights ({cfg.stage_seconds:g} s per stage, seed {cfg.collect_seed})")
@@ -255,10 +261,11 @@ def prediction_study(cfg: ExperimentConfig, replay_needed: bool, log: Log) -> di
     dt = round(float(flights[0].arrays["t"][1] - flights[0].arrays["t"][0]) * 1e6) / 1e6
     shipped = ESNModel.load(default_model_path())
     info: dict[str, Any] = {"collect_s": time.perf_counter() - t0, "ticks": [len(f) for f in flights]}
+    prep = _prepare(flights, dt, 15.0, 40)  # features of fit_model's defaults, once for every fit
     if cfg.train:
         log("Tables III-V: fitting the ESN readout and the AR model on the training stages")
         model = fit_model(flights, ESNHyper(seed=cfg.collect_seed), dt,
-                          meta={"stage_seconds": cfg.stage_seconds, "seed": cfg.collect_seed})
+                          meta={"stage_seconds": cfg.stage_seconds, "seed": cfg.collect_seed}, prepared=prep)
         info["model"] = f"fitted on these flights' training stages ({cfg.stage_seconds:g} s stages)"
         info["same_as_shipped"] = bool(np.array_equal(model.w_out, shipped.w_out))
     else:
@@ -267,11 +274,15 @@ def prediction_study(cfg: ExperimentConfig, replay_needed: bool, log: Log) -> di
     builders = default_builders(model, dt)
     status = _extras_status()
     ctx = PredictorContext(dt=dt)
-    for name in EXTRA_PREDICTORS:
-        if status[name] == "run":
-            builders[name] = (lambda n=name: make_predictor(n, {}, ctx))
+    learned = fit_learned_predictors([n for n in EXTRA_PREDICTORS if status[n] == "run"], prep, cfg, log)
+    if learned:
+        from control.predictors_learn import LearnedConfig, LearnedPredictor
+
+        for name, lm in learned.items():
+            builders[name] = (lambda lm=lm: LearnedPredictor(lm.kind, LearnedConfig(), ctx, lm))
     info["extras"] = status
-    out: dict[str, Any] = {"info": info, "dt": dt}
+    info["learned"] = {name: {k: v for k, v in lm.meta.items() if k != "support_vectors"} for name, lm in learned.items()}
+    out: dict[str, Any] = {"info": info, "dt": dt, "learned": learned}
     if replay_needed:
         t1 = time.perf_counter()
         out["replay"] = replay(flights, builders, log)
@@ -280,6 +291,25 @@ def prediction_study(cfg: ExperimentConfig, replay_needed: bool, log: Log) -> di
     log("Table IV: timing 500-tick blocks of update + forecast")
     out["timing"] = time_predictors(flights, builders, cfg.timing_repeats)
     info["timing_s"] = time.perf_counter() - t2
+    return out
+
+
+def fit_learned_predictors(names: Sequence[str], prep: Any, cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
+    """Fit the GPR / SVR predictors (control/predictors_learn.py) on the training stages of the
+    prepared flights (console/train.py's `_prepare`: the features, poses and training masks the
+    ESN is fitted on). Returns {name: LearnedModel}; the fit time is in each model's meta."""
+    from control.predictors_learn import LearnedHyper, fit_learned
+
+    hyper = LearnedHyper(points=cfg.learn_points, hyper_points=min(cfg.learn_hyper_points, cfg.learn_points),
+                         seed=cfg.collect_seed)
+    out = {}
+    for name in names:
+        t0 = time.perf_counter()
+        model = fit_learned(name, prep.feats, prep.poses, prep.train_masks, hyper)
+        model.meta["fit_s"] = round(time.perf_counter() - t0, 1)
+        log(f"Tables III-V: fitted {name} on {min(cfg.learn_points, model.meta['training_ticks'])} of "
+            f"{model.meta['training_ticks']} training ticks ({model.meta['fit_s']:.0f} s)")
+        out[name] = model
     return out
 
 
@@ -396,6 +426,16 @@ def table3(study: dict[str, Any]) -> tuple[str, list[str], list[list[Any]], dict
                 cells.append(f"{p} · **{_f(d['mean_mm'])}/{_f(d['std_mm'])}**")
         md_rows.append(cells)
     notes = [f"- {PREDICTOR_LABELS[n]}: {extras[n]}" for n in EXTRA_PREDICTORS if extras.get(n) != "run"]
+    learned = study["info"].get("learned", {})
+    for n, d in learned.items():
+        what = d.get("kernel") or (f"{d['support_union']} support vectors" if "support_union" in d else "linear kernel")
+        notes.append(f"- {PREDICTOR_LABELS[n]}: fitted here with scikit-learn ({d['fit_s']:.1f} s) on {d['points']} of the "
+                     f"{d['training_ticks']} training-stage ticks of these flights (seeded subsample); {what}.")
+    if learned:
+        notes.append("- GPR / SVR regress the increments 1..20 ahead on the same measured-state features as the ESN, "
+                     "without a reservoir (control/predictors_learn.py). Their training-stage columns are in-sample"
+                     + (", while the ESN here is the shipped model, fitted on other flights." if "shipped" in
+                        study["info"]["model"] else ", as the ESN's are."))
     md = "\n".join([
         "## Table III: UAV motion prediction at i = 20 ahead, per rate stage [mm]",
         "",
@@ -432,13 +472,21 @@ def table4(study: dict[str, Any]) -> tuple[str, list[str], list[list[Any]], dict
         rows.append([PREDICTOR_LABELS[name], p[0], o[0], p[1], o[1], p[2], o[2], len(t or []), note])
         md_rows.append([PREDICTOR_LABELS[name], _f(p[0]), f"**{_f(o[0])}**", _f(p[1]), f"**{_f(o[1])}**", _f(p[2]),
                         f"**{_f(o[2])}**", note])
+    learned = study["info"].get("learned", {})
+    sizes = [f"{PREDICTOR_LABELS[n]} {learned[n][k]} {what}" for n, k, what in
+             (("gpr", "points", "kernel centres"), ("svr-rbf", "support_union", "support vectors")) if n in learned]
+    learned_note = ("" if not learned else
+                    " GPR / SVR: our numpy evaluation of the fitted models, no scikit-learn call per tick"
+                    + (f" ({', '.join(sizes)})" if sizes else "") + "; a linear kernel collapses to one weight "
+                    "matrix, so our SVR (Linear) is a matrix-vector product where the paper's LIBSVM sums over its "
+                    "support vectors.")
     md = "\n".join([
         "## Table IV: computation time to estimate the UAV motion for one second of data [ms]",
         "",
         "Ours: wall time of 500 ticks (1 s at 500 Hz) of `update` + 20-step `forecast` on recorded measurements, "
         "one Python process on a shared 2-core machine (numpy), min/mean/max over the repeats; the paper's: "
         "MATLAB on an i7-12700H. The non-causal oracle (it simulates the lab 20 ticks ahead) is not a "
-        "predictor one could deploy and is not timed here.",
+        "predictor one could deploy and is not timed here." + learned_note,
         "",
         _md_table(["method", "paper min", "**ours min**", "paper mean", "**ours mean**", "paper max", "**ours max**",
                    "note"], md_rows),
@@ -832,6 +880,11 @@ def run_experiments(which: Sequence[str], cfg: ExperimentConfig, out: Path | str
         t0 = time.perf_counter()
         study = prediction_study(cfg, bool({"table3", "table5"} & set(which)), log)
         data["prediction_info"] = study["info"]
+        if study["learned"]:  # the fitted GPR / SVR, for `--set predictor.params.model_path=...` (not pickles)
+            (out / "models").mkdir(exist_ok=True)
+            for name, lm in study["learned"].items():
+                lm.save(out / "models" / f"{name}.npz")
+                files.append(out / "models" / f"{name}.npz")
         if "table3" in which:
             emit("table3", table3(study))
         if "table4" in which:
@@ -908,7 +961,8 @@ def main_experiments(which: str = "all", quick: bool = False, out: str | None = 
 def smoke_config() -> ExperimentConfig:
     """The tests' configuration: seconds of sim per run, one seed, no oracle."""
     return replace(quick_config(1), mode="smoke", run_duration=6.0, metrics_start=2.0, stage_seconds=2.0,
-                   timing_repeats=2, phase_seconds=1.0, phase_settle=2.0, oracle_seeds=0)
+                   timing_repeats=2, phase_seconds=1.0, phase_settle=2.0, oracle_seeds=0, learn_points=600,
+                   learn_hyper_points=300)
 
 
 __all__ += ["smoke_config"]
