@@ -90,17 +90,24 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from console.runner import Runner, write_metrics
     from control.controllers import controller_names
 
-    # a controller or predictor chosen on the command line starts from its own defaults; --set
-    # items (applied after) may still tune it
+    # a controller or predictor other than the mission's, chosen on the command line, starts from its
+    # own defaults (the mission's own keeps the mission's parameters); --set items (applied after)
+    # may still tune it
     overrides: list[str] = []
-    if args.controller is not None:
-        if args.controller not in controller_names():
-            print(f"amc: error: --controller = {args.controller!r}: must be one of {', '.join(controller_names())}",
-                  file=sys.stderr)
+    if args.controller is not None and args.controller not in controller_names():
+        print(f"amc: error: --controller = {args.controller!r}: must be one of {', '.join(controller_names())}",
+              file=sys.stderr)
+        return EXIT_INVALID
+    if args.controller is not None or args.predictor is not None:
+        try:
+            plain = load_mission(resolve_mission(args.mission))
+        except MissionError as exc:
+            print(f"amc: invalid mission: {exc}", file=sys.stderr)
             return EXIT_INVALID
-        overrides += [f'controller.name="{args.controller}"', "controller.params={}"]
-    if args.predictor is not None:
-        overrides += [f'predictor.name="{args.predictor}"', "predictor.params={}"]
+        if args.controller is not None and args.controller != plain.controller.name:
+            overrides += [f'controller.name="{args.controller}"', "controller.params={}"]
+        if args.predictor is not None and args.predictor != plain.predictor.name:
+            overrides += [f'predictor.name="{args.predictor}"', "predictor.params={}"]
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     if args.duration is not None:

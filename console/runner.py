@@ -197,6 +197,8 @@ class Runner:
         self._observe = getattr(self.trajectory, "observe", None)
         self.controller_name = controller or mission.controller.name
         params = mission.controller.params if self.controller_name == mission.controller.name else {}
+        self.controller_params: dict[str, Any] = dict(params)
+        """The controller's parameters as flown (the mission's for its own controller, else defaults)."""
         if safe_region is None:
             from console.analysis import compute_workspace
 
@@ -206,6 +208,7 @@ class Runner:
         self.controller: Controller = make_controller(self.controller_name, params, self.context)
         self.predictor_name = predictor or mission.predictor.name
         pparams = mission.predictor.params if self.predictor_name == mission.predictor.name else {}
+        self.predictor_params: dict[str, Any] = dict(pparams)
         self.predictor: Predictor = make_predictor(self.predictor_name, pparams, PredictorContext(dt=self.dt))
         attach = getattr(self.predictor, "attach", None)
         if attach is not None:  # analysis predictors that read the simulator (oracle): non-causal
@@ -337,7 +340,9 @@ class Runner:
         out: dict[str, Any] = {
             "mission": m.name,
             "controller": self.controller_name,
+            "controller_params": dict(self.controller_params),
             "predictor": self.predictor_name,
+            "predictor_params": dict(self.predictor_params),
             "predictor_causal": bool(getattr(self.predictor, "causal", True)),
             "seed": m.seed,
             "status": self.status,

@@ -104,3 +104,18 @@ def test_predictor_flag_and_non_causal_label(tmp_path: Path) -> None:
     assert main(args + ["--predictor", "oracle", "--out", str(tmp_path / "b")]) == 0
     m = json.loads((tmp_path / "b" / "metrics.json").read_text())
     assert m["predictor"] == "oracle" and m["predictor_causal"] is False
+
+
+def test_naming_the_missions_own_controller_keeps_its_parameters(tmp_path) -> None:
+    """`--controller mpc` on a mission flown by the MPC keeps the mission's MPC parameters
+    (peg-in-hole's tool_pitch); another controller starts from its defaults."""
+    from console.cli import main
+
+    assert main(["run", "peg-in-hole", "--controller", "mpc", "--predictor", "esn-rls", "--duration", "0.2",
+                 "--quiet", "--out", str(tmp_path / "a")]) == 0
+    m = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert m["controller_params"] == {"tool_pitch": 0.0}
+    assert main(["run", "peg-in-hole", "--controller", "baseline2", "--duration", "0.2", "--quiet",
+                 "--out", str(tmp_path / "b")]) == 0
+    m = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert m["controller"] == "baseline2" and m["controller_params"] == {}
