@@ -142,7 +142,7 @@ class ExperimentConfig:
     """Length of the time windows drawn in Figs. 6 and 8 [s]."""
     learn_points: int = 3000
     """GPR / SVR: training ticks kept (seeded subsample of the training stages) [-]."""
-    learn_hyper_points: int = 1000
+    learn_hyper_points: int = 500
     """GPR: ticks of those on which the kernel hyperparameters are optimised [-]."""
 
     def describe(self) -> str:

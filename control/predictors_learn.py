@@ -23,9 +23,11 @@ dropped is the motion-capture noise of the measured increments).
 - `gpr`: one GP over the 18 outputs (a shared kernel C RBF(l) + White, isotropic on the normalised
   features; prior mean 0 on the standardised components). Exact GPR costs O(n^3) to fit and O(n) per
   forecast, so it is trained on a seeded subsample: the hyperparameters maximise the log marginal
-  likelihood on `hyper_points` (1000) ticks, then the GP is conditioned, hyperparameters fixed, on
-  `points` (3000) ticks (the first 1000 included). That takes about 10 s on one core; the full
-  optimisation on 2000 ticks took 100 s and forecast no better at i = 20.
+  likelihood on `hyper_points` (500) ticks, then the GP is conditioned, hyperparameters fixed, on
+  `points` (3000) ticks (the first 500 included). On the quick collection flights that takes 3 s
+  plus a 3000-point Cholesky; optimising on 1000 ticks took 26 s (1 s per likelihood evaluation in
+  scikit-learn, 26 evaluations) for the same kernel within 7 % (length scale 25 vs 23.4, noise 0.50
+  vs 0.51), optimising on all 2000 of an earlier trial 100 s, and neither forecast better at i = 20.
 - `svr-linear`: 18 LIBSVM epsilon-SVRs (C = 0.1, epsilon = 0.1) with the linear kernel on `points`
   ticks. A linear kernel's decision function is exactly w.x + b, so the forecast is one (120, 30)
   matrix-vector product (the paper's LIBSVM evaluates it through its support vectors, hence its
@@ -129,7 +131,7 @@ class LearnedHyper:
 
     points: int = 3000
     """Training ticks kept (seeded subsample) for every method [-]."""
-    hyper_points: int = 1000
+    hyper_points: int = 500
     """GPR: ticks on which the kernel hyperparameters are optimised (the first of `points`) [-]."""
     components: int = 3
     """Principal components kept per axis of the H-step increment curve [-]."""
