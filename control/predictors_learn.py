@@ -25,13 +25,13 @@ dropped is the motion-capture noise of the measured increments).
   forecast, so it is trained on a seeded subsample: the hyperparameters maximise the log marginal
   likelihood on `hyper_points` (500) ticks, then the GP is conditioned, hyperparameters fixed, on
   `points` (3000) ticks (the first 500 included). On the quick collection flights that takes 3 s
-  plus a 3000-point Cholesky; optimising on 1000 ticks took 26 s (1 s per likelihood evaluation in
-  scikit-learn, 26 evaluations) for the same kernel within 7 % (length scale 25 vs 23.4, noise 0.50
+  in all (one core); optimising on 1000 ticks took 26 s on the busy machine (1 s per likelihood
+  evaluation in scikit-learn, 26 evaluations) for the same kernel within 7 % (length scale 25 vs 23.4, noise 0.50
   vs 0.51), optimising on all 2000 of an earlier trial 100 s, and neither forecast better at i = 20.
 - `svr-linear`: 18 LIBSVM epsilon-SVRs (C = 0.1, epsilon = 0.1) with the linear kernel on `points`
   ticks. A linear kernel's decision function is exactly w.x + b, so the forecast is one (120, 30)
-  matrix-vector product (the paper's LIBSVM evaluates it through its support vectors, hence its
-  80 ms per second of data).
+  matrix-vector product (the paper attributes its SVRs' 80 ms per second of data to several
+  thousand support vectors).
 - `svr-rbf`: 18 LIBSVM epsilon-SVRs (C = 10, epsilon = 0.1, gamma = 1 / (d var(x)), scikit-learn's
   'scale') on `points` ticks; a forecast evaluates the kernel against the union of the support
   vectors (up to `points`, several thousand as in the paper).
@@ -39,8 +39,9 @@ dropped is the motion-capture noise of the measured increments).
 The forecast is computed in numpy from the fitted parameters, the same numbers scikit-learn's
 `predict` gives (tests/control/test_predictors_learn.py checks it), without its per-call input
 validation (tens of microseconds, more than the arithmetic here). The subsample comes from a seeded
-generator, LIBSVM and the GP optimiser (no restarts) are deterministic: same data and seed, same
-model.
+generator, LIBSVM and the GP optimiser (no restarts) are deterministic, and the fit runs on one BLAS
+thread (threadpoolctl): same data and seed, same model, whatever the machine's core count. (With
+two OpenBLAS threads on the shared 2-core machine the GPR fit took 14 s instead of 3 s.)
 
 Model files are .npz (`LearnedModel.save`, no pickles); `amc experiments` fits the three on its
 collection flights and writes them next to its tables (`models/<name>.npz`), usable with
@@ -380,7 +381,10 @@ def fit_arrays(kind: str, x: np.ndarray, y: np.ndarray, hyper: LearnedHyper = Le
     t = (comps - comp_mean) / comp_scale
     rng = np.random.default_rng(hyper.seed)
     idx = rng.permutation(len(x))[: hyper.points]
-    params, _ = fit_components(kind, z[idx], t[idx], hyper)
+    from threadpoolctl import threadpool_limits  # a scikit-learn dependency
+
+    with threadpool_limits(1):  # one BLAS thread: the same bits on any machine, and no oversubscription
+        params, _ = fit_components(kind, z[idx], t[idx], hyper)
     info = dict(meta or {})
     info.update(params.pop("meta"))
     info["training_ticks"] = int(len(x))
