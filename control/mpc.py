@@ -114,6 +114,12 @@ class MPCConfig:
     was tried: the joint motions it asks for destabilise the coupled arm and UAV.)"""
     tool_pitch_gain: float = 5.0
     """Rate k of the tool-pitch task [1/s]."""
+    pitch_rate_weight: float = 0.0
+    """w >= 0: the joint rates of eq. 28 minimise |qdot|^2 + w (qdot2 + qdot3 + qdot4)^2 among
+    those giving the end-effector velocity (a weighted pseudo-inverse, `weighted_pinv`), so the
+    arm moves the point with less swing of the tool pitch; 0: the plain J_v^+ of eq. 15. (In
+    peg-in-hole-wind, w = 3 and 30 made the coupled loop worse: moving the point with the shoulder and
+    elbow instead of the wrist swings more of the arm's mass against the UAV.)"""
     def __post_init__(self) -> None:
         if not isinstance(self.horizon, int) or isinstance(self.horizon, bool) or not 1 <= self.horizon <= 30:
             raise ControlConfigError("mpc.horizon", self.horizon, "must be an integer in [1, 30]")
@@ -126,6 +132,7 @@ class MPCConfig:
         if self.tool_pitch is not None:
             _check("tool_pitch", self.tool_pitch, -math.pi, math.pi)
         _check("tool_pitch_gain", self.tool_pitch_gain, 0.0, 100.0)
+        _check("pitch_rate_weight", self.pitch_rate_weight, 0.0, 1e6)
         _check("joint_margin", self.joint_margin, 0.0, 0.5)
         _check("refine_factor", self.refine_factor, 1.0, 1e4)
         if not isinstance(self.shortcut, bool):
@@ -156,6 +163,17 @@ def damped_pinv(j: np.ndarray, damping: float = 1e-4) -> np.ndarray:
 
 
 _PITCH_GRAD = np.array([0.0, 1.0, 1.0, 1.0])
+
+
+def weighted_pinv(j: np.ndarray, w: float, damping: float = 1e-4) -> np.ndarray:
+    """M^-1 J^T (J M^-1 J^T + damping^2 I)^-1 with M = I + w g g^T, g = [0, 1, 1, 1], shape (4, 3):
+    the joint rate of least |qdot|^2 + w (g^T qdot)^2 that gives J qdot = v (w = 0: damped_pinv).
+    M^-1 = I - w / (1 + 3 w) g g^T (Sherman-Morrison, g^T g = 3)."""
+    if w <= 0.0:
+        return damped_pinv(j, damping)
+    m_inv = np.eye(4) - (w / (1.0 + 3.0 * w)) * np.outer(_PITCH_GRAD, _PITCH_GRAD)
+    jm = j @ m_inv
+    return jm.T @ np.linalg.inv(jm @ j.T + damping * damping * np.eye(j.shape[0]))
 
 
 def pitch_task_rate(q: np.ndarray, jv: np.ndarray, jp: np.ndarray, pitch: float, gain: float,
@@ -402,7 +420,7 @@ class MPCController:
         q_nom, v0 = self._q_nom, self._v
         dq = np.asarray(meas.q, float) - q_nom
         p0, jv = self.arm.position_and_jacobian(q_nom)
-        jp = damped_pinv(jv)
+        jp = damped_pinv(jv) if cfg.pitch_rate_weight <= 0.0 else weighted_pinv(jv, cfg.pitch_rate_weight)
         shift = None if self.arm is self.ctx.arm else self.arm.tool_rotation(q_nom) @ np.asarray(self.arm.tool)
         st = MPCState(p0=p0, v0=v0, u_prev=self._u_prev, y_ref=self.reference(meas, ref, forecast),
                       q0=self._q_cmd, jv_pinv=jp, dq_corr=cfg.varsigma * dq, shift=shift)

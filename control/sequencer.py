@@ -125,6 +125,17 @@ class PegInHoleRef:
     """Time the opening must stay open to complete the release [s]."""
     retries: int = 2
     """Re-alignments allowed when the insertion is blocked [-]."""
+    abort_lateral: float = 0.004
+    """Estimated tip distance from the bore axis that, while the tip is still above the rim, sends
+    the insertion back to the align height before it touches [m]."""
+    max_realigns: int = 5
+    """Largest number of those returns [-]."""
+    blocked_lateral: float = 0.003
+    """Estimated tip distance from the bore axis above which half of `blocked_error` counts as blocked [m]."""
+    blocked_time: float = 0.05
+    """Time the tip must stay `blocked_error` above its reference to count as blocked [s]."""
+    inside_depth: float = 0.005
+    """Tip depth below the rim from which a blocked insertion releases the pen rather than retrying [m]."""
     blocked_error: float = 0.006
     """End-effector height above its insert reference that means the pen stands on the rim [m]."""
     tool_pitch: float = 0.0
@@ -154,11 +165,13 @@ class PegInHoleRef:
                              ("lift_speed", 1e-3, 0.5), ("slow_speed", 1e-3, 0.5), ("insert_speed", 1e-3, 0.5), ("position_tol", 1e-4, 0.05),
                              ("grasp_tol", 1e-4, 0.05), ("align_tol", 1e-4, 0.05), ("settle_time", 0.0, 10.0),
                              ("align_settle", 0.0, 10.0), ("start_settle", 0.0, 60.0), ("close_time", 0.0, 10.0),
-                             ("open_time", 0.0, 10.0), ("blocked_error", 1e-3, 0.1),
+                             ("open_time", 0.0, 10.0), ("blocked_error", 1e-3, 0.1), ("inside_depth", 0.0, 0.1), ("blocked_time", 0.0, 5.0), ("blocked_lateral", 0.0, 0.05), ("abort_lateral", 0.0, 0.05),
                              ("tool_pitch", -math.pi, math.pi)):
             _num(f"reference.{name}", getattr(self, name), lo, hi)
-        if isinstance(self.retries, bool) or not isinstance(self.retries, int) or not 0 <= self.retries <= 10:
-            raise ControlConfigError("reference.retries", self.retries, "must be an integer in [0, 10]")
+        for name in ("retries", "max_realigns"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 10:
+                raise ControlConfigError(f"reference.{name}", v, "must be an integer in [0, 10]")
         if not isinstance(self.timeouts, dict):
             raise ControlConfigError("reference.timeouts", self.timeouts, "must be a table of phase = seconds")
         for k, v in self.timeouts.items():
@@ -235,6 +248,8 @@ class PegInHoleSequencer:
         self.failure: str | None = None
         self.failure_detail = ""
         self.retries_used = 0
+        self.realigns = 0
+        """Insertions sent back to the align height before touching (`abort_lateral`)."""
         self.ee = self._targets["settle"].copy()
         """Measured end-effector position, world [m]."""
         self.tool_point: tuple[float, float, float] = tuple(float(v) for v in cfg.grasp_point)
@@ -387,12 +402,33 @@ class PegInHoleSequencer:
     def _phase_insert(self, t: float, opening: float, r_tool: np.ndarray) -> None:
         if not self._check_grip(opening):
             return
+        lat = self.tip_lateral_error()
+        if self.tip_est is not None and float(self.tip_est[2]) > float(self.hole[2]) + 0.001 and \
+                lat > self.cfg.abort_lateral and self.realigns < self.cfg.max_realigns:
+            # still above the rim and drifting off the axis: back to the align height before it touches
+            self.realigns += 1
+            self.log.append((f"insert off the axis above the rim ({1000 * lat:.1f} mm): realign {self.realigns}", t))
+            self._go("align", t, self.cfg.slow_speed)
+            return
         ref_now = self.sample(np.array([t]))[0][0]
-        blocked = float(self.point[2] - ref_now[2]) > self.cfg.blocked_error
+        lag = float(self.point[2] - ref_now[2])
+        # blocked: the tip lags its reference downwards by blocked_error, or by half of it while it is
+        # off the bore axis by blocked_lateral (over the rim rather than over the bore: stop pushing
+        # early, before the push twists the pen in the fingers)
+        blocked = lag > self.cfg.blocked_error or (lag > 0.5 * self.cfg.blocked_error
+                                                   and self.tip_lateral_error() > self.cfg.blocked_lateral)
         if blocked:
             if self._blocked_since is None:
                 self._blocked_since = t
-            if t - self._blocked_since > 0.15 and self.retries_used < self.cfg.retries:
+            if t - self._blocked_since > self.cfg.blocked_time and self.tip_est is not None and \
+                    float(self.tip_est[2]) < float(self.hole[2]) - self.cfg.inside_depth:
+                # the tip is in the bore and wedged (the pen tilts with the UAV): let it go, it drops to
+                # the floor of the bore; pulling a wedged pen out twists it in the fingers
+                self.log.append(("insert blocked inside the bore: release", t))
+                self._grip = GRIPPER_OPEN
+                self._go("open", t)
+                return
+            if t - self._blocked_since > self.cfg.blocked_time and self.retries_used < self.cfg.retries:
                 self.retries_used += 1
                 self.log.append((f"insert blocked: retry {self.retries_used}", t))
                 self._go("align", t, self.cfg.slow_speed)
@@ -430,5 +466,6 @@ class PegInHoleSequencer:
             "sequencer_detail": self.failure_detail,
             "phases": [[p, round(t, 3)] for p, t in self.log],
             "retries": self.retries_used,
+            "realigns": self.realigns,
             "grasp_error_est_mm": 1000.0 * self.grasp_error,
         }

@@ -52,8 +52,10 @@ def test_smoke_run_writes_every_table_and_keeps_the_ordering(tmp_path) -> None:
     json.loads((tmp_path / "results.json").read_text())
 
     t3 = data["tables"]["table3"]
-    assert set(PAPER_TABLE3) - set(t3) == {"gpr", "svr-linear", "svr-rbf"}  # not registered: listed as not run
-    assert "not run" in (tmp_path / "table3.md").read_text()
+    assert set(PAPER_TABLE3) - set(t3) == set()          # the scikit-learn ones run (the test extra has it)
+    for name in ("gpr", "svr-linear", "svr-rbf"):
+        assert (tmp_path / "models" / f"{name}.npz").is_file()
+        assert all(np.isfinite(c["mean_mm"]) for c in t3[name].values())
     # the learned forecast beats holding the pose at i = 20 on every stage
     for stage, cell in t3["esn-rls"].items():
         assert cell["mean_mm"] < t3["none"][stage]["mean_mm"], stage

@@ -516,3 +516,19 @@ def test_with_a_tool_point_the_safe_region_still_bounds_the_end_effector():
     c = MPCController(MPCConfig(), ctx(region))
     q = run_open_loop(c, ref, 600)
     assert ARM.position(q)[0] < region.b[0] + 0.002
+
+
+def test_weighted_pinv_gives_the_velocity_with_less_pitch_rate():
+    from control.mpc import weighted_pinv
+
+    q = np.array([0.2, 0.3, 0.4, -0.5])
+    _, jv = ARM.position_and_jacobian(q)
+    g = np.array([0.0, 1.0, 1.0, 1.0])
+    v = np.array([0.03, -0.02, 0.01])
+    assert np.allclose(weighted_pinv(jv, 0.0), damped_pinv(jv))
+    rates = []
+    for w in (0.0, 10.0, 1e4):
+        jp = weighted_pinv(jv, w)
+        assert np.allclose(jv @ jp, np.eye(3), atol=1e-6)
+        rates.append(abs(float(g @ (jp @ v))))
+    assert rates[0] > rates[1] > rates[2] and rates[2] < 1e-3 * rates[0]

@@ -20,8 +20,9 @@ tool_rotation = ARM.tool_rotation
 
 DT = 0.002
 HOVER = np.array([0.0, 0.0, 1.0])
-PICK = (0.27, 0.06, 0.630)         # as in assets/missions/peg-in-hole.toml
-HOLE = (0.27, -0.06, 0.498)
+PICK = (0.33, 0.06, 0.770)         # as in assets/missions/peg-in-hole.toml
+HOLE = (0.33, -0.06, 0.638)
+START = (0.33, 0.0, 0.810)
 DOWN = -math.pi / 2
 
 
@@ -78,14 +79,14 @@ def test_tool_pitch_option_validated_and_off_by_default() -> None:
 
 # ---------------------------------------------------------------------------- the sequencer
 def _cfg(**kw) -> PegInHoleRef:
-    base = dict(pick=PICK, hole=HOLE, start=(0.27, 0.06, 0.658), tip_below_grasp=0.122, approach_height=0.028,
+    base = dict(pick=PICK, hole=HOLE, start=START, tip_below_grasp=0.122, approach_height=0.04,
                 start_settle=0.5)
     base.update(kw)
     return PegInHoleRef(**base)
 
 
 def _q_at(p_world: np.ndarray, q_init: np.ndarray, tool=None) -> np.ndarray:
-    return ARM.with_tool(tool).ik(world_to_arm_base(p_world, HOVER, np.eye(3)), q_init, tool_pitch=DOWN)
+    return ARM.with_tool(tool).ik(world_to_arm_base(p_world, HOVER, np.eye(3)), q_init, tool_pitch=0.0)
 
 
 def _follow(seq: PegInHoleSequencer, seconds: float, t0: float = 0.0, gripper_of=None) -> float:
@@ -106,7 +107,7 @@ def test_registered_as_a_reference_kind_and_validated() -> None:
     assert REFERENCE_KINDS["peg-in-hole"] is PegInHoleRef
     assert GRIPPER_OPEN == 0.03 and GRIPPER_CLOSED == 0.0      # the sequencer's copies match
     with pytest.raises(ControlConfigError, match="approach_height"):
-        _cfg(hole=(0.27, -0.06, 0.53), approach_height=0.01)     # the lifted pen would hit the cylinder
+        _cfg(hole=(0.33, -0.06, 0.70), approach_height=0.01)     # the lifted pen would hit the cylinder
     with pytest.raises(ControlConfigError, match="timeouts.fly"):
         _cfg(timeouts={"fly": 3.0})
     assert set(DEFAULT_TIMEOUTS) == set(PHASES) - {"done"}
@@ -159,7 +160,7 @@ def test_pen_dropped_when_the_opening_collapses_while_carrying() -> None:
 def test_each_phase_times_out(phase: str) -> None:
     seq = _cfg(timeouts={phase: 0.5}).build()
     # an arm that never moves: the phase can never complete
-    q = _q_at(np.array([0.27, 0.06, 0.658]), np.array([0.0, 0.1, -0.3, -1.3]))
+    q = _q_at(np.array(START), np.array([0.0, 0.1, -0.3, -1.3]))
     t = 0.0
     stuck_from = None
     while t < 30.0 and not seq.finished:
@@ -182,3 +183,54 @@ def test_tip_estimate_follows_the_tool_rotation() -> None:
     _, rot = arm_base_pose(HOVER, np.eye(3))
     down = rot @ tool_rotation(np.array([0.0, 0.3, -0.3, DOWN])) @ np.array([1.0, 0.0, 0.0])
     assert np.allclose(down, [0.0, 0.0, -1.0], atol=1e-12)
+
+
+def _follow_distorted(seq: PegInHoleSequencer, seconds: float, distort) -> None:
+    """As `_follow`, but the named point reaches distort(reference, seq) instead of the reference."""
+    q = _q_at(seq.sample(np.array([0.0]))[0][0], np.array([0.0, 0.1, -0.3, -1.3]), seq.tool_point)
+    t = 0.0
+    while t < seconds and not seq.finished:
+        seq.observe(meas(q, t, 0.0108 if seq.gripper(t) < 0.011 else 0.03))
+        q = _q_at(distort(seq.sample(np.array([t]))[0][0], seq), q, seq.tool_point)
+        t += DT
+
+
+def test_an_insertion_drifting_off_the_axis_above_the_rim_goes_back_to_align() -> None:
+    seq = _cfg().build()
+    state = {"drift": True}
+
+    def distort(p: np.ndarray, s: PegInHoleSequencer) -> np.ndarray:
+        if s.phase == "insert" and state["drift"]:
+            return p + np.array([0.006, 0.0, 0.0])          # 6 mm off the axis while going down
+        if s.realigns:
+            state["drift"] = False                            # the next attempt is on the axis
+        return p
+
+    _follow_distorted(seq, 40.0, distort)
+    assert seq.realigns == 1 and seq.retries_used == 0
+    assert any(p.startswith("insert off the axis above the rim") for p, _ in seq.log)
+    assert seq.phase == "done" and seq.failure is None
+
+
+def test_a_pen_wedged_inside_the_bore_is_released_not_pulled_out() -> None:
+    seq = _cfg().build()
+    floor = HOLE[2] - 0.008                                   # wedged 8 mm inside the bore
+
+    def distort(p: np.ndarray, s: PegInHoleSequencer) -> np.ndarray:
+        return np.array([p[0], p[1], max(p[2], floor)]) if s.phase == "insert" else p
+
+    _follow_distorted(seq, 40.0, distort)
+    assert any(p == "insert blocked inside the bore: release" for p, _ in seq.log)
+    assert seq.retries_used == 0 and seq.phase == "done"
+
+
+def test_a_pen_on_the_rim_is_retried_then_times_out() -> None:
+    seq = _cfg(retries=2).build()
+    rim = HOLE[2] + 0.001                                     # the tip cannot go below the rim
+
+    def distort(p: np.ndarray, s: PegInHoleSequencer) -> np.ndarray:
+        return np.array([p[0], p[1], max(p[2], rim)]) if s.phase == "insert" else p
+
+    _follow_distorted(seq, 60.0, distort)
+    assert seq.retries_used == 2
+    assert seq.failure == "phase time-out" and seq.phase == "insert"
