@@ -114,6 +114,10 @@ class MPCConfig:
     was tried: the joint motions it asks for destabilise the coupled arm and UAV.)"""
     tool_pitch_gain: float = 5.0
     """Rate k of the tool-pitch task [1/s]."""
+    lead_steps: int = 0
+    """Transform step i's reference with the forecast pose at i + lead_steps (capped at the last
+    forecast row): the servos realise a joint command about 20 ms (10 ticks) after it is sent, so
+    the arm should be where the UAV will be then. 0: the paper's eq. 10, pose i for step i."""
     pitch_rate_weight: float = 0.0
     """w >= 0: the joint rates of eq. 28 minimise |qdot|^2 + w (qdot2 + qdot3 + qdot4)^2 among
     those giving the end-effector velocity (a weighted pseudo-inverse, `weighted_pinv`), so the
@@ -133,6 +137,8 @@ class MPCConfig:
             _check("tool_pitch", self.tool_pitch, -math.pi, math.pi)
         _check("tool_pitch_gain", self.tool_pitch_gain, 0.0, 100.0)
         _check("pitch_rate_weight", self.pitch_rate_weight, 0.0, 1e6)
+        if not isinstance(self.lead_steps, int) or isinstance(self.lead_steps, bool) or not 0 <= self.lead_steps <= 20:
+            raise ControlConfigError("mpc.lead_steps", self.lead_steps, "must be an integer in [0, 20]")
         _check("joint_margin", self.joint_margin, 0.0, 0.5)
         _check("refine_factor", self.refine_factor, 1.0, 1e4)
         if not isinstance(self.shortcut, bool):
@@ -397,10 +403,11 @@ class MPCController:
         if forecast is None or len(forecast.pos) == 0:
             return world_to_arm_base(p, meas.uav_pos, meas.uav_rot)
         fpos, frot = forecast.pos, forecast.rot
-        if len(fpos) >= N:
-            fpos, frot = fpos[:N], frot[:N]
+        lead = self.cfg.lead_steps
+        if len(fpos) >= N + lead:
+            fpos, frot = fpos[lead:N + lead], frot[lead:N + lead]
         else:
-            idx = np.minimum(np.arange(N), len(fpos) - 1)
+            idx = np.minimum(np.arange(N) + lead, len(fpos) - 1)
             fpos, frot = fpos[idx], frot[idx]
         # per step: (p - o_i) R_Delta,i with o_i = P_b,i + R_i P_Delta and R_Delta,i = R_i S (S flips
         # the y and z columns), i.e. S R_i^T (p - o_i), stacked as (N, 1, 3) @ (N, 3, 3). (Also when

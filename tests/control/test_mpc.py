@@ -227,6 +227,20 @@ def test_reference_uses_forecast_poses_per_step():
     assert np.allclose(held, world_to_arm_base(p_ref[1:], pos[0], rot[0]), atol=1e-14)
 
 
+def test_lead_steps_transform_step_i_with_the_forecast_pose_i_plus_lead():
+    c = MPCController(MPCConfig(horizon=4, lead_steps=2), ctx())
+    p_ref = np.array([[0.3, 0.0, 0.8]] * 5) + np.arange(5)[:, None] * 0.001
+    ref = ReferenceWindow(0.0, DT, p_ref, np.zeros((5, 3)))
+    pos = HOVER + np.arange(1, 6)[:, None] * np.array([0.0, 0.002, -0.001])      # 5 forecast rows
+    rot = np.array([euler_to_mat(0.01 * i, -0.02 * i, 0.03 * i) for i in range(1, 6)])
+    y = c.reference(meas(Q0), ref, Forecast(0.0, DT, pos, rot))
+    for i in range(4):
+        k = min(i + 2, 4)                                   # beyond the forecast: its last row
+        assert np.allclose(y[i], world_to_arm_base(p_ref[i + 1], pos[k], rot[k]), atol=1e-14)
+    with pytest.raises(ControlConfigError, match="lead_steps"):
+        MPCConfig(lead_steps=21)
+
+
 def test_stats_report_solves_and_solve_times():
     c = MPCController(MPCConfig(shortcut=False), ctx())
     run_open_loop(c, window(target_world([0.002, 0.0, 0.0])), 10)
