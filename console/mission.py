@@ -368,7 +368,8 @@ def _parse_value(text: str) -> Any:
 
 def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
     """Return a copy of `data` with each 'dotted.key=value' applied (value in TOML syntax; a bare
-    word is a string; list items by index, e.g. wind.fans.0.speed=3)."""
+    word is a string; list items by index, e.g. wind.fans.0.speed=3). Naming another controller
+    or predictor (controller.name=...) drops the old one's params."""
     import copy
 
     out = copy.deepcopy(data)
@@ -393,6 +394,11 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
             node = node[part]
         last = parts[-1]
         value = _parse_value(text.strip())
+        if (len(parts) == 2 and parts[0] in ("controller", "predictor") and last == "name" and isinstance(node, dict)
+                and node.get("name") != value):
+            # another controller or predictor starts from its own defaults (the old one's parameters
+            # mean nothing to it); later items may still set its parameters
+            node.pop("params", None)
         if isinstance(node, list):
             node[_index(node, last, key)] = value
         elif isinstance(node, dict):

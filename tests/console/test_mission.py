@@ -105,3 +105,13 @@ def test_any_duration_is_accepted_or_rejected_with_the_field_named(value: float)
         assert exc.field == "duration"
     else:
         assert math.isfinite(m.duration) and 0.1 <= m.duration <= 36000.0
+
+
+def test_naming_another_controller_drops_the_old_ones_parameters() -> None:
+    path = resolve_mission("setpoint")
+    assert load_mission(path).controller.params == {"lead_steps": 5}
+    m = load_mission(path, ['controller.name="baseline1"'])
+    assert m.controller.name == "baseline1" and m.controller.params == {}
+    m = load_mission(path, ['controller.name="baseline1"', "controller.params.beta=100"])
+    assert m.controller.params == {"beta": 100}
+    assert load_mission(path, ['controller.name="mpc"']).controller.params == {"lead_steps": 5}

@@ -152,7 +152,7 @@ def test_mpc_config_reaches_the_controller_at_the_next_tick(region) -> None:
     s.advance(1)
     cfg = s.runner.controller.cfg
     assert cfg.track_weight == 2.5e6 and cfg.horizon == 10
-    assert s.mission.controller.params == {"track_weight": 2.5e6, "horizon": 10}
+    assert s.mission.controller.params == {"track_weight": 2.5e6, "horizon": 10, "lead_steps": 5}   # + the mission's
     assert s.settings.mpc.track_weight == 2.5e6
     # a reset keeps the edited weights (they are part of the mission now)
     s.submit(Reset())
