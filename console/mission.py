@@ -34,6 +34,7 @@ import tomli_w
 from assets import asset_path, mission_dir
 from control.controllers import CONTROLLERS, controller_names
 from control.predictors import PREDICTORS, predictor_names
+from control.predictors_learn import LEARNED_PREDICTORS
 from control.frames import euler_to_mat, world_to_arm_base
 from control.kinematics import ARM, IKError
 from control.reference import REFERENCE_KINDS, CircleRef, EllipseRef, SetpointRef, WaypointsRef
@@ -266,6 +267,10 @@ def _validate(m: Mission, check_reach: bool = True) -> None:
     if m.controller.name not in controller_names():
         raise MissionError("controller.name", m.controller.name, f"must be one of {', '.join(controller_names())}")
     if m.predictor.name not in predictor_names():
+        if m.predictor.name in LEARNED_PREDICTORS:
+            raise MissionError("predictor.name", m.predictor.name,
+                               "needs scikit-learn, which is not installed: pip install '.[experiments]' "
+                               f"(installed predictors: {', '.join(predictor_names())})")
         raise MissionError("predictor.name", m.predictor.name, f"must be one of {', '.join(predictor_names())}")
     _check_params("controller", CONTROLLERS[m.controller.name].config_type, m.controller.params)
     _check_params("predictor", PREDICTORS[m.predictor.name].config_type, m.predictor.params)

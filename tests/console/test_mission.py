@@ -115,3 +115,12 @@ def test_naming_another_controller_drops_the_old_ones_parameters() -> None:
     m = load_mission(path, ['controller.name="baseline1"', "controller.params.beta=100"])
     assert m.controller.params == {"beta": 100}
     assert load_mission(path, ['controller.name="mpc"']).controller.params == {"lead_steps": 5}
+
+
+def test_a_learned_predictor_without_scikit_learn_names_the_missing_package(monkeypatch) -> None:
+    from control import predictors
+
+    for name in ("gpr", "svr-linear", "svr-rbf"):
+        monkeypatch.delitem(predictors.PREDICTORS, name, raising=False)
+    with pytest.raises(MissionError, match=r"predictor.name = 'gpr': needs scikit-learn.*pip install"):
+        load_mission(resolve_mission("setpoint"), ['predictor.name="gpr"'])
