@@ -36,6 +36,7 @@ import numpy as np
 
 from control.state import N_FEATURES, StateFeatures, euler_to_mats, heading_rot
 from control.types import ControlConfigError, Forecast, Measurement
+from control.types import check_number as _check, check_int as _check_int
 
 if TYPE_CHECKING:
     from control.predictors import PredictorContext
@@ -65,14 +66,6 @@ def default_model_path() -> Path:
     return Path(str(resources.files("assets"))) / "esn_default.npz"
 
 
-def _check(name: str, v: float, lo: float, hi: float) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-        raise ControlConfigError(name, v, f"must be a finite number in [{lo:g}, {hi:g}]")
-
-
-def _check_int(name: str, v: int, lo: int, hi: int) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
-        raise ControlConfigError(name, v, f"must be an integer in [{lo}, {hi}]")
 
 
 @dataclass(frozen=True)

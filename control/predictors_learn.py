@@ -63,6 +63,7 @@ import numpy as np
 from control.predictors_extra import ar_targets
 from control.state import N_FEATURES, StateFeatures, euler_to_mats, heading_rot
 from control.types import ControlConfigError, Forecast, Measurement
+from control.types import check_number as _check, check_int as _check_int
 
 if TYPE_CHECKING:
     from control.predictors import PredictorContext
@@ -116,14 +117,6 @@ def require_sklearn(what: str) -> None:
         raise MissingDependencyError(what) from exc
 
 
-def _check(name: str, v: float, lo: float, hi: float) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-        raise ControlConfigError(name, v, f"must be a finite number in [{lo:g}, {hi:g}]")
-
-
-def _check_int(name: str, v: int, lo: int, hi: int) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
-        raise ControlConfigError(name, v, f"must be an integer in [{lo}, {hi}]")
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,7 @@ import numpy as np
 from control.frames import arm_base_pose
 from control.kinematics import ARM, ArmModel
 from control.types import ControlConfigError, Measurement
+from control.types import check_number as _num
 
 __all__ = ["PHASES", "PegInHoleRef", "PegInHoleSequencer", "DEFAULT_TIMEOUTS"]
 
@@ -61,10 +62,6 @@ DEFAULT_TIMEOUTS = {"settle": 10.0, "approach": 8.0, "descend": 8.0, "close": 3.
 GRIPPER_OPEN = 0.03     # the same values as control/reference.py (which imports this module)
 GRIPPER_CLOSED = 0.0
 
-
-def _num(name: str, v: Any, lo: float, hi: float) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-        raise ControlConfigError(name, v, f"must be a finite number in [{lo:g}, {hi:g}]")
 
 
 def _vec3(name: str, v: Any) -> None:

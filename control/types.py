@@ -5,11 +5,14 @@ All world-frame quantities are in MuJoCo's z-up world frame; see control/frames.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-__all__ = ["Measurement", "ArmCommand", "Forecast", "ReferenceWindow", "ControlConfigError"]
+__all__ = ["Measurement", "ArmCommand", "Forecast", "ReferenceWindow", "ControlConfigError", "check_number",
+           "check_int"]
 
 
 class ControlConfigError(ValueError):
@@ -24,6 +27,18 @@ class ControlConfigError(ValueError):
         self.value = value
         self.allowed = allowed
         super().__init__(f"{field} = {value!r}: {allowed}")
+
+
+def check_number(name: str, v: Any, lo: float, hi: float) -> None:
+    """ControlConfigError naming `name` unless v is a finite number (not a bool) in [lo, hi]."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+        raise ControlConfigError(name, v, f"must be a finite number in [{lo:g}, {hi:g}]")
+
+
+def check_int(name: str, v: Any, lo: int, hi: int) -> None:
+    """ControlConfigError naming `name` unless v is an integer (not a bool) in [lo, hi]."""
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+        raise ControlConfigError(name, v, f"must be an integer in [{lo}, {hi}]")
 
 
 @dataclass(frozen=True, slots=True)
