@@ -457,9 +457,9 @@ class MPCController:
         """Control the point `tool` of the tool frame (ReferenceWindow.tool) from this tick on.
         On a change the nominal velocity is re-expressed for the new point (the same joint rates),
         so the command does not jump."""
+        if (self.arm.tool == (0.0, 0.0, 0.0)) if tool is None else (self.arm.tool == tuple(tool)):
+            return                     # the tick's usual case: no new ArmModel
         arm = self.ctx.arm.with_tool(tool)
-        if arm.tool == self.arm.tool:
-            return
         _, jv_old = self.arm.position_and_jacobian(self._q_nom)
         _, jv_new = arm.position_and_jacobian(self._q_nom)
         self._v = jv_new @ (damped_pinv(jv_old) @ self._v)
