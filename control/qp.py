@@ -13,6 +13,9 @@ backend returns a `QPResult`; none raises on a failed solve (callers check `resu
 are kept), then `update` with the new matrices/vectors each tick. PIQP is an interior-point method, so "warm" means the allocated
 workspace and the solver structure are reused (PIQP 0.7 takes no primal start). "daqp" is an
 active-set method and is warm-started from the previous solution when the size is unchanged.
+
+Both PIQP paths ("piqp" and "qpsolvers-piqp") stop on the same `PIQP_TOLERANCES`; ours also sets
+`PIQP_TUNING`, which the comparison's plain `qpsolvers` call leaves at PIQP's defaults.
 """
 
 from __future__ import annotations
@@ -26,13 +29,22 @@ import numpy as np
 from control.types import ControlConfigError
 
 __all__ = ["QPProblem", "QPResult", "QPBackend", "PiqpDenseBackend", "QpsolversBackend", "DaqpBackend",
-           "BACKENDS", "backend_names", "make_backend", "benchmark_backends"]
+           "BACKENDS", "PIQP_TOLERANCES", "PIQP_TUNING", "backend_names", "make_backend", "benchmark_backends"]
 
 _max = np.maximum.reduce
 """np.max without its Python wrapper (these arrays are small)."""
 
 _INF = 1e30
 """Stand-in for an infinite bound in solvers that want finite numbers."""
+
+PIQP_TOLERANCES: dict[str, float | int] = {
+    "eps_abs": 1e-7, "eps_rel": 1e-8, "eps_duality_gap_abs": 1e-8, "eps_duality_gap_rel": 1e-9, "max_iter": 60,
+}
+"""When PIQP stops: primal/dual residuals (eps_abs, eps_rel), duality gap (PIQP 0.7's defaults, made
+explicit) and the iteration cap. Passed to both PIQP backends, ours and qpsolvers'."""
+
+PIQP_TUNING: dict[str, float | int] = {}
+"""Our workspaces' PIQP settings besides the tolerances (none yet: PIQP's defaults)."""
 
 
 @dataclass
@@ -135,17 +147,31 @@ class PiqpDenseBackend:
     size seen before is `update`d instead of set up again. An update passes the new g, lb, ub, h
     and, only when their values changed since that workspace's last call, H and G (copied in place
     into the workspace's Fortran-ordered arrays).
+
+    `tolerances` and `tuning` are PIQP settings by name (defaults `PIQP_TOLERANCES`, `PIQP_TUNING`);
+    the keywords eps_abs, eps_rel and max_iter override the tolerances.
     """
 
     name = "piqp"
 
-    def __init__(self, eps_abs: float = 1e-7, eps_rel: float = 1e-8, max_iter: int = 60,
-                 workspaces: int = 32) -> None:
+    def __init__(self, eps_abs: float | None = None, eps_rel: float | None = None, max_iter: int | None = None,
+                 workspaces: int = 32, tolerances: dict[str, float | int] | None = None,
+                 tuning: dict[str, float | int] | None = None) -> None:
         import piqp
 
         self._piqp = piqp
-        self._eps = (eps_abs, eps_rel)
-        self._max_iter = max_iter
+        settings = dict(PIQP_TOLERANCES if tolerances is None else tolerances)
+        for key, value in (("eps_abs", eps_abs), ("eps_rel", eps_rel), ("max_iter", max_iter)):
+            if value is not None:
+                settings[key] = value
+        settings.update(PIQP_TUNING if tuning is None else tuning)
+        settings["verbose"] = False
+        probe = piqp.DenseSolver().settings
+        for key in settings:
+            if not hasattr(probe, key):
+                raise ControlConfigError("piqp setting", key, "is not a PIQP 0.7 setting")
+        self.settings: dict[str, float | int] = settings
+        """Every PIQP setting this backend sets, by name (read only)."""
         self._capacity = max(1, int(workspaces))
         self._ws: dict[tuple[int, int], _PiqpWorkspace] = {}
         """Workspaces by (n, m), least recently used first."""
@@ -161,9 +187,8 @@ class PiqpDenseBackend:
 
     def _setup(self, p: QPProblem) -> _PiqpWorkspace:
         s = self._piqp.DenseSolver()
-        s.settings.eps_abs, s.settings.eps_rel = self._eps
-        s.settings.max_iter = self._max_iter
-        s.settings.verbose = False
+        for key, value in self.settings.items():
+            setattr(s.settings, key, value)
         H = np.array(p.H, dtype=float, order="F")
         hl = np.full(p.m, -np.inf)
         if p.m:
@@ -212,13 +237,16 @@ class PiqpDenseBackend:
 
 
 class QpsolversBackend:
-    """qpsolvers.solve_problem with a named solver (no warm workspace: for comparison)."""
+    """A plain `qpsolvers.solve_qp` with a named solver (its body: `Problem` then `solve_problem`,
+    which also gives the status), no warm workspace: for comparison. `settings` are passed to the
+    solver as solve_qp's keyword arguments."""
 
-    def __init__(self, solver: str) -> None:
+    def __init__(self, solver: str, **settings: float | int) -> None:
         import qpsolvers
 
         self._qpsolvers = qpsolvers
         self.solver = solver
+        self.settings = settings
         self.name = f"qpsolvers-{solver}"
 
     def solve(self, problem: QPProblem) -> QPResult:
@@ -226,10 +254,11 @@ class QpsolversBackend:
         p = problem
         qp = self._qpsolvers.Problem(p.H, p.g, p.G if p.m else None, p.h if p.m else None, lb=p.lb, ub=p.ub)
         try:
-            sol = self._qpsolvers.solve_problem(qp, solver=self.solver)
+            sol = self._qpsolvers.solve_problem(qp, solver=self.solver, **self.settings)
             ok = bool(sol.found) and sol.x is not None
             x = np.asarray(sol.x, float) if ok else _nan(p.n)
-            it = int(sol.extras.get("iter", -1)) if hasattr(sol, "extras") and isinstance(sol.extras, dict) else -1
+            extras = sol.extras if isinstance(getattr(sol, "extras", None), dict) else {}
+            it = int(getattr(extras.get("info"), "iter", extras.get("iter", -1)))   # PIQP, ProxQP: info.iter
             st = "ok" if ok else "failed"
         except Exception:  # noqa: BLE001 - any solver error becomes a failed result, never a crash
             st, x, it = "failed", _nan(p.n), -1
@@ -284,7 +313,7 @@ def _proxqp_available() -> bool:
 
 BACKENDS: dict[str, Callable[[], QPBackend]] = {
     "piqp": PiqpDenseBackend,
-    "qpsolvers-piqp": lambda: QpsolversBackend("piqp"),
+    "qpsolvers-piqp": lambda: QpsolversBackend("piqp", **PIQP_TOLERANCES),
     "daqp": DaqpBackend,
 }
 """Backend factories by name."""

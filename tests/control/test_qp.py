@@ -10,7 +10,7 @@ from control.mpc import MPCQP, MPCConfig
 from control import mpc_terms
 from control.mpc_terms import ROOM_TOL, MPCState
 from control.kinematics import ARM
-from control.qp import PiqpDenseBackend, QPProblem, benchmark_backends, make_backend
+from control.qp import PIQP_TOLERANCES, PiqpDenseBackend, QPProblem, benchmark_backends, make_backend
 from control.types import ControlConfigError
 
 DT = 0.002
@@ -147,6 +147,20 @@ def test_piqp_dense_agrees_with_a_second_solver(other):
     assert a.ok and b.ok, (a.status, b.status)
     assert np.max(np.abs(a.x - b.x)) < SOLUTION_TOL
     assert prob.violation(a.x) < 1e-6
+    if other == "qpsolvers-piqp":
+        assert b.iterations > 0                             # read from PIQP's info through qpsolvers
+
+
+def test_both_piqp_paths_stop_on_the_same_tolerances():
+    """The comparison is fair: qpsolvers' PIQP gets our tolerances and nothing else (a plain call)."""
+    ours, theirs = make_backend("piqp"), make_backend("qpsolvers-piqp")
+    assert theirs.settings == PIQP_TOLERANCES
+    assert all(ours.settings[k] == v for k, v in PIQP_TOLERANCES.items())
+
+
+def test_unknown_piqp_setting_is_named():
+    with pytest.raises(ControlConfigError, match=r"piqp setting = 'tau_max': is not a PIQP 0.7 setting"):
+        PiqpDenseBackend(tuning={"tau_max": 1.0})
 
 
 @pytest.mark.parametrize(("workspaces", "setups"), [(1, 3), (32, 2)])
