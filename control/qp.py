@@ -41,10 +41,21 @@ PIQP_TOLERANCES: dict[str, float | int] = {
     "eps_abs": 1e-7, "eps_rel": 1e-8, "eps_duality_gap_abs": 1e-8, "eps_duality_gap_rel": 1e-9, "max_iter": 60,
 }
 """When PIQP stops: primal/dual residuals (eps_abs, eps_rel), duality gap (PIQP 0.7's defaults, made
-explicit) and the iteration cap. Passed to both PIQP backends, ours and qpsolvers'."""
+explicit) and the iteration cap. Passed to both PIQP backends, ours and qpsolvers'. With
+`PIQP_TUNING`, a 10x looser gap saved one iteration only on the face-row problems (and 10x of their
+accuracy); 10x tighter cost one iteration on all of them."""
 
-PIQP_TUNING: dict[str, float | int] = {}
-"""Our workspaces' PIQP settings besides the tolerances (none yet: PIQP's defaults)."""
+PIQP_TUNING: dict[str, float | int] = {"tau": 0.9999}
+"""Our workspaces' PIQP settings besides the tolerances. tau, the fraction of the step to the
+boundary, is 0.99 by default: the acceleration bounds, inactive on most ticks, start each solve
+with a duality gap of ~2e3 that a step can then cut only 100-fold, so the bound-only MPC problems
+took 7 iterations; with 0.9999 they take 4 (5 with 0.999), and the problems with face or joint rows
+the same as before (12 and 22 median on logged runs). Against exact DAQP solves [m/s^2]: the
+bound-only ellipse problems within 1e-8 (as before), the logged face-row ones within 1e-7 (as before);
+with active acceleration bounds (random states, 7 active median) the median error is the same,
+1e-7, the 90th percentile 5e-5 instead of 5e-6 and the largest 4e-4 (5e-4): the gap test stops
+where a nearly flat direction is left unconverged. Ruiz equilibration stays on (off, the face-row
+problems took 6 iterations instead of 12, but the joint-limit ones hit max_iter)."""
 
 
 @dataclass

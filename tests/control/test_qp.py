@@ -158,6 +158,28 @@ def test_both_piqp_paths_stop_on_the_same_tolerances():
     assert all(ours.settings[k] == v for k, v in PIQP_TOLERANCES.items())
 
 
+def test_tuned_piqp_takes_fewer_iterations_for_the_same_solution():
+    """PIQP_TUNING (tau 0.9999) on bound-only MPC problems: never more iterations than PIQP's
+    defaults (qpsolvers' plain call), fewer in all, and both solutions within 1e-3 [m/s^2] of DAQP's:
+    with 5-16 active bounds, as here, either PIQP path can stop 1e-4 from it (see PIQP_TUNING)."""
+    rng = np.random.default_rng(11)
+    cfg = MPCConfig(horizon=15)
+    qp = MPCQP(cfg, DT, ARM, REGION)
+    ours, theirs, exact = make_backend("piqp"), make_backend("qpsolvers-piqp"), make_backend("daqp")
+    its = np.zeros(2)
+    for _ in range(8):
+        st = random_state(rng, cfg.horizon)
+        st.u_prev = 0.1 * st.u_prev                                 # a few bounds active at most
+        prob, n_s = qp.build(st, cfg.margin_weight)
+        assert n_s == 0 and prob.m == 0
+        a, b, ref = ours.solve(prob), theirs.solve(prob), exact.solve(prob)
+        assert a.ok and b.ok and ref.ok
+        assert a.iterations <= b.iterations
+        its += a.iterations, b.iterations
+        assert np.max(np.abs(a.x - ref.x)) < 1e-3 and np.max(np.abs(b.x - ref.x)) < 1e-3
+    assert its[0] < its[1]
+
+
 def test_unknown_piqp_setting_is_named():
     with pytest.raises(ControlConfigError, match=r"piqp setting = 'tau_max': is not a PIQP 0.7 setting"):
         PiqpDenseBackend(tuning={"tau_max": 1.0})
