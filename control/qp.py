@@ -138,12 +138,13 @@ def _nan(n: int) -> np.ndarray:
 
 
 class _PiqpWorkspace:
-    """One PIQP dense solver set up for one problem size (n, m), with its Fortran-ordered copies of
-    H and G (updated in place) and the constant lower row bounds h_l = -inf."""
+    """One PIQP dense solver set up for one problem size (n, m), with the bytes of the H and G it
+    last received (C order: a change test is one memcmp instead of an element-wise compare against
+    a Fortran-ordered copy) and the constant lower row bounds h_l = -inf."""
 
     __slots__ = ("solver", "H", "G", "hl")
 
-    def __init__(self, solver, H: np.ndarray, G: np.ndarray, hl: np.ndarray) -> None:
+    def __init__(self, solver, H: bytes, G: bytes, hl: np.ndarray) -> None:
         self.solver = solver
         self.H = H
         self.G = G
@@ -156,8 +157,7 @@ class PiqpDenseBackend:
     One workspace per problem size (n, m), the `workspaces` most recently used ones kept: the MPC's
     size changes with the number of slacks and joint rows and comes back to earlier sizes, so a
     size seen before is `update`d instead of set up again. An update passes the new g, lb, ub, h
-    and, only when their values changed since that workspace's last call, H and G (copied in place
-    into the workspace's Fortran-ordered arrays).
+    and, only when their values changed since that workspace's last call, H and G.
 
     `tolerances` and `tuning` are PIQP settings by name (defaults `PIQP_TOLERANCES`, `PIQP_TUNING`);
     the keywords eps_abs, eps_rel and max_iter override the tolerances.
@@ -203,14 +203,12 @@ class PiqpDenseBackend:
         H = np.array(p.H, dtype=float, order="F")
         hl = np.full(p.m, -np.inf)
         if p.m:
-            G = np.array(p.G, dtype=float, order="F")
-            s.setup(H, p.g, None, None, G, hl, p.h, p.lb, p.ub)
+            s.setup(H, p.g, None, None, np.array(p.G, dtype=float, order="F"), hl, p.h, p.lb, p.ub)
         else:
-            G = np.zeros((0, p.n), order="F")
             s.setup(H, p.g, None, None, None, None, None, p.lb, p.ub)
         if len(self._ws) >= self._capacity:
             del self._ws[next(iter(self._ws))]
-        ws = self._ws[(p.n, p.m)] = _PiqpWorkspace(s, H, G, hl)
+        ws = self._ws[(p.n, p.m)] = _PiqpWorkspace(s, p.H.tobytes(), p.G.tobytes(), hl)
         self.setups += 1
         return ws
 
@@ -225,14 +223,14 @@ class PiqpDenseBackend:
             else:
                 self._ws[key] = ws                  # most recently used last
                 H = None
-                if not np.array_equal(p.H, ws.H):
-                    ws.H[:] = p.H
-                    H = ws.H
+                hb = p.H.tobytes()
+                if hb != ws.H:                      # bytes differ: pass H (equal bytes are equal values)
+                    ws.H, H = hb, p.H
                 if p.m:
                     G = None
-                    if not np.array_equal(p.G, ws.G):
-                        ws.G[:] = p.G
-                        G = ws.G
+                    gb = p.G.tobytes()
+                    if gb != ws.G:
+                        ws.G, G = gb, p.G
                     ws.solver.update(P=H, c=p.g, G=G, h_u=p.h, x_l=p.lb, x_u=p.ub)
                 else:
                     ws.solver.update(P=H, c=p.g, x_l=p.lb, x_u=p.ub)

@@ -251,6 +251,22 @@ def test_kept_workspaces_give_the_solutions_of_fresh_setups():
     assert worst < 1e-9
 
 
+def test_kept_workspace_sees_matrices_changed_in_place():
+    """A builder may reuse its arrays: H and G changed in place (same objects) reach PIQP."""
+    rng = np.random.default_rng(13)
+    n, m = 6, 3
+    a = rng.normal(size=(n, n))
+    prob = QPProblem(a @ a.T + np.eye(n), rng.normal(size=n), rng.normal(size=(m, n)), np.ones(m),
+                     -np.ones(n), np.ones(n))
+    kept = PiqpDenseBackend()
+    kept.solve(prob)
+    prob.H += np.diag(rng.uniform(1.0, 5.0, n))
+    prob.G[0] *= -2.0
+    a, b = kept.solve(prob), PiqpDenseBackend().solve(prob)
+    assert a.ok and b.ok and kept.setups == 1
+    assert np.max(np.abs(a.x - b.x)) < 1e-9
+
+
 def _many_faces(k: int = 40) -> SafeRegion:
     """A polytope of k faces around (0.2, 0, 0.2), tangent to a 0.15 m sphere (more faces than
     `may_select` loops over in scalar Python)."""
