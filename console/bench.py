@@ -2,9 +2,12 @@
 machine. Sections:
 
 - `mpc`: replays the MPC problems logged from a real `ellipse` run through each QP backend (our
-  warm PIQP dense path, the same QP through `qpsolvers.solve_qp(..., solver="piqp")`, and DAQP /
-  ProxQP where installed) and reports per-solve median and p99 and the largest difference between
-  their solutions and ours;
+  warm PIQP dense path, the same QP through a plain `qpsolvers.solve_qp(..., solver="piqp")` with
+  the same `PIQP_TOLERANCES`, and DAQP / ProxQP where installed) and reports per-solve median and
+  p99 and the largest difference between their solutions and ours. The plain call leaves PIQP's
+  other settings at their defaults; `qpsolvers_piqp_our_tuning` is the same call given our
+  `PIQP_TUNING` as well, which splits our speedup into what the tuning and what the kept workspace
+  bring;
 - `loop`: the real-time factor of the full loop (physics, autopilot, sensors, MPC, predictor
   `none`), of the proposed stack (MPC + ESN-RLS) and of the lab alone (`hold`), headless and
   unpaced.
@@ -20,7 +23,7 @@ import numpy as np
 from console.mission import load_mission, resolve_mission
 from console.runner import Runner
 from control.mpc import MPCController
-from control.qp import QPProblem, backend_names, benchmark_backends
+from control.qp import PIQP_TOLERANCES, PIQP_TUNING, QPProblem, QpsolversBackend, backend_names, benchmark_backends
 
 __all__ = ["record_problems", "run_bench", "format_bench"]
 
@@ -56,7 +59,8 @@ def run_bench(seconds: float = 4.0, loop_seconds: float = 10.0) -> dict[str, Any
     """All sections as one dictionary (the `--json` output)."""
     problems = record_problems(seconds)
     names = [n for n in ("piqp", "qpsolvers-piqp", "daqp", "proxqp") if n in backend_names()]
-    res = benchmark_backends(problems, names, reference="piqp")
+    tuned = {"qpsolvers-piqp-our-tuning": lambda: QpsolversBackend("piqp", **PIQP_TOLERANCES, **PIQP_TUNING)}
+    res = benchmark_backends(problems, names, reference="piqp", extra=tuned)
     ours = res.pop("piqp")
     constrained = [p for p in problems if p.m > 0]
     mpc: dict[str, Any] = {
@@ -73,6 +77,7 @@ def run_bench(seconds: float = 4.0, loop_seconds: float = 10.0) -> dict[str, Any
     mpc["max_abs_diff"] = max(diffs) if diffs else float("nan")
     if "qpsolvers_piqp" in mpc:
         mpc["speedup_vs_qpsolvers"] = mpc["qpsolvers_piqp"]["median_us"] / ours["median_us"]
+    mpc["speedup_vs_qpsolvers_our_tuning"] = mpc["qpsolvers_piqp_our_tuning"]["median_us"] / ours["median_us"]
     loop = {
         "realtime_factor": _loop_rtf("ellipse", "mpc", loop_seconds),
         "proposed_realtime_factor": _loop_rtf("ellipse", "mpc", loop_seconds, "esn-rls"),
@@ -90,12 +95,14 @@ def format_bench(b: dict[str, Any]) -> str:
              f"{'backend':18s} {'median us':>10s} {'p99 us':>10s} {'max |dx|':>10s}"]
     o = mpc["ours"]
     lines.append(f"{'ours (piqp dense)':18s} {o['median_us']:10.1f} {o['p99_us']:10.1f} {'-':>10s}")
-    for key in ("qpsolvers_piqp", "daqp", "proxqp"):
+    for key, label in (("qpsolvers_piqp", "qpsolvers_piqp"), ("qpsolvers_piqp_our_tuning", "  with our tuning"),
+                       ("daqp", "daqp"), ("proxqp", "proxqp")):
         if key in mpc:
             r = mpc[key]
-            lines.append(f"{key:18s} {r['median_us']:10.1f} {r['p99_us']:10.1f} {r['max_abs_diff']:10.2e}")
+            lines.append(f"{label:18s} {r['median_us']:10.1f} {r['p99_us']:10.1f} {r['max_abs_diff']:10.2e}")
     if "speedup_vs_qpsolvers" in mpc:
-        lines.append(f"ours vs qpsolvers-piqp: {mpc['speedup_vs_qpsolvers']:.2f}x faster (median)")
+        lines.append(f"ours vs qpsolvers-piqp: {mpc['speedup_vs_qpsolvers']:.2f}x faster (median); "
+                     f"vs the same call with our tuning: {mpc['speedup_vs_qpsolvers_our_tuning']:.2f}x")
     lp = b["loop"]
     lines.append(f"full loop (ellipse, mpc, predictor none): {lp['realtime_factor']:.1f}x real time; "
                  f"proposed (mpc + esn-rls): {lp['proposed_realtime_factor']:.1f}x; "

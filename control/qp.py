@@ -343,8 +343,12 @@ def make_backend(name: str) -> QPBackend:
 
 
 def benchmark_backends(problems: Sequence[QPProblem], backends: Sequence[str] | None = None,
-                       reference: str = "piqp") -> dict[str, dict[str, float]]:
-    """Time each backend over recorded problems, in order (so warm workspaces behave as in the loop).
+                       reference: str = "piqp",
+                       extra: dict[str, Callable[[], QPBackend]] | None = None) -> dict[str, dict[str, float]]:
+    """Time each backend over recorded problems, each backend seeing them in order (so warm
+    workspaces behave as in the loop), interleaved: problem i goes to every backend before problem
+    i + 1, the first one rotating, so a shared machine's changing load falls alike on all of them.
+    `extra` adds backends not in `BACKENDS`, by the name to report them under.
 
     Returns, per backend name: {"median_us", "p99_us", "failures", "max_abs_diff"}, where
     max_abs_diff is the largest |x - x_ref| over problems both solved (against `reference`;
@@ -353,10 +357,14 @@ def benchmark_backends(problems: Sequence[QPProblem], backends: Sequence[str] | 
     names = list(backends) if backends is not None else backend_names()
     if reference not in names:
         names.insert(0, reference)
-    sols: dict[str, list[QPResult]] = {}
-    for name in names:
-        be = make_backend(name)
-        sols[name] = [be.solve(p) for p in problems]
+    made = [(name, make_backend(name)) for name in names]
+    made += [(name, factory()) for name, factory in (extra or {}).items()]
+    names = [name for name, _ in made]
+    sols: dict[str, list[QPResult]] = {name: [] for name in names}
+    for i, p in enumerate(problems):
+        k = i % len(made)
+        for name, be in made[k:] + made[:k]:
+            sols[name].append(be.solve(p))
     out: dict[str, dict[str, float]] = {}
     for name in names:
         res = sols[name]

@@ -218,10 +218,10 @@ def test_benchmark_reports_every_backend():
     cfg = MPCConfig(horizon=8)
     qp = MPCQP(cfg, DT, ARM, REGION)
     probs = [qp.build(random_state(rng, cfg.horizon), cfg.margin_weight)[0].copy() for _ in range(4)]
-    out = benchmark_backends(probs, ["piqp", "daqp"])
-    assert set(out) == {"piqp", "daqp"}
+    out = benchmark_backends(probs, ["piqp", "daqp"], extra={"piqp-defaults": lambda: PiqpDenseBackend(tuning={})})
+    assert set(out) == {"piqp", "daqp", "piqp-defaults"}
     assert out["piqp"]["max_abs_diff"] == 0.0
-    assert out["daqp"]["max_abs_diff"] < SOLUTION_TOL
+    assert out["daqp"]["max_abs_diff"] < SOLUTION_TOL and out["piqp-defaults"]["max_abs_diff"] < SOLUTION_TOL
     assert out["daqp"]["failures"] == 0 and out["piqp"]["median_us"] > 0
 
 
