@@ -138,17 +138,103 @@ def _nan(n: int) -> np.ndarray:
 
 
 class _PiqpWorkspace:
-    """One PIQP dense solver set up for one problem size (n, m), with the bytes of the H and G it
-    last received (C order: a change test is one memcmp instead of an element-wise compare against
-    a Fortran-ordered copy) and the constant lower row bounds h_l = -inf."""
+    """One PIQP dense solver set up for one problem size (n, m), with the bytes of the H, G and
+    bounds lb + ub it last received (C order: a change test is one memcmp instead of an element-wise
+    compare against a Fortran-ordered copy) and the constant lower row bounds h_l = -inf."""
 
-    __slots__ = ("solver", "H", "G", "hl")
+    __slots__ = ("solver", "H", "G", "B", "hl")
 
-    def __init__(self, solver, H: bytes, G: bytes, hl: np.ndarray) -> None:
+    def __init__(self, solver, H: bytes, G: bytes, B: bytes, hl: np.ndarray) -> None:
         self.solver = solver
         self.H = H
         self.G = G
+        self.B = B
         self.hl = hl
+
+
+def _blocks(H: np.ndarray, min_size: int) -> tuple[tuple[int, ...], ...]:
+    """The variables of each block of H, block diagonal up to a permutation: its nonzero pattern's
+    connected components, in order of their first variable, each merged into the next until it has
+    min_size variables (the last into the one before). One block when H does not separate."""
+    n = H.shape[0]
+    coupled = H != 0
+    seen = np.zeros(n, dtype=bool)
+    comps: list[list[int]] = []
+    for i in range(n):
+        if seen[i]:
+            continue
+        seen[i] = True
+        comp, todo = [i], [i]
+        while todo:
+            j = todo.pop()
+            for k in np.flatnonzero(coupled[j] & ~seen).tolist():
+                seen[k] = True
+                comp.append(k)
+                todo.append(k)
+        comps.append(comp)
+    blocks: list[list[int]] = []
+    for comp in comps:
+        if blocks and len(blocks[-1]) < min_size:
+            blocks[-1] += comp
+        else:
+            blocks.append(list(comp))
+    if len(blocks) > 1 and len(blocks[-1]) < min_size:
+        last = blocks.pop()
+        blocks[-1] += last
+    return tuple(tuple(sorted(b)) for b in blocks)
+
+
+class _PiqpBlocks:
+    """A bound-only problem (m = 0) whose H is block diagonal up to a permutation separates into
+    one QP per block: one PIQP dense solver per block (`blocks`, see `_blocks`), with the bytes of
+    the last H and bounds as in `_PiqpWorkspace`. The MPC's bound-only problem is one block of N
+    variables per axis (tracking and smoothness weigh each axis alone, the bounds are per
+    variable): three 15 x 15 factorisations per iteration instead of one 45 x 45."""
+
+    __slots__ = ("solvers", "H", "B", "blocks", "perm", "cuts")
+
+    def __init__(self, solvers: list, H: bytes, B: bytes, blocks: tuple[tuple[int, ...], ...]) -> None:
+        self.solvers = solvers
+        """One PIQP dense solver per block."""
+        self.H = H
+        self.B = B
+        self.blocks = blocks
+        self.perm = np.array([i for b in blocks for i in b])
+        """The variables block after block: g[perm][cuts[k]:cuts[k + 1]] is block k's g."""
+        self.cuts = np.cumsum([0] + [len(b) for b in blocks]).tolist()
+
+    def update(self, p: QPProblem, hb: bytes, bb: bytes) -> None:
+        """Pass g and, when their bytes changed, H and the bounds, block by block, to every block's
+        solver."""
+        perm, cuts = self.perm, self.cuts
+        g = p.g[perm]                                       # one gather, then contiguous views
+        Hp = p.H[np.ix_(perm, perm)] if hb != self.H else None
+        lb = ub = None
+        if bb != self.B:
+            lb, ub = p.lb[perm], p.ub[perm]
+        self.H, self.B = hb, bb
+        for k, solver in enumerate(self.solvers):
+            lo, hi = cuts[k], cuts[k + 1]
+            solver.update(P=None if Hp is None else Hp[lo:hi, lo:hi], c=g[lo:hi],
+                          x_l=None if lb is None else lb[lo:hi], x_u=None if ub is None else ub[lo:hi])
+
+    def solve(self, status: dict, n: int) -> tuple[str, np.ndarray, int]:
+        """(status, x, iterations): "ok" if every block is, else the first other status; x from
+        the blocks (NaN if one has none); the largest iteration count of the blocks."""
+        xp = np.empty(n)
+        st, it, cuts = "ok", 0, self.cuts
+        for k, solver in enumerate(self.solvers):
+            s = status.get(solver.solve(), "failed")
+            res = solver.result
+            if s != "ok" and st == "ok":
+                st = s
+            xp[cuts[k]:cuts[k + 1]] = res.x
+            it = max(it, int(res.info.iter))
+        if st not in ("ok", "max_iter"):
+            return st, _nan(n), it
+        x = np.empty(n)
+        x[self.perm] = xp
+        return st, x, it
 
 
 class PiqpDenseBackend:
@@ -156,8 +242,12 @@ class PiqpDenseBackend:
 
     One workspace per problem size (n, m), the `workspaces` most recently used ones kept: the MPC's
     size changes with the number of slacks and joint rows and comes back to earlier sizes, so a
-    size seen before is `update`d instead of set up again. An update passes the new g, lb, ub, h
-    and, only when their values changed since that workspace's last call, H and G.
+    size seen before is `update`d instead of set up again. An update passes the new g and h and,
+    only when their values changed since that workspace's last call, H, G and the bounds lb, ub.
+
+    A bound-only problem (m = 0) whose H separates into blocks of at least `split_min` variables
+    is solved block by block (`_PiqpBlocks`): the same QP, exactly, in smaller factorisations.
+    `split_min=0` turns this off.
 
     `tolerances` and `tuning` are PIQP settings by name (defaults `PIQP_TOLERANCES`, `PIQP_TUNING`);
     the keywords eps_abs, eps_rel and max_iter override the tolerances.
@@ -167,7 +257,7 @@ class PiqpDenseBackend:
 
     def __init__(self, eps_abs: float | None = None, eps_rel: float | None = None, max_iter: int | None = None,
                  workspaces: int = 32, tolerances: dict[str, float | int] | None = None,
-                 tuning: dict[str, float | int] | None = None) -> None:
+                 tuning: dict[str, float | int] | None = None, split_min: int = 8) -> None:
         import piqp
 
         self._piqp = piqp
@@ -183,8 +273,10 @@ class PiqpDenseBackend:
                 raise ControlConfigError("piqp setting", key, "is not a PIQP 0.7 setting")
         self.settings: dict[str, float | int] = settings
         """Every PIQP setting this backend sets, by name (read only)."""
+        self.split_min = int(split_min)
+        """Smallest block a bound-only problem is split into [variables]; 0: never split."""
         self._capacity = max(1, int(workspaces))
-        self._ws: dict[tuple[int, int], _PiqpWorkspace] = {}
+        self._ws: dict[tuple[int, int], _PiqpWorkspace | _PiqpBlocks] = {}
         """Workspaces by (n, m), least recently used first."""
         self._status = {
             piqp.PIQP_SOLVED: "ok",
@@ -196,19 +288,43 @@ class PiqpDenseBackend:
         self.setups = 0
         """Number of workspace setups (sizes not kept) so far."""
 
-    def _setup(self, p: QPProblem) -> _PiqpWorkspace:
+    def _solver(self):
         s = self._piqp.DenseSolver()
         for key, value in self.settings.items():
             setattr(s.settings, key, value)
-        H = np.array(p.H, dtype=float, order="F")
-        hl = np.full(p.m, -np.inf)
-        if p.m:
-            s.setup(H, p.g, None, None, np.array(p.G, dtype=float, order="F"), hl, p.h, p.lb, p.ub)
+        return s
+
+    def _split(self, p: QPProblem) -> tuple[tuple[int, ...], ...] | None:
+        """The blocks a bound-only problem is solved in, None for one (or when not splitting)."""
+        if p.m or not self.split_min:
+            return None
+        blocks = _blocks(p.H, self.split_min)
+        return blocks if len(blocks) > 1 else None
+
+    def _setup(self, p: QPProblem, hb: bytes, bb: bytes) -> _PiqpWorkspace | _PiqpBlocks:
+        blocks = self._split(p)
+        ws: _PiqpWorkspace | _PiqpBlocks
+        if blocks is not None:
+            solvers = []
+            for block in blocks:
+                idx = np.array(block)
+                s = self._solver()
+                s.setup(np.array(p.H[np.ix_(idx, idx)], dtype=float, order="F"), p.g[idx], None, None, None,
+                        None, None, p.lb[idx], p.ub[idx])
+                solvers.append(s)
+            ws = _PiqpBlocks(solvers, hb, bb, blocks)
         else:
-            s.setup(H, p.g, None, None, None, None, None, p.lb, p.ub)
+            s = self._solver()
+            H = np.array(p.H, dtype=float, order="F")
+            hl = np.full(p.m, -np.inf)
+            if p.m:
+                s.setup(H, p.g, None, None, np.array(p.G, dtype=float, order="F"), hl, p.h, p.lb, p.ub)
+            else:
+                s.setup(H, p.g, None, None, None, None, None, p.lb, p.ub)
+            ws = _PiqpWorkspace(s, hb, p.G.tobytes(), bb, hl)
         if len(self._ws) >= self._capacity:
             del self._ws[next(iter(self._ws))]
-        ws = self._ws[(p.n, p.m)] = _PiqpWorkspace(s, p.H.tobytes(), p.G.tobytes(), hl)
+        self._ws[(p.n, p.m)] = ws
         self.setups += 1
         return ws
 
@@ -218,27 +334,37 @@ class PiqpDenseBackend:
         key = (p.n, p.m)
         try:
             ws = self._ws.pop(key, None)
+            hb, bb = p.H.tobytes(), p.lb.tobytes() + p.ub.tobytes()
+            if ws is not None and not p.m and hb != ws.H and self._split(p) != getattr(ws, "blocks", None):
+                ws = None                           # a bound-only H whose blocks changed: set up anew
             if ws is None:
-                ws = self._setup(p)
-            else:
+                ws = self._setup(p, hb, bb)
+            elif type(ws) is _PiqpBlocks:
                 self._ws[key] = ws                  # most recently used last
-                H = None
-                hb = p.H.tobytes()
+                ws.update(p, hb, bb)
+            else:
+                self._ws[key] = ws
+                H = lb = ub = None
                 if hb != ws.H:                      # bytes differ: pass H (equal bytes are equal values)
                     ws.H, H = hb, p.H
+                if bb != ws.B:                      # the MPC's bounds rarely change: ~1 us per pass
+                    ws.B, lb, ub = bb, p.lb, p.ub
                 if p.m:
                     G = None
                     gb = p.G.tobytes()
                     if gb != ws.G:
                         ws.G, G = gb, p.G
-                    ws.solver.update(P=H, c=p.g, G=G, h_u=p.h, x_l=p.lb, x_u=p.ub)
+                    ws.solver.update(P=H, c=p.g, G=G, h_u=p.h, x_l=lb, x_u=ub)
                 else:
-                    ws.solver.update(P=H, c=p.g, x_l=p.lb, x_u=p.ub)
-            status = ws.solver.solve()
-            res = ws.solver.result
-            st = self._status.get(status, "failed")
-            x = np.array(res.x) if st in ("ok", "max_iter") else _nan(p.n)
-            it = int(res.info.iter)
+                    ws.solver.update(P=H, c=p.g, x_l=lb, x_u=ub)
+            if type(ws) is _PiqpBlocks:
+                st, x, it = ws.solve(self._status, p.n)
+            else:
+                status = ws.solver.solve()
+                res = ws.solver.result
+                st = self._status.get(status, "failed")
+                x = np.array(res.x) if st in ("ok", "max_iter") else _nan(p.n)
+                it = int(res.info.iter)
         except (ValueError, RuntimeError, TypeError):  # bad sizes, NaN, ...: never raise in the loop
             self._ws.pop(key, None)
             st, x, it = "failed", _nan(p.n), -1

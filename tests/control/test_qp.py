@@ -10,7 +10,7 @@ from control.mpc import MPCQP, MPCConfig
 from control import mpc_terms
 from control.mpc_terms import ROOM_TOL, MPCState
 from control.kinematics import ARM
-from control.qp import PIQP_TOLERANCES, PiqpDenseBackend, QPProblem, benchmark_backends, make_backend
+from control.qp import PIQP_TOLERANCES, PiqpDenseBackend, QPProblem, _blocks, benchmark_backends, make_backend
 from control.types import ControlConfigError
 
 DT = 0.002
@@ -265,6 +265,61 @@ def test_kept_workspace_sees_matrices_changed_in_place():
     a, b = kept.solve(prob), PiqpDenseBackend().solve(prob)
     assert a.ok and b.ok and kept.setups == 1
     assert np.max(np.abs(a.x - b.x)) < 1e-9
+
+
+def test_blocks_of_the_mpc_hessian_are_its_axes():
+    """The bound-only MPC Hessian separates by axis; a dense one does not; tiny blocks are merged."""
+    cfg = MPCConfig(horizon=15)
+    qp = MPCQP(cfg, DT, ARM, REGION)
+    assert _blocks(qp.H_u, 8) == tuple(tuple(range(a, 45, 3)) for a in range(3))
+    a = np.random.default_rng(14).normal(size=(6, 6))
+    assert _blocks(a @ a.T, 1) == (tuple(range(6)),)
+    assert [len(b) for b in _blocks(np.eye(20), 8)] == [8, 12]       # 20 singletons: groups of >= 8
+
+
+def test_split_bound_only_problems_match_the_whole_problem():
+    """Bound-only MPC problems, solved per axis block, give the whole problem's solution (PIQP
+    unsplit, and DAQP), free and with active bounds, with one workspace setup for all."""
+    rng = np.random.default_rng(15)
+    cfg = MPCConfig(horizon=15)
+    qp = MPCQP(cfg, DT, ARM, REGION)
+    split, whole, exact = PiqpDenseBackend(), PiqpDenseBackend(split_min=0), make_backend("daqp")
+    for k in range(10):
+        st = random_state(rng, cfg.horizon)
+        st.u_prev = st.u_prev * (0.1 if k % 2 else 1.0)
+        prob, _ = qp.build(st, cfg.margin_weight)
+        a, b, ref = split.solve(prob), whole.solve(prob), exact.solve(prob)
+        assert a.ok and b.ok and ref.ok
+        assert np.max(np.abs(a.x - b.x)) < 1e-3 and np.max(np.abs(a.x - ref.x)) < 1e-3
+        assert a.iterations > 0
+    assert split.setups == 1
+    assert type(next(iter(split._ws.values()))).__name__ == "_PiqpBlocks"
+
+
+def test_split_workspace_follows_a_hessian_whose_blocks_change():
+    """Same size, H block diagonal -> dense -> block diagonal again: each answer is right."""
+    rng = np.random.default_rng(16)
+    n = 16
+    a = rng.normal(size=(n, n))
+    dense = a @ a.T + np.eye(n)
+    blocky = dense * np.kron(np.eye(2), np.ones((8, 8)))
+    be, setups = PiqpDenseBackend(), []
+    for H in (blocky, 2.0 * blocky, dense, blocky):
+        prob = QPProblem(H, rng.normal(size=n), np.zeros((0, n)), np.zeros(0), -0.1 * np.ones(n), 0.1 * np.ones(n))
+        res, ref = be.solve(prob), make_backend("daqp").solve(prob)
+        assert res.ok and ref.ok
+        assert np.max(np.abs(res.x - ref.x)) < SOLUTION_TOL
+        setups.append(be.setups)
+    assert setups == [1, 1, 2, 3]            # 2 H: same blocks, updated; dense and back: set up anew
+
+
+def test_split_problem_reports_a_failed_block():
+    n = 16
+    H = np.kron(np.eye(2), np.eye(8) + 0.1)
+    lb, ub = -np.ones(n), np.ones(n)
+    lb[12], ub[12] = 1.0, -1.0                # the second block is infeasible
+    res = PiqpDenseBackend().solve(QPProblem(H, np.ones(n), np.zeros((0, n)), np.zeros(0), lb, ub))
+    assert not res.ok and np.all(np.isnan(res.x))
 
 
 def _many_faces(k: int = 40) -> SafeRegion:
