@@ -5,9 +5,9 @@ machine. Sections:
   warm PIQP dense path, the same QP through a plain `qpsolvers.solve_qp(..., solver="piqp")` with
   the same `PIQP_TOLERANCES`, and DAQP / ProxQP where installed) and reports per-solve median and
   p99 and the largest difference between their solutions and ours. The plain call leaves PIQP's
-  other settings at their defaults; `qpsolvers_piqp_our_tuning` is the same call given our
-  `PIQP_TUNING` as well, which splits our speedup into what the tuning and what the kept workspace
-  bring;
+  other settings at their defaults; `qpsolvers_piqp_our_tuning`, timed in a second pass against
+  ours, is the same call given our `PIQP_TUNING` as well: the speedup left over it is what the
+  kept workspaces and the per-axis split of bound-only problems bring;
 - `loop`: the real-time factor of the full loop (physics, autopilot, sensors, MPC, predictor
   `none`), of the proposed stack (MPC + ESN-RLS) and of the lab alone (`hold`), headless and
   unpaced.
@@ -59,9 +59,11 @@ def run_bench(seconds: float = 4.0, loop_seconds: float = 10.0) -> dict[str, Any
     """All sections as one dictionary (the `--json` output)."""
     problems = record_problems(seconds)
     names = [n for n in ("piqp", "qpsolvers-piqp", "daqp", "proxqp") if n in backend_names()]
-    tuned = {"qpsolvers-piqp-our-tuning": lambda: QpsolversBackend("piqp", **PIQP_TOLERANCES, **PIQP_TUNING)}
-    res = benchmark_backends(problems, names, reference="piqp", extra=tuned)
+    res = benchmark_backends(problems, names, reference="piqp")
     ours = res.pop("piqp")
+    # a pass of its own, so a fourth interleaved backend does not crowd the caches of the first three
+    tuned = benchmark_backends(problems, ["piqp"], reference="piqp", extra={
+        "qpsolvers-piqp-our-tuning": lambda: QpsolversBackend("piqp", **PIQP_TOLERANCES, **PIQP_TUNING)})
     constrained = [p for p in problems if p.m > 0]
     mpc: dict[str, Any] = {
         "problems": len(problems),
@@ -77,7 +79,10 @@ def run_bench(seconds: float = 4.0, loop_seconds: float = 10.0) -> dict[str, Any
     mpc["max_abs_diff"] = max(diffs) if diffs else float("nan")
     if "qpsolvers_piqp" in mpc:
         mpc["speedup_vs_qpsolvers"] = mpc["qpsolvers_piqp"]["median_us"] / ours["median_us"]
-    mpc["speedup_vs_qpsolvers_our_tuning"] = mpc["qpsolvers_piqp_our_tuning"]["median_us"] / ours["median_us"]
+    t = tuned["qpsolvers-piqp-our-tuning"]
+    mpc["qpsolvers_piqp_our_tuning"] = {"median_us": t["median_us"], "p99_us": t["p99_us"], "failures": t["failures"],
+                                        "max_abs_diff": t["max_abs_diff"]}
+    mpc["speedup_vs_qpsolvers_our_tuning"] = t["median_us"] / tuned["piqp"]["median_us"]
     loop = {
         "realtime_factor": _loop_rtf("ellipse", "mpc", loop_seconds),
         "proposed_realtime_factor": _loop_rtf("ellipse", "mpc", loop_seconds, "esn-rls"),
@@ -102,7 +107,7 @@ def format_bench(b: dict[str, Any]) -> str:
             lines.append(f"{label:18s} {r['median_us']:10.1f} {r['p99_us']:10.1f} {r['max_abs_diff']:10.2e}")
     if "speedup_vs_qpsolvers" in mpc:
         lines.append(f"ours vs qpsolvers-piqp: {mpc['speedup_vs_qpsolvers']:.2f}x faster (median); "
-                     f"vs the same call with our tuning: {mpc['speedup_vs_qpsolvers_our_tuning']:.2f}x")
+                     f"vs the same call with our tuning: {mpc['speedup_vs_qpsolvers_our_tuning']:.2f}x (own pass)")
     lp = b["loop"]
     lines.append(f"full loop (ellipse, mpc, predictor none): {lp['realtime_factor']:.1f}x real time; "
                  f"proposed (mpc + esn-rls): {lp['proposed_realtime_factor']:.1f}x; "
