@@ -19,6 +19,17 @@ ESN-RLS targets (Algorithm 2's Y(t)) are known only once the future has happened
 predictor updates W_out with the regressor Xi(t - H) stored H ticks ago and the pose increments
 observed since, pose(t - H + h) - pose(t - H) for h = 1..H (all H horizons in one update).
 
+Where the offline readout is already right, RLS can only add variance: its a-priori errors look
+better than they are (consecutive regressors are nearly equal and the unexplained motion is
+correlated over many ticks, so a window of 1 / (1 - varphi) ticks holds far fewer independent
+samples than ticks), and on an axis the circle hardly excites (y in the vertical x-z pass) it
+fits noise. ESN-RLS therefore forecasts, per pose axis a, with the convex combination
+W0 Xi + lambda_a (W_out - W0) Xi of the offline readout W0 and the adapted one (the combination
+of a fixed and an adaptive filter), lambda_a in [0, 1] fitted by exponentially weighted least
+squares on the errors of the forecasts both readouts actually made H ticks before each target
+was observed (not the RLS a-priori errors), pooled over the H horizons. lambda_a = 1 is
+Algorithm 2 as printed (`combine = False`).
+
 Model files are .npz: `w_out` (6H, 1+d+n), `in_mean`, `in_scale` (d,), `gram` (1+d+n, 1+d+n, the
 training regressors' mean outer product, used to start RLS), the hyperparameters, optional AR
 coefficients (control/predictors_extra.py) and a JSON `meta` string. `amc train` writes them.
@@ -53,6 +64,10 @@ TRAIN_COMMAND = "amc train"
 
 MODEL_FORMAT = 1
 """Version of the model file layout."""
+
+_MIX_SEED = 1e-30
+"""Initial value of both sums of the ESN-RLS combination weight (so lambda starts at 1, and the
+denominator stays positive: once RLS has moved W_out it grows by about (1e-5 m)^2 a tick)."""
 
 
 class ModelFileError(FileNotFoundError):
@@ -337,11 +352,23 @@ class ESNRLSConfig:
     one forgetting window of training-like data (a small Phi(0): no jump from the offline W_out)."""
     trace_bound: float = 100.0
     """trace(Phi) is kept below trace_bound * trace(Phi(0)) [-]."""
+    combine: bool = True
+    """Forecast with the per-axis combination of the offline and the adapted readout (module
+    docstring); False: the adapted readout alone (Algorithm 2 as printed)."""
+    combine_forgetting: float = 0.998
+    """Forgetting rate of the combination's error statistics [-] (memory about 1 / (1 - rate)
+    ticks: 0.998 is 1 s at 500 Hz, a twentieth of the RLS memory, so the weight follows a change of
+    regime that W_out has not caught up with yet). Chosen on the training stages (0.45-1.2 rad/s)
+    of `collect` flights of sim seeds 100 and 7: mean forecast error over x, y, z and N = 5..20
+    lowest at 0.995-0.998, 0.3-0.6 % above that at 0.999-0.9995."""
 
     def __post_init__(self) -> None:
         _check("predictor.esn-rls.forgetting", self.forgetting, 0.9, 1.0)
         _check("predictor.esn-rls.phi0_scale", self.phi0_scale, 1e-6, 1e6)
         _check("predictor.esn-rls.trace_bound", self.trace_bound, 1.0, 1e9)
+        if not isinstance(self.combine, bool):
+            raise ControlConfigError("predictor.esn-rls.combine", self.combine, "must be true or false")
+        _check("predictor.esn-rls.combine_forgetting", self.combine_forgetting, 0.9, 1.0)
 
 
 class ESNPredictor:
@@ -422,7 +449,8 @@ class ESNPredictor:
 
 class ESNRLSPredictor(ESNPredictor):
     """'esn-rls': the ESN with W_out adapted online by RLS (Algorithm 2), updated at tick t with
-    Xi(t - H) and the pose increments observed since (module docstring)."""
+    Xi(t - H) and the pose increments observed since, and forecasting with the per-axis
+    combination of the offline and the adapted readout (module docstring)."""
 
     name = "esn-rls"
 
@@ -436,15 +464,31 @@ class ESNRLSPredictor(ESNPredictor):
         ridge = self.model.hyper.ridge * float(np.trace(gram)) / dim
         self.phi0 = cfg.phi0_scale * np.linalg.inv(gram * lam + ridge * lam * np.eye(dim))
         self.phi0 = 0.5 * (self.phi0 + self.phi0.T)
-        self.rls = RLS(self.w_out, self.phi0, cfg.forgetting, cfg.trace_bound * float(np.trace(self.phi0)))
-        self.w_out = self.rls.w  # the forecast reads the adapted weights
+        self.w_fixed = np.array(self.model.w_out, float)
+        """The offline readout W0, shape (6 H, D)."""
+        self.rls = RLS(self.w_fixed, self.phi0, cfg.forgetting, cfg.trace_bound * float(np.trace(self.phi0)))
+        self.w_out = self.rls.w  # the adapted weights (updated in place)
         self._xi_ring = np.zeros((h + 1, dim))
         self._pose_ring = np.zeros((h + 1, 6))
+        self._fixed_ring = np.zeros((h + 1, 6 * h))
+        """W0 Xi(s) of the last H + 1 ticks: the offline readout's forecast made at tick s."""
+        self._adapted_ring = np.zeros((h + 1, 6 * h))
+        """W_out(s) Xi(s): the adapted readout's forecast made at tick s (after that tick's update)."""
         self._count = 0
         self._target = np.empty((h, 6))
         self._steps = np.arange(1, h + 1)
+        self._num = np.full(6, _MIX_SEED)
+        """Exponentially weighted sum of e0 (e0 - e1) per axis (e0, e1: errors of the offline and
+        the adapted forecast against the observed increments) [m^2] or [rad^2]."""
+        self._den = np.full(6, _MIX_SEED)
+        """Exponentially weighted sum of (e0 - e1)^2 per axis, the same units."""
+        self._prod = np.empty((2, h, 6))
+        self.mix = np.ones(6)
+        """Combination weight lambda per pose axis (x, y, z, roll, pitch, yaw) in [0, 1]."""
+        self._y_mix = np.empty(6 * h)
         self.rls_enabled = True
-        """False freezes W_out at its current value (the operator's RLS switch); forecasts go on."""
+        """False freezes W_out and the combination weights at their current values (the operator's
+        RLS switch); forecasts go on."""
 
     def reset(self, meas: Measurement) -> None:
         super().reset(meas)
@@ -466,9 +510,50 @@ class ESNRLSPredictor(ESNPredictor):
             yaw += math.pi
             np.mod(yaw, 2.0 * math.pi, out=yaw)
             yaw -= math.pi
+            if self.rls_cfg.combine:
+                self._update_mix(y, old)
             self.rls.update(self._xi_ring[old], y.reshape(-1))
+        if self.rls_cfg.combine:
+            np.dot(self.w_fixed, self.xi, out=self._fixed_ring[slot])
+        np.dot(self.rls.w, self.xi, out=self._adapted_ring[slot])
+
+    def _update_mix(self, y: np.ndarray, old: int) -> None:
+        """Fold the errors of the two forecasts made at tick t - H (ring slot `old`) against the
+        increments y (H, 6) observed since into the per-axis least-squares combination weight:
+        lambda = argmin sum_s beta^(t-s) |e0 - lambda (e0 - e1)|^2 = num / den, clipped to [0, 1]."""
+        h = self.horizon
+        f0 = self._fixed_ring[old].reshape(h, 6)
+        prod = self._prod
+        np.subtract(y, f0, out=prod[0])  # e0
+        np.subtract(self._adapted_ring[old].reshape(h, 6), f0, out=prod[1])  # e0 - e1 = f1 - f0
+        prod *= prod[1]  # [e0 (e0 - e1), (e0 - e1)^2]
+        sums = prod.sum(axis=1)
+        beta = self.rls_cfg.combine_forgetting
+        self._num *= beta
+        self._num += sums[0]
+        self._den *= beta
+        self._den += sums[1]
+        np.divide(self._num, self._den, out=self.mix)
+        np.clip(self.mix, 0.0, 1.0, out=self.mix)
+
+    def increments(self, n: int) -> np.ndarray:
+        """Predicted pose increments at steps 1..n, shape (n, 6): W0 Xi + lambda (W_out - W0) Xi
+        per axis, or W_out Xi with `combine` off."""
+        if self._count == 0:
+            return super().increments(n)
+        slot = (self._count - 1) % (self.horizon + 1)
+        f1 = self._adapted_ring[slot, : 6 * n]
+        if not self.rls_cfg.combine:
+            return f1.reshape(n, 6)
+        f0 = self._fixed_ring[slot, : 6 * n]
+        y = self._y_mix[: 6 * n].reshape(n, 6)
+        np.subtract(f1.reshape(n, 6), f0.reshape(n, 6), out=y)
+        y *= self.mix
+        y += f0.reshape(n, 6)
+        return y
 
     def stats(self) -> dict[str, Any]:
         r = self.rls
         return {"rls": {"updates": r.updates, "trace_clamps": r.clamps, "skipped": r.skipped,
-                        "phi_trace": float(np.trace(r.phi))}}
+                        "phi_trace": float(np.trace(r.phi)),
+                        "mix": [float(v) for v in self.mix] if self.rls_cfg.combine else None}}

@@ -186,6 +186,82 @@ def test_rls_predictor_learns_a_constant_drift(rng: np.random.Generator) -> None
     assert pred.stats()["rls"]["updates"] == 3000 - 20
 
 
+def _random_walk(n: int, rng: np.random.Generator, step: float = 2e-5) -> list[Measurement]:
+    """A UAV whose position and attitude random-walk: every future increment is independent of
+    everything measured so far, so forecasting no increment (a zero readout) is optimal."""
+    pos = np.array([0.0, 0.0, 1.0]) + np.cumsum(step * rng.standard_normal((n, 3)), axis=0)
+    rpy = np.cumsum(step * rng.standard_normal((n, 3)), axis=0)
+    return [Measurement(t=0.002 * i, uav_pos=pos[i], uav_vel=1e-2 * rng.standard_normal(3), uav_rot=np.eye(3),
+                        uav_rpy=rpy[i], uav_omega=1e-2 * rng.standard_normal(3), q=0.1 * rng.standard_normal(4),
+                        qd=0.1 * rng.standard_normal(4), gripper=0.02) for i in range(n)]
+
+
+def test_rls_combination_weight_against_a_reference(rng: np.random.Generator) -> None:
+    """The per-axis weight lambda is the clipped weighted least-squares fit of the observed increments
+    on the two forecasts made H ticks earlier (recomputed here from a run with the combination off:
+    the combination does not feed back into RLS), and the forecast is W0 Xi + lambda (W_out - W0) Xi."""
+    m = _model(rng, scale=1e-4)
+    cfg = ESNRLSConfig(forgetting=0.995, combine_forgetting=0.99)
+    a = ESNRLSPredictor(cfg, CTX, m)
+    b = ESNRLSPredictor(ESNRLSConfig(forgetting=0.995, combine=False), CTX, m)
+    ms = _random_walk(400, rng)
+    h = a.horizon
+    f0, f1, poses = [], [], []
+    for p in (a, b):
+        p.reset(ms[0])
+    for x in ms:
+        a.update(x)
+        b.update(x)
+        f0.append(m.w_out @ b.xi)
+        f1.append(b.rls.w @ b.xi)
+        poses.append(b.features.pose.copy())
+        np.testing.assert_array_equal(a.rls.w, b.rls.w)
+        np.testing.assert_allclose(b.increments(h), (b.rls.w @ b.xi).reshape(h, 6), rtol=1e-12, atol=1e-18)
+    f0, f1, poses = np.array(f0).reshape(-1, h, 6), np.array(f1).reshape(-1, h, 6), np.array(poses)
+    num = np.zeros(6)
+    den = np.zeros(6)
+    beta = cfg.combine_forgetting
+    for s in range(len(ms) - h):  # the forecasts of tick s are scored at tick s + H
+        y = poses[s + 1: s + h + 1] - poses[s]
+        e0, d = y - f0[s], f1[s] - f0[s]
+        num = beta * num + np.sum(e0 * d, axis=0)
+        den = beta * den + np.sum(d * d, axis=0)
+    lam = np.clip(num / den, 0.0, 1.0)
+    np.testing.assert_allclose(a.mix, lam, rtol=1e-9, atol=1e-12)
+    assert a.stats()["rls"]["mix"] == pytest.approx(lam.tolist(), rel=1e-9, abs=1e-12)
+    want = f0[-1] + lam * (f1[-1] - f0[-1])
+    np.testing.assert_allclose(a.increments(h), want, rtol=1e-9, atol=1e-15)
+    assert b.stats()["rls"]["mix"] is None
+
+
+def test_rls_combination_falls_back_on_the_offline_readout(rng: np.random.Generator) -> None:
+    """On a random walk the zero offline readout is the best forecast and fast-forgetting RLS only
+    fits noise: the combination weights go towards 0 and its forecasts are about as good as the
+    zero readout's, better than the adapted readout's."""
+    m = _model(rng, scale=0.0)
+    a = ESNRLSPredictor(ESNRLSConfig(forgetting=0.995), CTX, m)
+    b = ESNRLSPredictor(ESNRLSConfig(forgetting=0.995, combine=False), CTX, m)
+    ms = _random_walk(4000, rng)
+    h = a.horizon
+    err: dict[str, list[np.ndarray]] = {"combined": [], "adapted": [], "held": []}
+    fc: dict[str, list[np.ndarray]] = {"combined": [], "adapted": []}
+    for p in (a, b):
+        p.reset(ms[0])
+    for i, x in enumerate(ms):
+        a.update(x)
+        b.update(x)
+        for name, p in (("combined", a), ("adapted", b)):
+            fc[name].append(p.forecast(h).pos)
+            if i >= 2000 + h:  # after a settling second, forecast of tick i - H against tick i
+                err[name].append(abs(fc[name][i - h][-1] - x.uav_pos))
+        if i >= 2000 + h:
+            err["held"].append(abs(ms[i - h].uav_pos - x.uav_pos))
+    assert np.all(a.mix[:3] < 0.5), a.mix
+    # within 1 % of the best forecast (no motion: the held pose), while RLS alone is 2 % worse
+    assert np.mean(err["combined"]) < 1.01 * np.mean(err["held"])
+    assert np.mean(err["combined"]) < 0.99 * np.mean(err["adapted"])
+
+
 def _synthetic_flight(n: int, dt: float, rng: np.random.Generator) -> list[Measurement]:
     """A hovering UAV swayed by an arm circling at 1.5 rad/s, with noise (vectorised)."""
     t = dt * np.arange(n)
@@ -237,6 +313,10 @@ def test_rls_ten_minutes_without_blow_up(rng: np.random.Generator) -> None:
 def test_config_validation() -> None:
     with pytest.raises(ControlConfigError, match="forgetting"):
         ESNRLSConfig(forgetting=1.5)
+    with pytest.raises(ControlConfigError, match="combine_forgetting"):
+        ESNRLSConfig(combine_forgetting=0.5)
+    with pytest.raises(ControlConfigError, match="combine"):
+        ESNRLSConfig(combine=1)  # type: ignore[arg-type]
     with pytest.raises(ControlConfigError, match="esn.n"):
         ESNHyper(n=0)
     with pytest.raises(ControlConfigError, match="esn.leak"):
