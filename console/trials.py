@@ -6,11 +6,15 @@ Wilson 95 % interval.
 `amc run peg-in-hole --trials K --seed S` writes, under the output folder, `seed<N>/metrics.json`
 for each trial and `summary.json`:
     {trials, successes, success_rate, wilson95: [low, high], failures: {reason: count},
-     insert_lateral_error_mm: {median, max}, per_trial_wall_s, wall_s, ...}
+     insert_lateral_error_mm: {median, max}, tip_estimate_error_mm: {median, max}, per_trial_wall_s,
+     wall_s, ...}
 
 metrics.json of a trial carries the runner's usual metrics plus `task`:
-    {success, failure, phase_reached, grasp_offset_mm, insert_lateral_error_mm, duration_s, ...}
-where `failure` is one of sim.task.FAILURES (or null).
+    {success, failure, phase_reached, grasp_offset_mm, insert_lateral_error_mm, duration_s,
+     tip_estimate_error_mm, ...}
+where `failure` is one of sim.task.FAILURES (or null) and `tip_estimate_error_mm` is the distance of
+the sequencer's estimated pen tip from the true one when the align starts (the referee's view: the
+sequencer never sees it; null if the align was not reached).
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ import sys
 import time
 from pathlib import Path
 from typing import Any, Callable
+
+import numpy as np
 
 from console.mission import Mission, load_mission
 from console.runner import Runner, json_safe, write_metrics
@@ -44,10 +50,17 @@ class TaskWatch:
         self.runner = runner
         self.monitor = TaskMonitor(runner.lab.model, runner.lab.data)
         self.sequencer = runner.trajectory if hasattr(runner.trajectory, "report") else None
+        self.tip_error: float | None = None
+        """Distance of the sequencer's tip estimate from the true tip when the align starts [m]
+        (the referee's view: the sequencer never sees it)."""
         runner.on_tick.append(self._tick)
 
     def _tick(self, runner: Runner) -> None:
         self.monitor.update(runner.lab.t)
+        seq = self.sequencer
+        if seq is not None and self.tip_error is None and getattr(seq, "phase", None) == "align" \
+                and getattr(seq, "tip_est", None) is not None:
+            self.tip_error = float(np.linalg.norm(np.asarray(seq.tip_est) - self.monitor.tip))
 
     @property
     def decided(self) -> bool:
@@ -82,6 +95,7 @@ class TaskWatch:
             "pen_penetration_mm": m["pen_penetration_mm"],
             "grasped": m["grasped"],
             "released": m["released"],
+            "tip_estimate_error_mm": None if self.tip_error is None else 1000.0 * self.tip_error,
         }
         out.update({k: v for k, v in rep.items() if k != "phase_reached"})
         return out
@@ -186,6 +200,8 @@ def summarise(results: list[dict[str, Any]], wall: float, mission: Mission, work
     errs = [r["task"]["insert_lateral_error_mm"] for r in results
             if r["task"]["insert_lateral_error_mm"] is not None and math.isfinite(r["task"]["insert_lateral_error_mm"])]
     errs.sort()
+    tips = sorted(r["task"]["tip_estimate_error_mm"] for r in results
+                  if r["task"].get("tip_estimate_error_mm") is not None)
     lo, hi = wilson95(wins, n)
     first = results[0] if results else {}
     return {
@@ -202,10 +218,16 @@ def summarise(results: list[dict[str, Any]], wall: float, mission: Mission, work
             "median": errs[len(errs) // 2] if errs else math.nan,
             "max": errs[-1] if errs else math.nan,
         },
+        "tip_estimate_error_mm": {
+            "median": tips[len(tips) // 2] if tips else math.nan,
+            "max": tips[-1] if tips else math.nan,
+        },
         "per_trial": [{"seed": r["seed"], "success": r["task"]["success"], "failure": r["task"]["failure"],
                        "phase_reached": r["task"]["phase_reached"],
                        "insert_lateral_error_mm": r["task"]["insert_lateral_error_mm"],
-                       "grasp_offset_mm": r["task"]["grasp_offset_mm"], "duration_s": r["task"]["duration_s"],
+                       "grasp_offset_mm": r["task"]["grasp_offset_mm"],
+                       "tip_estimate_error_mm": r["task"].get("tip_estimate_error_mm"),
+                       "duration_s": r["task"]["duration_s"],
                        "wall_s": r["wall_time_s"]} for r in results],
         "per_trial_wall_s": sum(r["wall_time_s"] for r in results) / n if n else math.nan,
         "wall_s": wall,
@@ -216,20 +238,22 @@ def summarise(results: list[dict[str, Any]], wall: float, mission: Mission, work
 
 def format_table(summary: dict[str, Any]) -> str:
     """The trials as a text table plus the summary line."""
-    rows = [f"{'seed':>6} {'result':<16} {'phase':<10} {'insert err':>10} {'grasp off':>10} {'sim s':>6} {'wall s':>7}"]
+    def mm(v: float | None) -> str:
+        return f"{v:.1f} mm" if v is not None and math.isfinite(v) else "-"
+
+    rows = [f"{'seed':>6} {'result':<16} {'phase':<10} {'insert err':>10} {'grasp off':>10} {'tip est':>8} "
+            f"{'sim s':>6} {'wall s':>7}"]
     for r in summary["per_trial"]:
         res = "success" if r["success"] else (r["failure"] or "?")
-        ie = r["insert_lateral_error_mm"]
-        go = r["grasp_offset_mm"]
-        rows.append(f"{r['seed']:>6} {res:<16} {str(r['phase_reached']):<10} "
-                    f"{(f'{ie:.1f} mm' if ie is not None and math.isfinite(ie) else '-'):>10} "
-                    f"{(f'{go:.1f} mm' if go is not None and math.isfinite(go) else '-'):>10} "
+        rows.append(f"{r['seed']:>6} {res:<16} {str(r['phase_reached']):<10} {mm(r['insert_lateral_error_mm']):>10} "
+                    f"{mm(r['grasp_offset_mm']):>10} {mm(r.get('tip_estimate_error_mm')):>8} "
                     f"{r['duration_s']:>6.1f} {r['wall_s']:>7.1f}")
     lo, hi = summary["wilson95"]
     fails = ", ".join(f"{k}: {v}" for k, v in sorted(summary["failures"].items())) or "none"
     rows.append(f"{summary['mission']} [{summary['controller']} + {summary['predictor']}]: "
                 f"{summary['successes']}/{summary['trials']} successes (Wilson 95% {lo:.2f}-{hi:.2f}); "
-                f"failures: {fails}; median insert error {summary['insert_lateral_error_mm']['median']:.1f} mm; "
+                f"failures: {fails}; median insert error {summary['insert_lateral_error_mm']['median']:.1f} mm, "
+                f"tip estimate error {summary['tip_estimate_error_mm']['median']:.1f} mm; "
                 f"{summary['wall_s']:.0f} s wall ({summary['per_trial_wall_s']:.1f} s per trial, "
                 f"{summary['workers']} workers)")
     return "\n".join(rows)

@@ -90,6 +90,8 @@ def test_a_trial_succeeds_reports_the_task_and_the_arm_never_passes_through_the_
     assert set(["success", "failure", "phase_reached", "grasp_offset_mm", "insert_lateral_error_mm",
                 "duration_s"]) <= set(task)
     assert task["max_penetration_mm"] < 1.0
+    # the referee's view of the sequencer's tip estimate when the align started
+    assert 0.0 <= task["tip_estimate_error_mm"] < 4.5
 
 
 @pytest.mark.slow
