@@ -116,8 +116,12 @@ class PegInHoleRef:
     """Time the align tolerance must hold [s]."""
     start_settle: float = 2.0
     """Time at the start point before the approach [s] (the vehicle settles)."""
-    close_time: float = 0.4
-    """Time the opening must stay on the pen's diameter to complete the close [s]."""
+    close_time: float = 0.1
+    """Time the opening must stay on the pen's diameter to complete the close [s]. Short: the pads
+    close in about 25 ms, and while the held pen still stands on the bracket the arm's reaction to
+    the floating base twists it in the pads (the tool pitched 11 deg in one 0.4 s close, the pen
+    3 deg), which the tip offset taken at the contact does not know. peg-in-hole-wind at 3dc6ced,
+    seeds 0-39: 0.4 s 27/40 successes, 0.1 s 29/40, and 35/40 with the UAV 35 mm closer as shipped."""
     open_time: float = 0.3
     """Time the opening must stay open to complete the release [s]."""
     retries: int = 2

@@ -94,6 +94,25 @@ def test_a_trial_succeeds_reports_the_task_and_the_arm_never_passes_through_the_
     assert 0.0 <= task["tip_estimate_error_mm"] < 4.5
 
 
+def test_the_shipped_peg_missions_hover_with_the_tasks_in_the_middle_of_the_safe_region_along_x(peg) -> None:
+    """The UAV's x swings reach about 9 cm in the wind: the objects are placed so that the end-effector
+    works with at least 9 cm of the safe region (less the safe distance d0) on either side along x."""
+    from console.analysis import compute_workspace
+    from control.frames import world_to_arm_base
+    from control.mpc import MPCConfig
+
+    region = compute_workspace().region
+    d0 = MPCConfig().d0
+    for name in ("peg-in-hole", "peg-in-hole-wind"):
+        m = load_mission(resolve_mission(name))
+        seq = m.reference.build()
+        for phase in ("descend", "align"):
+            ee = seq._targets[phase] + np.array([0.018, 0.0, 0.0])   # the end-effector point, tool horizontal
+            for dx in (-0.09, 0.09):
+                p = world_to_arm_base(ee, np.asarray(m.hover) + [dx, 0.0, 0.0], np.eye(3))
+                assert region.distances(p).min() > d0, (name, phase, dx)
+
+
 @pytest.mark.slow
 def test_amc_run_trials_writes_each_trial_and_the_summary(tmp_path, capsys) -> None:
     from console.cli import main
