@@ -125,3 +125,17 @@ def test_amc_train_writes_a_model_and_prints_tables(tmp_path, capsys) -> None:
     assert m.meta["seed"] == 1 and "mae" in m.meta
     p = make_predictor("esn-rls", {"model_path": str(out)}, PredictorContext(dt=0.002))
     assert p.horizon == 20
+
+
+@pytest.mark.slow
+def test_amc_train_reproduces_the_shipped_model_bit_for_bit(tmp_path) -> None:
+    """The issue's promise: `amc train` with the shipped model's own options writes the same bytes.
+    Any change to what the collection flights fly (MPC, QP path, lab) makes the asset stale, and
+    this test says so."""
+    shipped = default_model_path()
+    meta = ESNModel.load(shipped).meta
+    out = tmp_path / "m.npz"
+    assert main(["train", "--stage-seconds", f"{meta['stage_seconds']:g}", "--seed", str(meta["seed"]),
+                 "--out", str(out), "--quiet"]) == 0
+    assert out.read_bytes() == shipped.read_bytes(), \
+        f"assets/esn_default.npz is stale: regenerate it with `{meta['command']}`"
