@@ -19,14 +19,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from control.frames import arm_base_pose
+from control.kinematics import QDOT_MAX
 from control.mpc import damped_pinv
 from control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow
 
 if TYPE_CHECKING:  # control.controllers imports this module for its registry
     from control.controllers import ControlContext
 
-QDOT_MAX = 4.8
-"""Joint-rate bound on the baselines' commands [rad/s]: the XM430's no-load speed (46 rpm)."""
 
 __all__ = ["QDOT_MAX", "Baseline1Config", "Baseline2Config", "BaselineI", "BaselineII", "end_effector_world", "sat"]
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-__all__ = ["ArmModel", "ARM", "skew", "twist_exp", "adjoint", "IKError"]
+__all__ = ["ArmModel", "ARM", "QDOT_MAX", "skew", "twist_exp", "adjoint", "IKError"]
 
 
 class IKError(ValueError):
@@ -265,4 +265,7 @@ class ArmModel:
 
 
 ARM = ArmModel()
+
+QDOT_MAX = 4.8
+"""Joint-rate bound on every controller's commands [rad/s]: the XM430's no-load speed (46 rpm)."""
 """The arm of paper Table II."""

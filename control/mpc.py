@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from control.frames import P_DELTA_FLU, R_DELTA_FLU, world_to_arm_base
-from control.kinematics import ArmModel
+from control.kinematics import QDOT_MAX, ArmModel
 from control.mpc_terms import (AccelerationBounds, JointLimits, MPCState, Prediction, SmoothnessCost,
                                TrackingCost, WorkspaceMargin)
 from control.qp import BACKENDS, QPBackend, QPProblem, QPResult, make_backend
@@ -343,6 +343,8 @@ class MPCController:
         self.failures = 0
         self.unsafe = 0
         """Ticks whose plan still left the safe region after the last refinement."""
+        self.rate_limited = 0
+        """Ticks whose joint rates were scaled to QDOT_MAX or whose nominal joints met a limit."""
         self.solve_times_us: deque[float] = deque(maxlen=_HISTORY)
         self.iterations: deque[int] = deque(maxlen=_HISTORY)
         """Iterations of the backend calls (shortcut solves excluded)."""
@@ -445,10 +447,25 @@ class MPCController:
         if cfg.tool_pitch is not None:
             qdot += pitch_task_rate(q_nom, jv, jp, cfg.tool_pitch, cfg.tool_pitch_gain, qp.joints.q_lo,
                                     qp.joints.q_hi)
+        # the servos' speed and the joint limits bound what a command can do (as the baselines'):
+        # the rates scaled down together (same direction) past QDOT_MAX, the nominal joints stopped
+        # at their limits, and the nominal velocity then the one the joints really take, so that
+        # nothing winds up near a singularity or against a blocked arm (a pen wedged in the bore
+        # once drove the commands to -60 rad and the fingers into a propeller guard)
+        peak = float(np.abs(qdot).max())
+        if peak > QDOT_MAX:
+            qdot *= QDOT_MAX / peak
+        q_next = q_nom + dt * qdot
+        lo, hi = self.arm.q_min, self.arm.q_max
+        if peak > QDOT_MAX or bool(np.any(q_next < lo)) or bool(np.any(q_next > hi)):
+            np.clip(q_next, lo, hi, out=q_next)
+            qdot = (q_next - q_nom) / dt
+            v = jv @ qdot
+            self.rate_limited += 1
         self._v = v
-        self._q_nom = q_nom + dt * qdot
+        self._q_nom = q_next
         qdot -= st.dq_corr
-        self._q_cmd = self._q_cmd + dt * qdot
+        self._q_cmd = np.clip(self._q_cmd + dt * qdot, lo, hi)
         self._u_prev = u0.copy()
         self.last_status = status
         return ArmCommand(q=self._q_cmd.copy(), gripper=ref.gripper)
@@ -544,6 +561,7 @@ class MPCController:
             "refinements": self.refinements,
             "failures": self.failures,
             "unsafe": self.unsafe,
+            "rate_limited": self.rate_limited,
             "iterations_median": float(np.median(its)) if its else float("nan"),
             "solve_us_median": float(np.median(times)),
             "solve_us_p99": float(np.percentile(times, 99)),

@@ -322,8 +322,16 @@ class ReferenceMPC:
         self.plan = plan
         self.v = self.v + DT * plan[0]
         qdot = jp @ self.v
-        self.q_nom = self.q_nom + DT * qdot
-        self.q_cmd = self.q_cmd + DT * (qdot - st.dq_corr)
+        # the servos' bounds: rates scaled together to QDOT_MAX, joints stopped at their limits,
+        # and then the velocity the joints really take
+        from control.kinematics import QDOT_MAX
+        scale = min(1.0, QDOT_MAX / np.max(np.abs(qdot)))
+        q_next = np.clip(self.q_nom + DT * scale * qdot, ARM.q_min, ARM.q_max)
+        if scale < 1.0 or np.any(q_next != self.q_nom + DT * qdot):
+            qdot = (q_next - self.q_nom) / DT
+            self.v = jv @ qdot
+        self.q_nom = q_next
+        self.q_cmd = np.clip(self.q_cmd + DT * (qdot - st.dq_corr), ARM.q_min, ARM.q_max)
         self.u_prev = plan[0].copy()
         return self.q_cmd.copy(), plan
 
@@ -546,3 +554,27 @@ def test_weighted_pinv_gives_the_velocity_with_less_pitch_rate():
         assert np.allclose(jv @ jp, np.eye(3), atol=1e-6)
         rates.append(abs(float(g @ (jp @ v))))
     assert rates[0] > rates[1] > rates[2] and rates[2] < 1e-3 * rates[0]
+
+
+def test_a_blocked_arm_chasing_an_unreachable_tool_point_never_commands_past_the_servos():
+    """The crash this guards against (peg-in-hole-wind seed 39 before the bound): a pen held 12 cm
+    below the fingers, the arm blocked while the reference stays out of reach; the nominal joints
+    walked into a singular fold and the commands grew to -60 rad. Now the nominal joint rates stay
+    within QDOT_MAX, the nominal joints and the commands within the joint limits, and the counter
+    says the bound acted."""
+    from control.kinematics import QDOT_MAX
+
+    tool = (-0.018, 0.0, -0.122)
+    c = MPCController(MPCConfig(), ctx(None))
+    q_blocked = Q0.copy()
+    far = arm_base_to_world(ARM.position(Q0) + np.array([0.25, 0.0, -0.25]), HOVER, np.eye(3))
+    ref = ReferenceWindow(0.0, DT, np.tile(far, (16, 1)), np.zeros((16, 3)), tool=tool)
+    c.reset(meas(q_blocked), ref)
+    q_nom_prev = c._q_nom.copy()
+    for k in range(1500):                                  # 3 s, the arm never moves
+        cmd = c.step(meas(q_blocked, k * DT), ref, None).q
+        assert np.all(np.isfinite(cmd))
+        assert np.all(cmd >= ARM.q_min - 1e-12) and np.all(cmd <= ARM.q_max + 1e-12)
+        assert np.all(np.abs(c._q_nom - q_nom_prev) <= QDOT_MAX * DT + 1e-12)
+        q_nom_prev = c._q_nom.copy()
+    assert c.stats()["qp"]["rate_limited"] > 0
