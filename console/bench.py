@@ -10,7 +10,10 @@ machine. Sections:
   kept workspaces and the per-axis split of bound-only problems bring;
 - `loop`: the real-time factor of the full loop (physics, autopilot, sensors, MPC, predictor
   `none`), of the proposed stack (MPC + ESN-RLS) and of the lab alone (`hold`), headless and
-  unpaced.
+  unpaced;
+- `predictor`: per tick, in the proposed stack's run, the wall time of ESN-RLS's update + forecast
+  (the N = 20 poses) beside the MPC's step, median and p99 [us]. (Table IV's timing per 1 s of
+  prediction for every predictor is `amc experiments table4`.)
 """
 
 from __future__ import annotations
@@ -45,6 +48,11 @@ def record_problems(seconds: float = 4.0, mission: str = "ellipse", seed: int = 
 
 
 def _loop_rtf(mission: str, controller: str, seconds: float, predictor: str = "none") -> float:
+    return _loop(mission, controller, seconds, predictor)[0]
+
+
+def _loop(mission: str, controller: str, seconds: float, predictor: str = "none") -> tuple[float, Runner]:
+    """(real-time factor, the runner after the run) of `seconds` of the mission, unpaced."""
     m = load_mission(resolve_mission(mission), [f"duration={seconds}", "metrics.start=0",
                                                  f'controller.name="{controller}"', "controller.params={}",
                                                  f'predictor.name="{predictor}"', "predictor.params={}"])
@@ -52,7 +60,11 @@ def _loop_rtf(mission: str, controller: str, seconds: float, predictor: str = "n
     t0 = time.perf_counter()
     while runner.tick():
         pass
-    return seconds / (time.perf_counter() - t0)
+    return seconds / (time.perf_counter() - t0), runner
+
+
+def _us(x: np.ndarray) -> dict[str, float]:
+    return {"median_us": float(np.median(x)), "p99_us": float(np.percentile(x, 99))}
 
 
 def run_bench(seconds: float = 4.0, loop_seconds: float = 10.0) -> dict[str, Any]:
@@ -83,13 +95,17 @@ def run_bench(seconds: float = 4.0, loop_seconds: float = 10.0) -> dict[str, Any
     mpc["qpsolvers_piqp_our_tuning"] = {"median_us": t["median_us"], "p99_us": t["p99_us"], "failures": t["failures"],
                                         "max_abs_diff": t["max_abs_diff"]}
     mpc["speedup_vs_qpsolvers_our_tuning"] = t["median_us"] / tuned["piqp"]["median_us"]
+    proposed_rtf, proposed = _loop("ellipse", "mpc", loop_seconds, "esn-rls")
     loop = {
         "realtime_factor": _loop_rtf("ellipse", "mpc", loop_seconds),
-        "proposed_realtime_factor": _loop_rtf("ellipse", "mpc", loop_seconds, "esn-rls"),
+        "proposed_realtime_factor": proposed_rtf,
         "lab_realtime_factor": _loop_rtf("hold", "hold", loop_seconds),
         "sim_seconds": loop_seconds,
     }
-    return {"mpc": mpc, "loop": loop}
+    tel = proposed.telemetry.trimmed()
+    predictor = {"esn-rls": _us(tel["predictor_us"]), "mpc_step": _us(tel["controller_us"]),
+                 "horizon": 20, "ticks": int(len(tel["predictor_us"]))}
+    return {"mpc": mpc, "loop": loop, "predictor": predictor}
 
 
 def format_bench(b: dict[str, Any]) -> str:
@@ -112,4 +128,9 @@ def format_bench(b: dict[str, Any]) -> str:
     lines.append(f"full loop (ellipse, mpc, predictor none): {lp['realtime_factor']:.1f}x real time; "
                  f"proposed (mpc + esn-rls): {lp['proposed_realtime_factor']:.1f}x; "
                  f"lab alone (hold): {lp['lab_realtime_factor']:.1f}x")
+    pr = b["predictor"]
+    e, c = pr["esn-rls"], pr["mpc_step"]
+    lines.append(f"per tick in the proposed run: esn-rls update + forecast (N = {pr['horizon']}) "
+                 f"{e['median_us']:.0f} us median, {e['p99_us']:.0f} us p99; mpc step {c['median_us']:.0f} / "
+                 f"{c['p99_us']:.0f} us")
     return "\n".join(lines)

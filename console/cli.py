@@ -269,6 +269,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from console.bench import format_bench, run_bench
     from console.runner import json_safe
 
+    if not (math.isfinite(args.seconds) and 0.05 <= args.seconds <= 60.0):
+        print(f"amc: error: --seconds = {args.seconds!r}: must be a number in [0.05, 60] s", file=sys.stderr)
+        return EXIT_INVALID
     b = run_bench(seconds=args.seconds)
     print(json.dumps(json_safe(b)) if args.json else format_bench(b))
     return EXIT_OK
