@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy.linalg.blas import dger as _dger
 
 from control.state import N_FEATURES, StateFeatures, euler_to_mats, heading_rot
 from control.types import ControlConfigError, Forecast, Measurement
@@ -198,12 +199,14 @@ class RLS:
 
     def __init__(self, w_out: np.ndarray, phi0: np.ndarray, forgetting: float, trace_max: float,
                  symmetrise_every: int = 50) -> None:
-        self.w = np.array(w_out, float)
-        self.phi = np.array(phi0, float)
+        self.w = np.array(w_out, float, order="C")   # C order: dger updates its transpose in place
+        self._phi = np.array(phi0, float, order="C")
+        self._scale = 1.0
+        """Phi = _scale * _phi: the forgetting divides the scalar, not the matrix, each update."""
         self.forgetting = float(forgetting)
         self.trace_max = float(trace_max)
         self.symmetrise_every = int(symmetrise_every)
-        d = self.phi.shape[0]
+        d = self._phi.shape[0]
         self._px = np.empty(d)
         self._k = np.empty(d)
         self._err = np.empty(self.w.shape[0])
@@ -211,29 +214,41 @@ class RLS:
         self.clamps = 0
         self.skipped = 0
 
+    @property
+    def phi(self) -> np.ndarray:
+        """The auxiliary matrix Phi (D, D) (a new array)."""
+        return self._scale * self._phi
+
     def update(self, xi: np.ndarray, y: np.ndarray) -> None:
         """One update with regressor xi (D,) and target y (m,)."""
-        phi, px, k, err = self.phi, self._px, self._k, self._err
-        np.dot(phi, xi, out=px)  # Phi(t-1) Xi(t)
-        denom = self.forgetting + float(xi @ px)
+        phi, px, k, err = self._phi, self._px, self._k, self._err
+        s = self._scale
+        np.dot(phi, xi, out=px)  # Phi(t-1) Xi(t) / s
+        denom = self.forgetting + s * float(xi @ px)
         if not denom > 0.0 or not math.isfinite(denom):
             self.skipped += 1  # Phi lost definiteness or the input is non-finite: skip, keep W_out
             return
-        np.multiply(px, 1.0 / denom, out=k)  # L(t)
+        np.multiply(px, s / denom, out=k)  # L(t)
         np.dot(self.w, xi, out=err)
         np.subtract(y, err, out=err)  # pi(t) = Y(t) - W_out(t-1) Xi(t)
-        self.w += np.multiply.outer(err, k)  # W_out(t) = W_out(t-1) + pi L^T
-        phi -= np.multiply.outer(k, px)  # Phi - L Xi^T Phi  (Phi symmetric: Xi^T Phi = px^T)
-        if self.forgetting != 1.0:
-            phi *= 1.0 / self.forgetting
+        # the two rank-one corrections in place through BLAS dger on the transposed (Fortran-order)
+        # views, a quarter of the time of an outer product and a subtraction (measured 5 vs 24 us)
+        _dger(1.0, k, err, a=self.w.T, overwrite_a=True)  # W_out(t) = W_out(t-1) + pi L^T
+        # Phi(t) = (Phi - L Xi^T Phi) / varphi = (s / varphi) (phi - k px^T)  (Phi symmetric)
+        _dger(-1.0, px, k, a=phi.T, overwrite_a=True)
+        s /= self.forgetting
         self.updates += 1
         if self.updates % self.symmetrise_every == 0:
             phi += phi.T
             phi *= 0.5
-        tr = float(np.trace(phi))
+        tr = s * float(np.trace(phi))
         if tr > self.trace_max:
-            phi *= self.trace_max / tr
+            s *= self.trace_max / tr
             self.clamps += 1
+        if not 1e-6 < s < 1e6:           # keep the two factors in range (about every 9 min at 0.99995)
+            phi *= s
+            s = 1.0
+        self._scale = s
 
 
 @dataclass
