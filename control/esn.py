@@ -82,8 +82,6 @@ def default_model_path() -> Path:
     return Path(str(resources.files("assets"))) / "esn_default.npz"
 
 
-
-
 @dataclass(frozen=True)
 class ESNHyper:
     """Manually selected ESN parameters (Algorithm 1, line 1)."""

@@ -47,7 +47,7 @@ import numpy as np
 from control.frames import arm_base_pose
 from control.kinematics import ARM, ArmModel
 from control.types import ControlConfigError, Measurement
-from control.types import check_number as _num
+from control.types import check_int as _int, check_number as _num
 
 __all__ = ["PHASES", "PegInHoleRef", "PegInHoleSequencer", "DEFAULT_TIMEOUTS"]
 
@@ -170,9 +170,7 @@ class PegInHoleRef:
                              ("tool_pitch", -math.pi, math.pi)):
             _num(f"reference.{name}", getattr(self, name), lo, hi)
         for name in ("retries", "max_realigns"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 10:
-                raise ControlConfigError(f"reference.{name}", v, "must be an integer in [0, 10]")
+            _int(f"reference.{name}", getattr(self, name), 0, 10)
         if not isinstance(self.timeouts, dict):
             raise ControlConfigError("reference.timeouts", self.timeouts, "must be a table of phase = seconds")
         for k, v in self.timeouts.items():
