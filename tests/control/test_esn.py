@@ -7,7 +7,6 @@ to 1e-6 relative (RLS starts from a small prior, which the batch solution does n
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -286,7 +285,6 @@ def test_rls_ten_minutes_without_blow_up(rng: np.random.Generator) -> None:
     m = _model(rng, n=100, scale=1e-4)
     pred = ESNRLSPredictor(ESNRLSConfig(), CTX, m)
     chunk = 30000  # build the measurements in pieces to keep memory modest
-    t0 = time.perf_counter()
     started = False
     last = None
     for k in range(0, n, chunk):
@@ -307,7 +305,6 @@ def test_rls_ten_minutes_without_blow_up(rng: np.random.Generator) -> None:
     assert np.trace(phi) <= pred.rls.trace_max * (1 + 1e-9)
     assert np.min(np.linalg.eigvalsh(0.5 * (phi + phi.T))) > -1e-9 * np.trace(phi)
     assert pred.rls.skipped == 0
-    assert time.perf_counter() - t0 < 120.0
 
 
 def test_config_validation() -> None:

@@ -67,6 +67,14 @@ def console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
             server.stop()
 
 
+def click(locator: Any) -> None:
+    """Click without Playwright's wait for "scheduled navigations": the console is one page and
+    never navigates, and that wait needs a round trip to a renderer whose main thread software
+    WebGL can keep busy for tens of seconds on a loaded 2-core machine (CI timed out there once
+    with the click itself done). Each test then waits for the click's effect, not for the page."""
+    locator.click(no_wait_after=True)
+
+
 def open_console(browser: Any, url: str) -> Any:
     """A new page on the console, returned once the robot is in its scene tree."""
     page = browser.new_page(viewport=VIEWPORT)

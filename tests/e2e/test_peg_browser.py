@@ -10,7 +10,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import pytest
 
-from tests.e2e.conftest import open_console
+from tests.e2e.conftest import click, open_console
 
 pytestmark = pytest.mark.slow
 
@@ -71,18 +71,18 @@ def test_a_typed_hole_moves_the_drawn_cylinder_and_an_unreachable_one_is_refused
         session = peg_console.session
         hole = np.asarray(session.mission.reference.hole, float)
         np.testing.assert_allclose(_drawn(page, HOLE_NODE), hole, atol=1e-6)
-        page.get_by_role("tab", name="Mission").click()
+        click(page.get_by_role("tab", name="Mission"))
         inputs = _vector_inputs(page, "hole (rim centre)")
         assert inputs.count() == 3
         new_y = round(float(hole[1]) - 0.02, 3)
         inputs.nth(1).fill(f"{new_y}")
-        page.get_by_role("button", name="Apply targets").click()
+        click(page.get_by_role("button", name="Apply targets"))
         _until(lambda: abs(session.mission.reference.hole[1] - new_y) < 1e-9, what="the mission's hole to move")
         _until(lambda: abs(_drawn(page, HOLE_NODE)[1] - new_y) < 1e-5, what="the browser to draw the cylinder there")
         assert abs(session.runner.lab.data.site("hole_rim").xpos[1] - new_y) < 1e-9
         # out of the arm's reach: refused, told, nothing moves
         inputs.nth(0).fill(f"{float(hole[0]) + 0.3:.3f}")
-        page.get_by_role("button", name="Apply targets").click()
+        click(page.get_by_role("button", name="Apply targets"))
         page.get_by_text("outside the arm's safe workspace").first.wait_for(state="visible", timeout=10_000)
         assert session.mission.reference.hole[0] == pytest.approx(hole[0])
         time.sleep(0.3)
