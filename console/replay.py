@@ -67,10 +67,17 @@ def _segments(p: np.ndarray) -> np.ndarray:
     return np.stack((p[:-1], p[1:]), axis=1)
 
 
+def _moved(frames: SceneFrames, i: int, ids: np.ndarray, tol: float = 1e-6) -> bool:
+    """Whether any of the bodies `ids` moved between frame i - 1 and frame i."""
+    return bool(np.max(np.abs(frames.xpos[i][ids] - frames.xpos[i - 1][ids]), initial=0.0) > tol
+                or np.max(np.abs(frames.xquat[i][ids] - frames.xquat[i - 1][ids]), initial=0.0) > tol)
+
+
 def write_scene(path: Path | str, model: Any, frames: SceneFrames, workspace: Any = None,
                 hover: tuple[float, float, float] = (0.0, 0.0, 1.0), yaw: float = 0.0) -> Path:
-    """Write scene.viser from recorded frames: the MuJoCo bodies (batched, console/scene.py),
-    the reference path (redrawn after each change), the end-effector's path so far, the
+    """Write scene.viser from recorded frames: the MuJoCo bodies (batched, console/scene.py; the
+    bodies welded to the world re-posed in the frame where the recording shows them moved), the
+    reference path (redrawn after each change), the end-effector's path so far, the
     forecast, the MPC's plan and the workspace cloud (once), with sleeps of the frames'
     simulated time so viser's player runs at the real pace. Uses a private viser server on a
     free loopback port that no client ever sees.
@@ -134,6 +141,7 @@ def write_scene(path: Path | str, model: Any, frames: SceneFrames, workspace: An
         h_trail = sc.add_line_segments("/trajectories/actual/current", points=_segments(frames.ee[0][None, :]),
                                        colors=(30, 90, 220), thickness=2.0, thickness_units="screen")
         ser = server.get_scene_serializer()
+        static_ids = np.nonzero(np.asarray(model.body_weldid) == 0)[0]   # bodies welded to the world
         per_piece = max(2, int(round(TRAIL_SECONDS * SCENE_HZ)))
         piece_start, pieces = 0, 0
         for i in range(n):
@@ -145,6 +153,8 @@ def write_scene(path: Path | str, model: Any, frames: SceneFrames, workspace: An
                         h_ref.remove()
                     h_ref = draw_ref(refs[ref_i][1])
                     ref_i += 1
+                if i > 0 and _moved(frames, i, static_ids):   # e.g. the operator moved the hole
+                    bodies.refresh_static(model, frames.xpos[i], frames.xquat[i])
                 bodies.update(frames.xpos[i], frames.xquat[i])
                 h_ee.position = tuple(float(v) for v in frames.ee[i])
                 h_des.position = tuple(float(v) for v in frames.ee_ref[i])

@@ -15,15 +15,13 @@ from typing import Any, Iterator
 
 import pytest
 
+from console.app import CHROMIUM, CHROMIUM_ARGS
 from console.recording import SessionRecorder
-from console.replay import ReplayServer, client_build, ensure_scene
+from console.replay import ReplayServer, SceneFrames, client_build, ensure_scene, write_scene
 from console.runner import Runner
 
 from tests.conftest import mission as shipped
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", "--no-first-run", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
 UAV_NODE = "/mujoco/uav/opaque"
 
 
@@ -75,6 +73,49 @@ def test_a_missing_scene_is_rebuilt_from_the_telemetry(session: Path, tmp_path: 
     scene = ensure_scene(crashed)
     size, orig = scene.stat().st_size, (session / "scene.viser").stat().st_size
     assert scene == crashed / "scene.viser" and 0.5 * orig < size < 1.5 * orig
+
+
+def test_a_static_body_moved_during_the_recording_is_moved_in_the_scene(tmp_path: Path,
+                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The operator moved the hole mid-session: the replay re-poses it in that frame (and only then)."""
+    import mujoco
+    import numpy as np
+
+    from assets import asset_path
+    from console.scene import BodyScene
+
+    model = mujoco.MjModel.from_xml_path(str(asset_path("lab_peg.xml")))
+    data = mujoco.MjData(model)
+    hole = model.body("hole").id
+    frames = SceneFrames([model.body(i).name for i in range(model.nbody)])
+    for k in range(6):
+        if k == 3:
+            model.body_pos[hole, 1] -= 0.02
+        mujoco.mj_kinematics(model, data)
+        frames.t.append(k / 30.0)
+        frames.xpos.append(data.xpos.copy())
+        frames.xquat.append(data.xquat.copy())
+        frames.ee.append(np.zeros(3))
+        frames.ee_ref.append(np.zeros(3))
+        frames.forecast.append(np.zeros((15, 3)))
+        frames.plan.append(np.zeros((0, 3)))
+    moved_to = frames.xpos[-1][hole].copy()
+    calls: list[int] = []
+    poses: list[np.ndarray] = []
+    original = BodyScene.refresh_static
+
+    def spy(self: BodyScene, m: Any, xpos: np.ndarray, xquat: np.ndarray, tol: float = 1e-6) -> int:
+        n = original(self, m, xpos, xquat, tol)
+        calls.append(n)
+        gr = next(g for g in self.groups if hole in g.bodies)
+        poses.append(np.asarray(gr.handles[0].batched_positions)[gr.bodies.index(hole)].copy())
+        return n
+
+    monkeypatch.setattr(BodyScene, "refresh_static", spy)
+    model.body_pos[hole, 1] += 0.02   # the replay's model is the mission's, as loaded
+    write_scene(tmp_path / "scene.viser", model, frames)
+    assert calls == [1]
+    np.testing.assert_allclose(poses[0], moved_to, atol=1e-6)
 
 
 @pytest.fixture(scope="module")
