@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from console.cli import main
-from console.experiments import (PAPER_TABLE3, TABLES, _improvement, main_experiments, run_experiments,
-                                 smoke_config)
+from console.experiments import (PAPER_TABLE3, TABLES, _improvement, main_experiments, paired_mae_difference,
+                                 run_experiments, smoke_config)
 from console.plots import nice_ticks
 
 
@@ -19,6 +19,29 @@ def test_improvement_as_the_paper_prints_it() -> None:
     # Table VI, Experiment I setpoint, Baseline I kappa: 5.33 cm -> 2.08 cm is "61 %"
     assert round(_improvement(5.33, 2.08)) == 61
     assert math.isnan(_improvement(0.0, 1.0))
+
+
+def test_the_paired_difference_and_its_interval() -> None:
+    rng = np.random.default_rng(3)
+    b = rng.normal(0.0, 1e-4, size=(20000, 4, 3))
+    # a constant 1 um more error on every tick: the difference is exact and its interval has no width
+    a = b + np.sign(b) * 1e-6
+    out = paired_mae_difference(a, b, block=100)
+    np.testing.assert_allclose(out, 1.0, rtol=1e-6)
+    # independent errors of the same size: no difference beyond about 3 standard errors, and the
+    # interval has the closed-form width 2 * 1.96 * sd(|a| - |b|) / sqrt(K) (independent ticks,
+    # so blocks change nothing)
+    a = rng.normal(0.0, 1e-4, size=b.shape)
+    out = paired_mae_difference(a, b, block=50)
+    assert np.all(np.abs(out[..., 0]) < 1.6 * (out[..., 2] - out[..., 1]) / 2)
+    sd = np.std((np.abs(a) - np.abs(b)) * 1e6, axis=0)
+    width = out[..., 2] - out[..., 1]
+    np.testing.assert_allclose(width, 2 * 1.96 * sd / math.sqrt(len(b)), rtol=0.15)
+    # errors correlated over 200 ticks: 1-tick blocks understate the spread, 1000-tick blocks do not
+    walk = np.repeat(rng.normal(0.0, 1e-4, size=(40, 4, 3)), 200, axis=0)
+    narrow = paired_mae_difference(walk + 1e-4, b[:8000], block=1, resamples=500)
+    wide = paired_mae_difference(walk + 1e-4, b[:8000], block=1000, resamples=500)
+    assert np.all(wide[..., 2] - wide[..., 1] > 3.0 * (narrow[..., 2] - narrow[..., 1]))
 
 
 def test_nice_ticks() -> None:
