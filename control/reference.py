@@ -146,12 +146,12 @@ class EllipseRef:
 
 class _Circle:
     def __init__(self, c: np.ndarray, r: float, u: np.ndarray, v: np.ndarray, rates: np.ndarray,
-                 durations: np.ndarray) -> None:
+                 durations: np.ndarray, start_angle: float = 0.0) -> None:
         self.c, self.r, self.u, self.v = c, r, u, v
         self.rates = rates
         self.starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
-        # phase at each stage start: integral of the rate
-        self.phase0 = np.concatenate([[0.0], np.cumsum(rates * durations)[:-1]])
+        # phase at each stage start: the start angle plus the integral of the rate
+        self.phase0 = start_angle + np.concatenate([[0.0], np.cumsum(rates * durations)[:-1]])
 
     def phase(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         k = np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.starts) - 1)
@@ -194,6 +194,10 @@ class CircleRef:
     """Angular rate of each stage [rad/s] (paper Table III)."""
     stage_duration: float = 120.0
     """Duration of each stage [s] (paper: 120)."""
+    start_angle: float = 0.0
+    """Angle of the start point on the circle [rad]: 0 is centre + radius along the plane's first
+    axis (x for 'horizontal' and 'vertical-xz', the farthest reach ahead of the UAV), pi the
+    nearest. The first stage (rate 0 in the paper's list) holds this point for its whole length."""
     kind: str = "circle"
 
     def __post_init__(self) -> None:
@@ -206,12 +210,13 @@ class CircleRef:
         for i, w in enumerate(self.rates):
             _check_num(f"reference.rates[{i}]", w, -10.0, 10.0)
         _check_num("reference.stage_duration", self.stage_duration, 0.01, 1e5)
+        _check_num("reference.start_angle", self.start_angle, -2.0 * math.pi, 2.0 * math.pi)
 
     def build(self) -> Trajectory:
         u, v = _PLANES[self.plane]
         rates = np.asarray(self.rates, float)
         return _Circle(np.asarray(self.centre, float), float(self.radius), u, v, rates,
-                       np.full(len(rates), float(self.stage_duration)))
+                       np.full(len(rates), float(self.stage_duration)), float(self.start_angle))
 
 
 @dataclass(frozen=True)

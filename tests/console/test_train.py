@@ -139,3 +139,36 @@ def test_amc_train_reproduces_the_shipped_model_bit_for_bit(tmp_path) -> None:
                  "--out", str(out), "--quiet"]) == 0
     assert out.read_bytes() == shipped.read_bytes(), \
         f"assets/esn_default.npz is stale: regenerate it with `{meta['command']}`"
+
+
+def test_the_circle_starts_at_its_start_angle() -> None:
+    from control.reference import CircleRef
+    from control.types import ControlConfigError
+
+    c = (0.33, 0.0, 0.73)
+    near = CircleRef(centre=c, plane="vertical-xz", start_angle=np.pi, stage_duration=10.0).build()
+    far = CircleRef(centre=c, plane="vertical-xz", stage_duration=10.0).build()
+    np.testing.assert_allclose(near.sample(np.array([0.0, 5.0]))[0], [[0.27, 0.0, 0.73]] * 2, atol=1e-12)
+    np.testing.assert_allclose(far.sample(np.array([0.0]))[0], [[0.39, 0.0, 0.73]], atol=1e-12)
+    # the stages continue the phase from the start angle: the same circle, half a turn on
+    t = np.linspace(0.0, 80.0, 801)
+    np.testing.assert_allclose(near.sample(t)[0] - c, -(far.sample(t)[0] - c), atol=1e-12)
+    with pytest.raises(ControlConfigError, match="start_angle"):
+        CircleRef(centre=c, start_angle=10.0)
+
+
+@pytest.mark.slow
+def test_the_collect_mission_holds_its_first_point_steadily() -> None:
+    """The first stage (rate 0) holds the start point with the reactive MPC ('none': no model yet).
+    The shipped collect mission starts at the circle's nearest point; started at the farthest
+    (start_angle 0, arm stretched 0.39 m ahead) a 2.4 Hz arm/UAV pitch oscillation grew from 10 to
+    110 mm over 48 s and the vehicle crashed at 58 s (seed 1), which a 120 s stage reaches."""
+    from console.runner import Runner
+
+    r = Runner(mission("collect", "seed=1", "duration=40.0", "reference.stage_duration=40.0", "metrics.start=2.0"))
+    result = r.run()
+    assert result.ok, result.metrics.get("reason")
+    a = r.telemetry.trimmed()
+    late = a["t"] > 20.0
+    err = np.linalg.norm(a["ee_pos"][late] - a["ee_ref"][late], axis=1)
+    assert err.mean() < 0.008 and err.max() < 0.03, (err.mean(), err.max())
