@@ -539,7 +539,7 @@ def table5(study: dict[str, Any]) -> tuple[str, list[str], list[list[Any]], dict
         "ticks per block: forecast errors are correlated over many ticks); an interval that contains 0 "
         "is no difference this stage can resolve:",
         "",
-        _md_table(["horizon"] + names[:3], diff_rows) if diff_rows else "(not run)",
+        _md_table(["horizon", "X [µm]", "Y [µm]", "Z [µm]"], diff_rows) if diff_rows else "(not run)",
     ])
     return md, header, rows, data
 
