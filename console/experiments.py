@@ -516,12 +516,14 @@ def table5(study: dict[str, Any]) -> tuple[str, list[str], list[list[Any]], dict
                 md_rows.append([f"N = {h}"] + [f"{p:.2f} · **{o:.3f}**" for p, o in zip(paper, ours)])
     esn_rows = [[f"N = {h}"] + [f"{v:.3f}" for v in data["esn"][str(h)]] for h in HORIZONS] if "esn" in data else []
     diff_rows = []
-    if "esn" in data and "esn-rls" in data:
-        sel = rep["esn-rls"]["stage"] == k
-        diff = paired_mae_difference(rep["esn-rls"]["d_pos"][sel], rep["esn"]["d_pos"][sel], block=BOOTSTRAP_BLOCK)
-        data["esn-rls_minus_esn_um"] = {str(h): diff[j].tolist() for j, h in enumerate(HORIZONS)}
-        diff_rows = [[f"N = {h}"] + [f"{d:+.2f} [{lo:+.2f}, {hi:+.2f}]" for d, lo, hi in diff[j]]
-                     for j, h in enumerate(HORIZONS)]
+    if "esn" in data and "esn-rls" in data:       # on both fast test stages (the issue's target)
+        for rate in DIFF_STAGES:
+            sel = rep["esn-rls"]["stage"] == STAGES.index(rate)
+            diff = paired_mae_difference(rep["esn-rls"]["d_pos"][sel], rep["esn"]["d_pos"][sel], block=BOOTSTRAP_BLOCK)
+            data.setdefault("esn-rls_minus_esn_um", {})[f"{rate:g}"] = \
+                {str(h): diff[j].tolist() for j, h in enumerate(HORIZONS)}
+            diff_rows += [[f"{rate:g}", f"N = {h}"] + [f"{d:+.2f} [{lo:+.2f}, {hi:+.2f}]" for d, lo, hi in diff[j]]
+                          for j, h in enumerate(HORIZONS)]
     md = "\n".join([
         "## Table V: mean absolute forecast error per axis, 1.5 rad/s stage",
         "",
@@ -539,28 +541,33 @@ def table5(study: dict[str, Any]) -> tuple[str, list[str], list[list[Any]], dict
         "ticks per block: forecast errors are correlated over many ticks); an interval that contains 0 "
         "is no difference this stage can resolve:",
         "",
-        _md_table(["horizon", "X [µm]", "Y [µm]", "Z [µm]"], diff_rows) if diff_rows else "(not run)",
+        _md_table(["stage [rad/s]", "horizon", "X [µm]", "Y [µm]", "Z [µm]"], diff_rows) if diff_rows else "(not run)",
     ])
     return md, header, rows, data
 
 
 BOOTSTRAP_BLOCK = 500
 """Block length of the paired bootstrap in Table V [ticks] (1 s at 500 Hz)."""
+DIFF_STAGES = (1.3, 1.5)
+"""Test stages [rad/s] on which Table V compares ESN-RLS with ESN, with intervals."""
 
 
 def paired_mae_difference(a: np.ndarray, b: np.ndarray, block: int = BOOTSTRAP_BLOCK, resamples: int = 2000,
                           seed: int = 0) -> np.ndarray:
     """MAE(a) - MAE(b) per horizon and axis with a 95 % moving-block bootstrap interval, for
     forecast errors a, b of shape (K, H, 3) [m] made on the same K ticks (paired), in [µm].
-    Returns (H, 3, 3): [difference, low, high] per horizon and axis. Blocks of consecutive ticks
-    keep the errors' correlation in time; seeded, so the table is reproducible."""
+    Returns (H, 3, 3): [difference, low, high] per horizon and axis (NaN without samples). Blocks
+    of consecutive ticks keep the errors' correlation in time (shortened to K / 20 on a short
+    stage); seeded, so the table is reproducible."""
     d = (np.abs(a) - np.abs(b)) * 1e6                        # (K, H, 3) per-tick difference [µm]
     k = len(d)
-    block = max(1, min(block, k))
+    if k == 0:
+        return np.full(d.shape[1:] + (3,), math.nan)
+    block = max(1, min(block, k // 20))                      # at least 20 blocks: a short stage gets short blocks
     starts = np.arange(k - block + 1)
     csum = np.concatenate([np.zeros((1,) + d.shape[1:]), np.cumsum(d, axis=0)])
     block_sums = csum[starts + block] - csum[starts]         # (k - block + 1, H, 3)
-    per = max(1, k // block)
+    per = -(-k // block)                                     # blocks per resample: about K ticks
     rng = np.random.default_rng(seed)
     boot = np.empty((resamples,) + d.shape[1:])
     for i in range(0, resamples, 64):                        # in chunks: (64, per, H, 3) at a time

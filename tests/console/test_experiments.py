@@ -28,6 +28,7 @@ def test_the_paired_difference_and_its_interval() -> None:
     a = b + np.sign(b) * 1e-6
     out = paired_mae_difference(a, b, block=100)
     np.testing.assert_allclose(out, 1.0, rtol=1e-6)
+    assert np.all(np.isnan(paired_mae_difference(a[:0], b[:0])))   # a stage without samples
     # independent errors of the same size: no difference beyond about 3 standard errors, and the
     # interval has the closed-form width 2 * 1.96 * sd(|a| - |b|) / sqrt(K) (independent ticks,
     # so blocks change nothing)
@@ -84,6 +85,11 @@ def test_smoke_run_writes_every_table_and_keeps_the_ordering(tmp_path) -> None:
         assert cell["mean_mm"] < t3["none"][stage]["mean_mm"], stage
     t5 = data["tables"]["table5"]["esn-rls"]
     assert np.all(np.isfinite(t5["20"])) and t5["20"][0] > t5["5"][0] > 0  # error grows with the horizon
+    diff = data["tables"]["table5"]["esn-rls_minus_esn_um"]
+    assert set(diff) == {"1.3", "1.5"}
+    for cells in diff.values():
+        v = np.array([cells[str(h)] for h in (5, 10, 15, 20)])   # (4, 3 axes, [diff, low, high])
+        assert v.shape == (4, 3, 3) and np.all(np.isfinite(v)) and np.all(v[..., 1] < v[..., 2])
     t4 = data["tables"]["table4"]
     assert t4["esn-rls"]["mean_ms"] > t4["none"]["mean_ms"] > 0
 
