@@ -188,6 +188,13 @@ def run_trials(mission_path: str | Path, trials: int, seed: int, out: Path, over
     return summary
 
 
+def _median_max(values: Any) -> dict[str, float]:
+    """{median (the upper one of an even count), max} of the finite values given (None skipped),
+    NaN for none."""
+    v = sorted(x for x in values if x is not None and math.isfinite(x))
+    return {"median": v[len(v) // 2] if v else math.nan, "max": v[-1] if v else math.nan}
+
+
 def summarise(results: list[dict[str, Any]], wall: float, mission: Mission, workers: int) -> dict[str, Any]:
     """summary.json of a set of trials."""
     n = len(results)
@@ -197,11 +204,6 @@ def summarise(results: list[dict[str, Any]], wall: float, mission: Mission, work
         f = r["task"]["failure"]
         if f is not None:
             failures[f] = failures.get(f, 0) + 1
-    errs = [r["task"]["insert_lateral_error_mm"] for r in results
-            if r["task"]["insert_lateral_error_mm"] is not None and math.isfinite(r["task"]["insert_lateral_error_mm"])]
-    errs.sort()
-    tips = sorted(r["task"]["tip_estimate_error_mm"] for r in results
-                  if r["task"].get("tip_estimate_error_mm") is not None)
     lo, hi = wilson95(wins, n)
     first = results[0] if results else {}
     return {
@@ -214,14 +216,8 @@ def summarise(results: list[dict[str, Any]], wall: float, mission: Mission, work
         "success_rate": wins / n if n else math.nan,
         "wilson95": [lo, hi],
         "failures": failures,
-        "insert_lateral_error_mm": {
-            "median": errs[len(errs) // 2] if errs else math.nan,
-            "max": errs[-1] if errs else math.nan,
-        },
-        "tip_estimate_error_mm": {
-            "median": tips[len(tips) // 2] if tips else math.nan,
-            "max": tips[-1] if tips else math.nan,
-        },
+        "insert_lateral_error_mm": _median_max(r["task"]["insert_lateral_error_mm"] for r in results),
+        "tip_estimate_error_mm": _median_max(r["task"].get("tip_estimate_error_mm") for r in results),
         "per_trial": [{"seed": r["seed"], "success": r["task"]["success"], "failure": r["task"]["failure"],
                        "phase_reached": r["task"]["phase_reached"],
                        "insert_lateral_error_mm": r["task"]["insert_lateral_error_mm"],
