@@ -8,6 +8,7 @@ unless CI=true, where a missing browser is a failure.
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -67,21 +68,44 @@ def console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
             server.stop()
 
 
+PAGE_TIMEOUT_MS = 120_000
+"""Playwright's own waits (locating, actionability) on console pages. Its 30 s default was
+exceeded on CI: a click on a tab of a second page spent more than 30 s before the first input
+event, while the page's main thread was busy (scene set-up, shader compiles in software GL, the
+first page rendering beside it, the simulation on the same 2 cores)."""
+
+_FRAMES_JS = """() => new Promise(done => {
+  const t0 = performance.now(); let n = 0;
+  const frame = () => { if (++n >= 3) done(performance.now() - t0); else requestAnimationFrame(frame); };
+  requestAnimationFrame(frame);
+})"""
+
+
 def click(locator: Any) -> None:
     """Click without Playwright's wait for "scheduled navigations": the console is one page and
-    never navigates, and that wait needs a round trip to a renderer whose main thread software
-    WebGL can keep busy for tens of seconds on a loaded 2-core machine (CI timed out there once
-    with the click itself done). Each test then waits for the click's effect, not for the page."""
+    never navigates. Each test then waits for the click's effect, not for the page."""
     locator.click(no_wait_after=True)
 
 
-def open_console(browser: Any, url: str) -> Any:
-    """A new page on the console, returned once the robot is in its scene tree."""
+def open_console(browser: Any, url: str, settle_s: float = 60.0) -> Any:
+    """A new page on the console, returned once the robot is in its scene tree and the page's
+    set-up burst is over: 3 frames drawn within 1.5 s, or a 3-frame time no longer falling, or
+    `settle_s` spent (a loaded machine may never reach interactive rates, and the tests then rely
+    on PAGE_TIMEOUT_MS). Input sent during the burst waits behind it."""
     page = browser.new_page(viewport=VIEWPORT)
+    page.set_default_timeout(PAGE_TIMEOUT_MS)
     page.goto(url)
     page.wait_for_function(
         "window.__viserSceneTree && Object.keys(window.__viserSceneTree.getState()).includes('/mujoco/uav/opaque')",
         timeout=60_000)
+    t0, best, stale = time.perf_counter(), float("inf"), 0
+    while time.perf_counter() - t0 < settle_s:
+        ms = page.evaluate(_FRAMES_JS)
+        if ms < 1500.0:
+            break
+        best, stale = (ms, 0) if ms < 0.8 * best else (best, stale + 1)
+        if stale >= 3:
+            break
     return page
 
 
