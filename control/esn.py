@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -47,7 +47,7 @@ import numpy as np
 from scipy.linalg.blas import dger as _dger
 
 from control.state import N_FEATURES, StateFeatures, euler_to_mats, heading_rot
-from control.types import ControlConfigError, Forecast, Measurement
+from control.types import ControlConfigError, Forecast, Measurement, hyper_arrays, hyper_from_arrays, save_arrays
 from control.types import check_number as _check, check_int as _check_int
 
 if TYPE_CHECKING:
@@ -287,24 +287,21 @@ class ESNModel:
             "fit_window": np.array(self.fit_window),
             "meta": np.array(json.dumps(self.meta, sort_keys=True)),
         }
-        for f in fields(ESNHyper):
-            out[f"hyper_{f.name}"] = np.array(getattr(self.hyper, f.name))
+        out.update(hyper_arrays(self.hyper))
         out.update(self.extra)
         return out
 
     def save(self, path: Path | str) -> None:
         """Write the model to an .npz file (uncompressed: the bytes depend only on the arrays)."""
-        with open(path, "wb") as fh:
-            np.savez(fh, **self.arrays())
+        save_arrays(path, self.arrays())
 
     @staticmethod
     def load(path: Path | str) -> "ESNModel":
         """Read a model file. Raises ModelFileError naming the command that creates it."""
         a = load_model(path)
-        hyper = ESNHyper(**{f.name: type(getattr(ESNHyper(), f.name))(a[f"hyper_{f.name}"].item())
-                            for f in fields(ESNHyper)})
+        hyper = hyper_from_arrays(ESNHyper, a)
         known = {"format", "w_out", "in_mean", "in_scale", "gram", "qdd_corner_hz", "fit_window", "meta"}
-        known |= {f"hyper_{f.name}" for f in fields(ESNHyper)}
+        known |= set(hyper_arrays(hyper))
         return ESNModel(hyper=hyper, w_out=a["w_out"], in_mean=a["in_mean"], in_scale=a["in_scale"], gram=a["gram"],
                         qdd_corner_hz=float(a["qdd_corner_hz"]), fit_window=int(a["fit_window"]), meta=json.loads(str(a["meta"])),
                         extra={k: v for k, v in a.items() if k not in known})

@@ -54,7 +54,7 @@ import importlib.util
 import json
 import math
 import sys
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Sequence
 
@@ -62,7 +62,7 @@ import numpy as np
 
 from control.predictors_extra import ar_targets
 from control.state import N_FEATURES, StateFeatures, euler_to_mats, heading_rot
-from control.types import ControlConfigError, Forecast, Measurement
+from control.types import ControlConfigError, Forecast, Measurement, hyper_arrays, hyper_from_arrays, save_arrays
 from control.types import check_number as _check, check_int as _check_int
 
 if TYPE_CHECKING:
@@ -252,14 +252,12 @@ class LearnedModel:
             v = getattr(self, name)
             if v is not None:
                 out[name] = v
-        for f in fields(LearnedHyper):
-            out[f"hyper_{f.name}"] = np.array(getattr(self.hyper, f.name))
+        out.update(hyper_arrays(self.hyper))
         return out
 
     def save(self, path: Path | str) -> None:
         """Write the model to an .npz file (uncompressed, no pickles)."""
-        with open(path, "wb") as fh:
-            np.savez(fh, **self.arrays())
+        save_arrays(path, self.arrays())
 
     @staticmethod
     def load(path: Path | str) -> "LearnedModel":
@@ -273,8 +271,7 @@ class LearnedModel:
                 a = {k: z[k] for k in z.files}
             if int(a["format"]) != MODEL_FORMAT:
                 raise ValueError(f"format {int(a['format'])}, expected {MODEL_FORMAT}")
-            hyper = LearnedHyper(**{f.name: type(getattr(LearnedHyper(), f.name))(a[f"hyper_{f.name}"].item())
-                                    for f in fields(LearnedHyper)})
+            hyper = hyper_from_arrays(LearnedHyper, a)
             return LearnedModel(kind=str(a["kind"]), hyper=hyper, in_mean=a["in_mean"], in_scale=a["in_scale"],
                                 basis=a["basis"], target_mean=a["target_mean"], comp_mean=a["comp_mean"],
                                 comp_scale=a["comp_scale"], bias=a["bias"], weight=a.get("weight"),

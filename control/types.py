@@ -6,13 +6,16 @@ All world-frame quantities are in MuJoCo's z-up world frame; see control/frames.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
 
 __all__ = ["Measurement", "ArmCommand", "Forecast", "ReferenceWindow", "ControlConfigError", "check_number",
-           "check_int"]
+           "check_int", "hyper_arrays", "hyper_from_arrays", "save_arrays"]
+
+_H = TypeVar("_H")
 
 
 class ControlConfigError(ValueError):
@@ -39,6 +42,24 @@ def check_int(name: str, v: Any, lo: int, hi: int) -> None:
     """ControlConfigError naming `name` unless v is an integer (not a bool) in [lo, hi]."""
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
         raise ControlConfigError(name, v, f"must be an integer in [{lo}, {hi}]")
+
+
+def hyper_arrays(hyper: Any) -> dict[str, np.ndarray]:
+    """A hyper-parameter dataclass as model-file arrays, one `hyper_<field>` 0-d array per field."""
+    return {f"hyper_{f.name}": np.array(getattr(hyper, f.name)) for f in fields(hyper)}
+
+
+def hyper_from_arrays(cls: type[_H], a: dict[str, np.ndarray]) -> _H:
+    """The inverse of hyper_arrays: each field cast to the type of its default. KeyError if one is missing."""
+    default = cls()
+    return cls(**{f.name: type(getattr(default, f.name))(a[f"hyper_{f.name}"].item())
+                  for f in fields(default)})  # type: ignore[arg-type]
+
+
+def save_arrays(path: Path | str, arrays: dict[str, np.ndarray]) -> None:
+    """Write a model file (.npz, uncompressed and without pickles: the bytes depend only on the arrays)."""
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
 
 
 @dataclass(frozen=True, slots=True)
