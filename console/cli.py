@@ -397,6 +397,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `amc` console script."""
     args = build_parser().parse_args(argv)
+    try:
+        from console.runner import limit_blas_threads
+
+        limit_blas_threads()
+    except ValueError as exc:
+        print(f"amc: error: {exc}", file=sys.stderr)
+        return 2
     return int(args.func(args))
 
 

@@ -6,6 +6,7 @@ adapts sim readings into control's Measurement and control's ArmCommand into sim
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,31 @@ HORIZON = MAX_HORIZON
 
 PREDICTION_HORIZONS = (5, 10, 15, 20)
 """Forecast steps whose errors metrics.json reports."""
+
+BLAS_THREADS_ENV = "AMC_BLAS_THREADS"
+_blas_limit: Any = None
+
+
+def limit_blas_threads() -> None:
+    """Run BLAS on one thread in this process (once; AMC_BLAS_THREADS=N for N threads, 0 to leave
+    BLAS as it is). The 500 Hz loop's linear algebra is small (ESN-RLS: mat-vecs and rank-one updates on 131 x 131),
+    where BLAS threads only add synchronisation, and their spin-waits collapse when another process
+    holds the other core. Two `amc bench` at once on this 2-core machine: the proposed loop ran at
+    0.8x real time each with BLAS's own threads (AMC_BLAS_THREADS=0), 4.0x with one thread."""
+    global _blas_limit
+    if _blas_limit is not None:
+        return
+    raw = os.environ.get(BLAS_THREADS_ENV, "1")
+    try:
+        n = int(raw)
+        if not 0 <= n <= 256:
+            raise ValueError
+    except ValueError:
+        raise ValueError(f"{BLAS_THREADS_ENV} = {raw!r}: must be an integer in [0, 256] "
+                         "(BLAS threads of the simulation loop; 0 leaves BLAS as it is)") from None
+    from threadpoolctl import threadpool_limits
+
+    _blas_limit = threadpool_limits(n) if n > 0 else False
 
 
 class MeasurementAdapter:
@@ -177,6 +203,7 @@ class Runner:
 
     def __init__(self, mission: Mission, controller: str | None = None, model_path: Path | str | None = None,
                  predictor: str | None = None, safe_region: SafeRegion | None = None) -> None:
+        limit_blas_threads()
         self.mission = mission
         self.q0 = initial_joints(mission)
         cfg = mission.lab_config(self.q0)

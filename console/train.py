@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from control.esn import (ESNConfig, ESNHyper, ESNModel, ESNPredictor, ESNRLSConfig, ESNRLSPredictor,
                          default_model_path, ridge_readout)
@@ -220,9 +221,13 @@ def _prepare(flights: list[Flight], dt: float, qdd_corner_hz: float, window: int
     return _Prepared(feats, poses, masks)
 
 
+@threadpool_limits.wrap(limits=1)
 def fit_model(flights: list[Flight], hyper: ESNHyper, dt: float, qdd_corner_hz: float = 15.0, window: int = 40,
               meta: dict[str, Any] | None = None, prepared: _Prepared | None = None) -> ESNModel:
     """Fit the ESN readout (ridge, Algorithm 1) and the AR coefficients on the training ticks.
+
+    On one BLAS thread: OpenBLAS's sums depend on its thread count (the Gram matrix differed in
+    the last bits between one and two threads), and the model must be the same on any machine.
 
     Args:
         qdd_corner_hz, window: the feature builder's joint-acceleration filter corner [Hz] and

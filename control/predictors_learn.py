@@ -371,7 +371,7 @@ def fit_arrays(kind: str, x: np.ndarray, y: np.ndarray, hyper: LearnedHyper = Le
     t = (comps - comp_mean) / comp_scale
     rng = np.random.default_rng(hyper.seed)
     idx = rng.permutation(len(x))[: hyper.points]
-    from threadpoolctl import threadpool_limits  # a scikit-learn dependency
+    from threadpoolctl import threadpool_limits
 
     with threadpool_limits(1):  # one BLAS thread: the same bits on any machine, and no oversubscription
         params, _ = fit_components(kind, z[idx], t[idx], hyper)

@@ -172,3 +172,17 @@ def test_the_collect_mission_holds_its_first_point_steadily() -> None:
     late = a["t"] > 20.0
     err = np.linalg.norm(a["ee_pos"][late] - a["ee_ref"][late], axis=1)
     assert err.mean() < 0.008 and err.max() < 0.03, (err.mean(), err.max())
+
+
+def test_the_fit_does_not_depend_on_blas_threads(short_training) -> None:
+    """OpenBLAS's sums change in the last bits with its thread count: the fit runs on one thread,
+    so a model is the same on any machine (n = 300 makes the Gram product big enough to thread)."""
+    from threadpoolctl import threadpool_limits
+
+    flights, hyper = short_training[0].flights, ESNHyper(n=300, seed=3)
+    with threadpool_limits(2):
+        two = fit_model(flights, hyper, 0.002)
+    with threadpool_limits(1):
+        one = fit_model(flights, hyper, 0.002)
+    np.testing.assert_array_equal(one.gram, two.gram)
+    np.testing.assert_array_equal(one.w_out, two.w_out)
