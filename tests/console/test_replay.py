@@ -15,12 +15,11 @@ from typing import Any, Iterator
 
 import pytest
 
-from console.app import CHROMIUM, CHROMIUM_ARGS
 from console.recording import SessionRecorder
 from console.replay import ReplayServer, SceneFrames, client_build, ensure_scene, write_scene
 from console.runner import Runner
 
-from tests.conftest import mission as shipped
+from tests.conftest import chromium, mission as shipped
 
 UAV_NODE = "/mujoco/uav/opaque"
 
@@ -120,21 +119,8 @@ def test_a_static_body_moved_during_the_recording_is_moved_in_the_scene(tmp_path
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
-    def unavailable(reason: str) -> None:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"{reason} (CI=true: browser tests must run)")
-        pytest.skip(f"{reason}; install it (apt-get install chromium; pip install playwright) or set CI=true")
-
-    if not Path(CHROMIUM).exists():
-        unavailable(f"Chromium not found at {CHROMIUM}")
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        unavailable("the playwright Python package is not installed")
-    with sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+    with chromium() as b:
         yield b
-        b.close()
 
 
 def test_chromium_plays_the_recording_with_the_robot_moving(session: Path, browser: Any) -> None:
