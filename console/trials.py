@@ -248,8 +248,8 @@ def format_table(summary: dict[str, Any]) -> str:
     fails = ", ".join(f"{k}: {v}" for k, v in sorted(summary["failures"].items())) or "none"
     rows.append(f"{summary['mission']} [{summary['controller']} + {summary['predictor']}]: "
                 f"{summary['successes']}/{summary['trials']} successes (Wilson 95% {lo:.2f}-{hi:.2f}); "
-                f"failures: {fails}; median insert error {summary['insert_lateral_error_mm']['median']:.1f} mm, "
-                f"tip estimate error {summary['tip_estimate_error_mm']['median']:.1f} mm; "
+                f"failures: {fails}; median insert error {mm(summary['insert_lateral_error_mm']['median'])}, "
+                f"tip estimate error {mm(summary['tip_estimate_error_mm']['median'])}; "
                 f"{summary['wall_s']:.0f} s wall ({summary['per_trial_wall_s']:.1f} s per trial, "
                 f"{summary['workers']} workers)")
     return "\n".join(rows)

@@ -77,6 +77,14 @@ def test_summary_counts_failures(peg) -> None:
     assert s["trials"] == 3 and s["successes"] == 1
     assert s["failures"] == {"pen on the rim": 2}
     assert "1/3 successes" in format_table(s)
+    # no trial reached the insert (Baseline I in the wind): the medians are absent, not "nan mm"
+    missed = [r(k, False, "grasp missed") for k in range(2)]
+    for m in missed:
+        m["task"]["insert_lateral_error_mm"] = None
+    none = summarise(missed, 2.0, peg, 2)
+    assert math.isnan(none["insert_lateral_error_mm"]["median"])
+    line = format_table(none).splitlines()[-1]
+    assert "median insert error -," in line and "nan" not in line
 
 
 def test_a_trial_succeeds_reports_the_task_and_the_arm_never_passes_through_the_objects(peg, tmp_path) -> None:
