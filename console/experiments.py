@@ -144,6 +144,9 @@ class ExperimentConfig:
     """GPR / SVR: training ticks kept (seeded subsample of the training stages) [-]."""
     learn_hyper_points: int = 500
     """GPR: ticks of those on which the kernel hyperparameters are optimised [-]."""
+    workers: int = 2
+    """Processes that fly the Table VI runs side by side (as `amc run --trials` does); 1: in this
+    process. The runs are independent and seeded: the tables do not depend on it."""
 
     def describe(self) -> str:
         runs = ("the missions' own duration (40 s), metrics from 10 s" if self.run_duration is None
@@ -151,7 +154,7 @@ class ExperimentConfig:
         model = ("ESN/AR model fitted on the flights' training stages (0.45-1.2 rad/s)" if self.train
                  else "the shipped model assets/esn_default.npz (no training)")
         return (f"mode **{self.mode}**; seeds {list(self.seeds)} (oracle: the first {self.oracle_seeds}); "
-                f"Tables VI: {runs}; Table VII: phases of {self.phase_seconds:g} s from {self.phase_settle:g} s; "
+                f"Tables VI: {runs}, {self.workers} run(s) at a time; Table VII: phases of {self.phase_seconds:g} s from {self.phase_settle:g} s; "
                 f"Tables III-V: collection flights of {self.stage_seconds:g} s per stage (both planes), "
                 f"sim seeds {self.collect_seed}/{self.collect_seed + 1}, {model}; GPR/SVR (if scikit-learn is "
                 f"installed) fitted on {self.learn_points} ticks of the training stages; "
@@ -605,26 +608,55 @@ def _keep_telemetry(runner: Any) -> dict[str, np.ndarray]:
     return out
 
 
+def _t6_flight(job: tuple[str, list[str], str, str, bool]) -> tuple[dict[str, Any], dict[str, np.ndarray] | None, float]:
+    """One Table VI run (a worker's job): (kept metrics, telemetry if asked, wall seconds)."""
+    mname, overrides, ctrl, pred, want_telemetry = job
+    t0 = time.perf_counter()
+    metrics, runner = _fly(mname, overrides, ctrl, pred)
+    keep = {k: metrics[k] for k in ("status", "seed", "ee_mm", "uav_mm", "prediction_mm", "timing_us",
+                                    "sim_time_s", "wall_time_s", "predictor_causal") if k in metrics}
+    if metrics["status"] != "ok":
+        keep["reason"] = metrics.get("reason", "")
+    return keep, (_keep_telemetry(runner) if want_telemetry else None), time.perf_counter() - t0
+
+
 def table6_runs(cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
-    """Fly every Table VI cell; keep the first seed's telemetry for the figures."""
-    runs: dict[str, dict[str, list[dict[str, Any]]]] = {}
-    telemetry: dict[str, dict[str, dict[str, np.ndarray]]] = {}
+    """Fly every Table VI cell, `cfg.workers` runs at a time; keep the first seed's telemetry for
+    the figures."""
+    import multiprocessing as mp
+
+    cells: list[tuple[str, str, str]] = []   # (mission, row key, label) per job
+    jobs: list[tuple[str, list[str], str, str, bool]] = []
     for mname in cfg.missions:
         for key, label, ctrl, pred in T6_ROWS:
-            seeds = cfg.seeds[: cfg.oracle_seeds] if pred == "oracle" else cfg.seeds
-            for seed in seeds:
-                t0 = time.perf_counter()
-                metrics, runner = _fly(mname, _overrides(cfg, seed), ctrl, pred)
-                ee = metrics["ee_mm"]
-                log(f"Table VI: {mname} {label} seed {seed}: {metrics['status']}, EE mu {ee['mu']:.2f} mm "
-                    f"({time.perf_counter() - t0:.0f} s)")
-                keep = {k: metrics[k] for k in ("status", "seed", "ee_mm", "uav_mm", "prediction_mm", "timing_us",
-                                                "sim_time_s", "wall_time_s", "predictor_causal") if k in metrics}
-                if metrics["status"] != "ok":
-                    keep["reason"] = metrics.get("reason", "")
-                runs.setdefault(mname, {}).setdefault(key, []).append(keep)
-                if seed == cfg.seeds[0]:
-                    telemetry.setdefault(mname, {})[key] = _keep_telemetry(runner)
+            for seed in (cfg.seeds[: cfg.oracle_seeds] if pred == "oracle" else cfg.seeds):
+                cells.append((mname, key, label))
+                jobs.append((mname, _overrides(cfg, seed), ctrl, pred, seed == cfg.seeds[0]))
+    # the slow oracle runs first, so that the two workers finish together
+    order = sorted(range(len(jobs)), key=lambda i: jobs[i][3] != "oracle")
+    done: dict[int, tuple[dict[str, Any], dict[str, np.ndarray] | None, float]] = {}
+
+    def note(i: int, r: tuple[dict[str, Any], Any, float]) -> None:
+        done[i] = r
+        mname, _, label = cells[i]
+        log(f"Table VI: {mname} {label} seed {r[0]['seed']}: {r[0]['status']}, EE mu {r[0]['ee_mm']['mu']:.2f} mm "
+            f"({r[2]:.0f} s)")
+
+    if cfg.workers <= 1:
+        for i in order:
+            note(i, _t6_flight(jobs[i]))
+    else:
+        ctx = mp.get_context("spawn" if sys.platform == "darwin" else "fork")
+        with ctx.Pool(min(cfg.workers, len(jobs))) as pool:
+            for i, r in zip(order, pool.imap(_t6_flight, [jobs[i] for i in order])):
+                note(i, r)
+    runs: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    telemetry: dict[str, dict[str, dict[str, np.ndarray]]] = {}
+    for i, (mname, key, _) in enumerate(cells):   # in the table's order, whatever the workers did
+        keep, tel, _ = done[i]
+        runs.setdefault(mname, {}).setdefault(key, []).append(keep)
+        if tel is not None:
+            telemetry.setdefault(mname, {})[key] = tel
     return {"runs": runs, "telemetry": telemetry}
 
 

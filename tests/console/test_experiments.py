@@ -103,3 +103,20 @@ def test_smoke_run_writes_every_table_and_keeps_the_ordering(tmp_path) -> None:
     for phase in t7.values():  # the arm keeps the end-effector well inside the UAV's excursion
         assert phase["ee"]["mu"]["mean"] < phase["uav"]["mu"]["mean"]
         assert phase["ee"]["mu"]["mean"] < 20.0
+
+
+def test_table6_runs_do_not_depend_on_the_worker_count() -> None:
+    """Two worker processes fly the same seeded runs as one process, collected in the table's order."""
+    from dataclasses import replace
+
+    from console.experiments import table6_runs
+
+    cfg = replace(smoke_config(), missions=("setpoint",), seeds=(0, 1), run_duration=2.0, metrics_start=1.0)
+    one = table6_runs(replace(cfg, workers=1), lambda msg: None)
+    two = table6_runs(replace(cfg, workers=2), lambda msg: None)
+    assert one["runs"].keys() == two["runs"].keys()
+    for key, runs in one["runs"]["setpoint"].items():
+        assert [r["ee_mm"] for r in runs] == [r["ee_mm"] for r in two["runs"]["setpoint"][key]], key
+        assert [r["seed"] for r in runs] == [r["seed"] for r in two["runs"]["setpoint"][key]]
+    for key, tel in one["telemetry"]["setpoint"].items():
+        np.testing.assert_array_equal(tel["ee_pos"], two["telemetry"]["setpoint"][key]["ee_pos"])
