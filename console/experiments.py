@@ -620,6 +620,10 @@ def _t6_flight(job: tuple[str, list[str], str, str, bool]) -> tuple[dict[str, An
     return keep, (_keep_telemetry(runner) if want_telemetry else None), time.perf_counter() - t0
 
 
+def _t6_indexed(arg: tuple[int, tuple[str, list[str], str, str, bool]]) -> tuple[int, Any]:
+    return arg[0], _t6_flight(arg[1])
+
+
 def table6_runs(cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
     """Fly every Table VI cell, `cfg.workers` runs at a time; keep the first seed's telemetry for
     the figures."""
@@ -648,8 +652,8 @@ def table6_runs(cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
     else:
         ctx = mp.get_context("spawn" if sys.platform == "darwin" else "fork")
         with ctx.Pool(min(cfg.workers, len(jobs))) as pool:
-            for i, r in zip(order, pool.imap(_t6_flight, [jobs[i] for i in order])):
-                note(i, r)
+            for i, r in pool.imap_unordered(_t6_indexed, [(i, jobs[i]) for i in order]):
+                note(i, r)   # logged as each run ends
     runs: dict[str, dict[str, list[dict[str, Any]]]] = {}
     telemetry: dict[str, dict[str, dict[str, np.ndarray]]] = {}
     for i, (mname, key, _) in enumerate(cells):   # in the table's order, whatever the workers did
