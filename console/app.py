@@ -1004,7 +1004,9 @@ def bench_ui(mission_name: str = "setpoint", clients: int = 3, seconds: float = 
     if predictor:
         overrides.append(f'predictor.name="{predictor}"')
     mission = load_mission(resolve_mission(mission_name), overrides)
-    mission = replace(mission, duration=max(mission.duration, seconds + 30.0))
+    # long enough that the flight outlives the measurement: the page probes around it wait on
+    # renderer main threads, which a loaded machine can hold for tens of seconds
+    mission = replace(mission, duration=max(mission.duration, seconds + 600.0))
     server = make_server("127.0.0.1", 0)
     ws = compute_workspace()
     session = Session(mission, safe_region=ws.region)
@@ -1040,10 +1042,10 @@ def bench_ui(mission_name: str = "setpoint", clients: int = 3, seconds: float = 
         while time.perf_counter() < deadline:      # keep Playwright's event loop serving the pages
             pages[0].wait_for_timeout(max(1.0, min(500.0, 1000.0 * (deadline - time.perf_counter()))))
         t1, s1, f1, m1 = time.perf_counter(), session.runner.lab.t, app.frames, session.missed_ticks
+        st = session.status      # the state at the end of the window, not after the probes below
         r1 = [c["n"] for c in received]
         p1 = [page.evaluate(probe) for page in pages]
         wall = t1 - t0
-        st = session.status
         page_s = [(b[2] - a[2]) / 1000.0 for a, b in zip(p0, p1)]
         result = {
             "clients": clients, "wall_s": wall, "sim_s": s1 - s0, "realtime_factor": (s1 - s0) / wall,
