@@ -39,10 +39,11 @@ _blas_limit: Any = None
 
 def limit_blas_threads() -> None:
     """Run BLAS on one thread in this process (once; AMC_BLAS_THREADS=N for N threads, 0 to leave
-    BLAS as it is). The 500 Hz loop's linear algebra is small (ESN-RLS: mat-vecs and rank-one updates on 131 x 131),
-    where BLAS threads only add synchronisation, and their spin-waits collapse when another process
-    holds the other core. Two `amc bench` at once on this 2-core machine: the proposed loop ran at
-    0.8x real time each with BLAS's own threads (AMC_BLAS_THREADS=0), 4.0x with one thread."""
+    BLAS as it is). The 500 Hz loop's linear algebra is small (ESN-RLS: mat-vecs and rank-one
+    updates on 131 x 131), where BLAS threads only add synchronisation, and their spin-waits
+    collapse when another process holds the other core. Two `amc bench` at once on this 2-core
+    machine: the proposed loop ran at 0.8x real time each with BLAS's own threads
+    (AMC_BLAS_THREADS=0), 4.0x with one thread."""
     global _blas_limit
     if _blas_limit is not None:
         return
