@@ -154,7 +154,8 @@ class ExperimentConfig:
         model = ("ESN/AR model fitted on the flights' training stages (0.45-1.2 rad/s)" if self.train
                  else "the shipped model assets/esn_default.npz (no training)")
         return (f"mode **{self.mode}**; seeds {list(self.seeds)} (oracle: the first {self.oracle_seeds}); "
-                f"Tables VI: {runs}, {self.workers} run(s) at a time; Table VII: phases of {self.phase_seconds:g} s from {self.phase_settle:g} s; "
+                f"Tables VI: {runs}, {self.workers} run(s) at a time; "
+                f"Table VII: phases of {self.phase_seconds:g} s from {self.phase_settle:g} s; "
                 f"Tables III-V: collection flights of {self.stage_seconds:g} s per stage (both planes), "
                 f"sim seeds {self.collect_seed}/{self.collect_seed + 1}, {model}; GPR/SVR (if scikit-learn is "
                 f"installed) fitted on {self.learn_points} ticks of the training stages; "
@@ -620,14 +621,10 @@ def _t6_flight(job: tuple[str, list[str], str, str, bool]) -> tuple[dict[str, An
     return keep, (_keep_telemetry(runner) if want_telemetry else None), time.perf_counter() - t0
 
 
-def _t6_indexed(arg: tuple[int, tuple[str, list[str], str, str, bool]]) -> tuple[int, Any]:
-    return arg[0], _t6_flight(arg[1])
-
-
 def table6_runs(cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
     """Fly every Table VI cell, `cfg.workers` runs at a time; keep the first seed's telemetry for
     the figures."""
-    import multiprocessing as mp
+    from console.trials import in_workers
 
     cells: list[tuple[str, str, str]] = []   # (mission, row key, label) per job
     jobs: list[tuple[str, list[str], str, str, bool]] = []
@@ -646,14 +643,8 @@ def table6_runs(cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
         log(f"Table VI: {mname} {label} seed {r[0]['seed']}: {r[0]['status']}, EE mu {r[0]['ee_mm']['mu']:.2f} mm "
             f"({r[2]:.0f} s)")
 
-    if cfg.workers <= 1:
-        for i in order:
-            note(i, _t6_flight(jobs[i]))
-    else:
-        ctx = mp.get_context("spawn" if sys.platform == "darwin" else "fork")
-        with ctx.Pool(min(cfg.workers, len(jobs))) as pool:
-            for i, r in pool.imap_unordered(_t6_indexed, [(i, jobs[i]) for i in order]):
-                note(i, r)   # logged as each run ends
+    for j, r in in_workers(_t6_flight, [jobs[i] for i in order], cfg.workers):
+        note(order[j], r)   # logged as each run ends
     runs: dict[str, dict[str, list[dict[str, Any]]]] = {}
     telemetry: dict[str, dict[str, dict[str, np.ndarray]]] = {}
     for i, (mname, key, _) in enumerate(cells):   # in the table's order, whatever the workers did

@@ -25,7 +25,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator, Sequence, TypeVar
 
 import numpy as np
 
@@ -33,7 +33,9 @@ from console.mission import Mission, load_mission
 from console.runner import Runner, json_safe, write_metrics
 from sim.task import FAILURES, TaskMonitor
 
-__all__ = ["attach_task", "TaskWatch", "run_trial", "run_trials", "wilson95", "format_table", "WORKERS"]
+R = TypeVar("R")
+
+__all__ = ["attach_task", "TaskWatch", "run_trial", "run_trials", "wilson95", "format_table", "WORKERS", "in_workers"]
 
 WORKERS = 2
 """Worker processes for repeated trials (the machine's two cores)."""
@@ -149,6 +151,25 @@ def wilson95(successes: int, n: int) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def _call_indexed(arg: tuple[Callable[[Any], Any], int, Any]) -> tuple[int, Any]:
+    func, i, job = arg
+    return i, func(job)
+
+
+def in_workers(func: Callable[[Any], R], jobs: Sequence[Any], workers: int) -> Iterator[tuple[int, R]]:
+    """(index, func(job)) for every job, as each one ends, `workers` processes at a time (forked;
+    func must be a module-level function); in this process, in order, for one worker or one job."""
+    if workers <= 1 or len(jobs) <= 1:
+        for i, job in enumerate(jobs):
+            yield i, func(job)
+        return
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn" if sys.platform == "darwin" else "fork")
+    with ctx.Pool(min(workers, len(jobs))) as pool:
+        yield from pool.imap_unordered(_call_indexed, [(func, i, job) for i, job in enumerate(jobs)])
+
+
 def _trial_worker(args: tuple[str, list[str], int, str | None, str | None, str]) -> dict[str, Any]:
     path, overrides, seed, controller, predictor, out = args
     mission = load_mission(path, overrides + [f"seed={seed}"])
@@ -161,26 +182,16 @@ def run_trials(mission_path: str | Path, trials: int, seed: int, out: Path, over
                ) -> dict[str, Any]:
     """Run `trials` trials with seeds seed..seed+trials-1 (controller and predictor as the mission
     and `overrides` set them), `workers` at a time; write each trial's metrics and summary.json."""
-    import multiprocessing as mp
-
     overrides = list(overrides or [])
     mission = load_mission(mission_path, overrides)      # validate once, up front
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(str(mission_path), overrides, seed + i, None, None, str(out)) for i in range(trials)]
     results: list[dict[str, Any]] = []
     wall0 = time.perf_counter()
-    if workers <= 1 or trials == 1:
-        for j in jobs:
-            results.append(_trial_worker(j))
-            if progress is not None:
-                progress(len(results), trials, results[-1])
-    else:
-        ctx = mp.get_context("spawn" if sys.platform == "darwin" else "fork")
-        with ctx.Pool(min(workers, trials)) as pool:
-            for r in pool.imap_unordered(_trial_worker, jobs):
-                results.append(r)
-                if progress is not None:
-                    progress(len(results), trials, r)
+    for _, r in in_workers(_trial_worker, jobs, workers):
+        results.append(r)
+        if progress is not None:
+            progress(len(results), trials, r)
     wall = time.perf_counter() - wall0
     results.sort(key=lambda r: r["seed"])
     summary = summarise(results, wall, mission, workers)
