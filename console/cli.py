@@ -24,8 +24,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from console.mission import MissionError, load_mission, resolve_mission, shipped_missions
-from control.types import ControlConfigError
+from console.kernels import check_kernels_env, pin_kernels
+from console.paths import OutputPathError, prepare_output
+
+pin_kernels()   # before numpy loads (console.kernels says why); AMC_KERNELS=native opts out
+
+from console.mission import MissionError, load_mission, resolve_mission, shipped_missions  # noqa: E402
+from control.types import ControlConfigError  # noqa: E402
 
 __all__ = ["main"]
 
@@ -132,9 +137,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     out = Path(args.out) if args.out else Path("runs") / f"{mission.name}-{runner.controller_name}-seed{mission.seed}"
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        print(f"amc: error: --out = {str(out)!r}: cannot create the folder ({exc.strerror})", file=sys.stderr)
+        prepare_output(out, "--out")
+        if args.record:
+            prepare_output(args.record, "--record")
+    except OutputPathError as exc:
+        print(f"amc: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
     recorder = _start_recording(args.record, runner) if args.record else None
     from console.trials import attach_task
@@ -188,6 +195,11 @@ def _cmd_trials(args: argparse.Namespace, path: Path, overrides: list[str], miss
     base = [o for o in overrides if not o.startswith("seed=")]
     out = Path(args.out) if args.out else (Path("runs") / f"{mission.name}-{mission.controller.name}-"
                                            f"{mission.predictor.name}-trials{args.trials}-seed{seed}")
+    try:
+        prepare_output(out, "--out")
+    except OutputPathError as exc:
+        print(f"amc: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
     summary = run_trials(path, args.trials, seed, out, base, progress=None if args.quiet else progress_bar())
     print(format_table(summary))
     print(f"-> {out}/summary.json")
@@ -245,9 +257,13 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     if args.what == "amplification":
         from console.analysis import amplification, write_amplification_plot
 
+        try:
+            out = prepare_output(args.out or "amplification.png", "--out", kind="file")
+        except OutputPathError as exc:
+            print(f"amc: error: {exc}", file=sys.stderr)
+            return EXIT_INVALID
         res = amplification(n=args.samples)
         print(res.table())
-        out = Path(args.out or "amplification.png")
         write_amplification_plot(res, out)
         print(f"plot: {out}")
         return EXIT_OK
@@ -400,6 +416,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from console.runner import limit_blas_threads
 
+        check_kernels_env()
         limit_blas_threads()
     except ValueError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)

@@ -45,6 +45,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from console.paths import OutputPathError, prepare_output
 from control.metrics import error_stats
 
 __all__ = ["TABLES", "ExperimentConfig", "full_config", "quick_config", "run_experiments", "main_experiments",
@@ -1022,9 +1023,9 @@ def main_experiments(which: str = "all", quick: bool = False, out: str | None = 
     cfg = quick_config(seeds) if quick else full_config(seeds)
     target = Path(out) if out else Path("runs") / ("experiments-quick" if quick else "experiments")
     try:
-        target.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        print(f"amc: error: --out = {str(target)!r}: cannot create the folder ({exc.strerror})", file=sys.stderr)
+        prepare_output(target, "--out")
+    except OutputPathError as exc:
+        print(f"amc: error: {exc}", file=sys.stderr)
         return 2
     run_experiments(TABLES if which == "all" else (which,), cfg, target)
     print((target / "experiments.md").read_text())

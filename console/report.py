@@ -22,6 +22,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from console.paths import prepare_output
 from control.metrics import error_stats
 
 __all__ = ["write_report", "line_plot", "histogram_plot"]
@@ -173,12 +174,11 @@ def write_report(session: Path | str, out: Path | str | None = None) -> Path:
     mcap = folder / "telemetry.mcap"
     if not mcap.is_file():
         raise FileNotFoundError(f"{folder}: no telemetry.mcap (not a session folder?)")
+    out = prepare_output(out if out else folder / "report", "--out")
     d = read_telemetry(mcap)
     t = np.asarray(d["t"], float)
     if len(t) == 0:
         raise ValueError(f"{mcap}: no control ticks recorded")
-    out = Path(out) if out else folder / "report"
-    out.mkdir(parents=True, exist_ok=True)
     metrics: dict[str, Any] = {}
     if (folder / "metrics.json").is_file():
         metrics = json.loads((folder / "metrics.json").read_text())

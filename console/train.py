@@ -31,6 +31,8 @@ from typing import Any, Callable
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from console.kernels import kernel_signature
+from console.paths import OutputPathError, prepare_output
 from control.esn import (ESNConfig, ESNHyper, ESNModel, ESNPredictor, ESNRLSConfig, ESNRLSPredictor,
                          default_model_path, ridge_readout)
 from control.frames import mat_to_euler, quat_to_mat
@@ -390,7 +392,8 @@ def train(stage_seconds: float = DEFAULT_STAGE_SECONDS, seed: int = 0, hyper: ES
     hyper = hyper if hyper is not None else ESNHyper(seed=seed)
     meta = {"stage_seconds": stage_seconds, "seed": seed, "planes": list(PLANES), "stage_rates": list(STAGE_RATES),
             "train_rates": list(TRAIN_RATES), "test_rates": list(TEST_RATES), "dt": dt,
-            "ticks": [len(f) for f in flights], "command": f"amc train --stage-seconds {stage_seconds:g} --seed {seed}"}
+            "ticks": [len(f) for f in flights], "command": f"amc train --stage-seconds {stage_seconds:g} --seed {seed}",
+            "kernels": kernel_signature()}
     model = fit_model(flights, hyper, dt, meta=meta)
     t2 = time.perf_counter()
     scores: dict[str, Any] = {}
@@ -437,6 +440,13 @@ def main_train(stage_seconds: float = DEFAULT_STAGE_SECONDS, seed: int = 0, out:
     if not 0 <= seed < 2**32 - 1:
         print(f"amc: error: --seed = {seed!r}: must be an integer in [0, 2^32 - 1)", file=sys.stderr)
         return 2
+    try:    # before two minutes of flying, not after
+        path = prepare_output(out if out is not None else default_model_path(), "--out", kind="file")
+        if data is not None and not Path(data).is_file():
+            prepare_output(data, "--data", kind="file")
+    except OutputPathError as exc:
+        print(f"amc: error: {exc}", file=sys.stderr)
+        return 2
     progress = None if quiet else _progress(sys.stderr)
     flights = None
     if data is not None and Path(data).is_file():
@@ -446,7 +456,6 @@ def main_train(stage_seconds: float = DEFAULT_STAGE_SECONDS, seed: int = 0, out:
         sys.stderr.write("\n")
     if data is not None and not Path(data).is_file():
         save_flights(result.flights, data)
-    path = Path(out) if out is not None else default_model_path()
     result.model.save(path)
     print(format_tables(result.scores))
     size = path.stat().st_size

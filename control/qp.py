@@ -20,6 +20,7 @@ Both PIQP paths ("piqp" and "qpsolvers-piqp") stop on the same `PIQP_TOLERANCES`
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from typing import Callable, Protocol, Sequence
@@ -27,6 +28,28 @@ from typing import Callable, Protocol, Sequence
 import numpy as np
 
 from control.types import ControlConfigError
+
+KERNELS_ENV = "AMC_KERNELS"
+"""`pinned` (default): PIQP's AVX2 build on every CPU that has AVX2; `native`: PIQP's own choice."""
+
+
+def piqp_module():
+    """The PIQP extension module the MPC solves with.
+
+    `import piqp` loads its AVX-512 build on a CPU that has AVX-512 and its AVX2 build otherwise;
+    the two round differently, so a closed loop flies other bits. Pinned (the default), every CPU
+    with AVX2 runs the AVX2 build (which PIQP ships beside the other); `AMC_KERNELS=native` takes
+    PIQP's own choice."""
+    import importlib
+
+    import piqp
+
+    if os.environ.get(KERNELS_ENV, "pinned") == "pinned" and piqp.instruction_set.avx2:
+        try:
+            return importlib.import_module("piqp.piqp_python_avx2")
+        except ModuleNotFoundError:
+            pass
+    return piqp
 
 __all__ = ["QPProblem", "QPResult", "QPBackend", "PiqpDenseBackend", "QpsolversBackend", "DaqpBackend",
            "BACKENDS", "PIQP_TOLERANCES", "PIQP_TUNING", "backend_names", "make_backend", "benchmark_backends"]
@@ -258,8 +281,7 @@ class PiqpDenseBackend:
     def __init__(self, eps_abs: float | None = None, eps_rel: float | None = None, max_iter: int | None = None,
                  workspaces: int = 32, tolerances: dict[str, float | int] | None = None,
                  tuning: dict[str, float | int] | None = None, split_min: int = 8) -> None:
-        import piqp
-
+        piqp = piqp_module()
         self._piqp = piqp
         settings = dict(PIQP_TOLERANCES if tolerances is None else tolerances)
         for key, value in (("eps_abs", eps_abs), ("eps_rel", eps_rel), ("max_iter", max_iter)):

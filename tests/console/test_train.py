@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import hashlib
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -32,7 +37,7 @@ def test_training_is_deterministic(short_training, tmp_path) -> None:
         np.testing.assert_array_equal(arrays_a[k], arrays_b[k])
     a.model.save(tmp_path / "a.npz")
     b.model.save(tmp_path / "b.npz")
-    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    assert _digest(tmp_path / "a.npz") == _digest(tmp_path / "b.npz")
 
 
 def test_flights_cover_the_protocol(short_training, tmp_path) -> None:
@@ -127,18 +132,55 @@ def test_amc_train_writes_a_model_and_prints_tables(tmp_path, capsys) -> None:
     assert p.horizon == 20
 
 
+def _digest(path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _compare_models(new: ESNModel, shipped: ESNModel) -> None:
+    """Equal within the tolerances that a change of CPU leaves (the README's promise): the readout
+    and the input scaling within 1 % of their largest entry, the Table V errors within 5 %."""
+    for name in ("w_out", "in_mean", "in_scale"):
+        a, b = getattr(new, name), getattr(shipped, name)
+        scale = float(np.max(np.abs(b)))
+        worst = float(np.max(np.abs(a - b)))
+        assert worst <= 0.01 * scale, f"{name}: differs by {worst:.3g}, more than 1 % of {scale:.3g}"
+    for predictor in ("esn-rls", "esn"):
+        for h in ("5", "20"):
+            a = np.array(new.meta["mae"][predictor]["1.5"]["pos_mm"][h])
+            b = np.array(shipped.meta["mae"][predictor]["1.5"]["pos_mm"][h])
+            assert np.all(np.abs(a - b) <= 0.05 * b), f"{predictor} N={h}: {a} mm against the shipped {b} mm"
+
+
 @pytest.mark.slow
-def test_amc_train_reproduces_the_shipped_model_bit_for_bit(tmp_path) -> None:
-    """The issue's promise: `amc train` with the shipped model's own options writes the same bytes.
-    Any change to what the collection flights fly (MPC, QP path, lab) makes the asset stale, and
-    this test says so."""
-    shipped = default_model_path()
-    meta = ESNModel.load(shipped).meta
+def test_amc_train_reproduces_the_shipped_model(tmp_path) -> None:
+    """The README's promise: `amc train` with the shipped model's own options writes the same bytes
+    on a machine that runs the same kernels (the model's `kernels` signature), and an equally
+    accurate model within the stated tolerances on any other. A stale asset (a change to what the
+    collection flights fly: MPC, QP path, lab) fails both. `amc train` runs as its own process, so
+    that its kernel pins apply as they do for a user."""
+    shipped_path = default_model_path()
+    shipped = ESNModel.load(shipped_path)
+    meta = shipped.meta
     out = tmp_path / "m.npz"
-    assert main(["train", "--stage-seconds", f"{meta['stage_seconds']:g}", "--seed", str(meta["seed"]),
-                 "--out", str(out), "--quiet"]) == 0
-    assert out.read_bytes() == shipped.read_bytes(), \
-        f"assets/esn_default.npz is stale: regenerate it with `{meta['command']}`"
+    cmd = [sys.executable, "-c", "import sys; from console.cli import main; sys.exit(main())", "train",
+           "--stage-seconds", f"{meta['stage_seconds']:g}", "--seed", str(meta["seed"]), "--out", str(out), "--quiet"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-2000:]
+    new = ESNModel.load(out)
+    hint = f"assets/esn_default.npz is stale: regenerate it with `{meta['command']}`"
+    if new.meta["kernels"] == meta.get("kernels"):
+        assert _digest(out) == _digest(shipped_path), f"same kernels {meta['kernels']}, other bits: {hint}"
+    else:
+        _compare_models(new, shipped)
+
+
+def test_the_model_comparison_sees_a_changed_readout() -> None:
+    shipped = ESNModel.load(default_model_path())
+    _compare_models(shipped, shipped)
+    bent = ESNModel.load(default_model_path())
+    bent.w_out = bent.w_out * 1.02
+    with pytest.raises(AssertionError, match="w_out"):
+        _compare_models(bent, shipped)
 
 
 def test_the_circle_starts_at_its_start_angle() -> None:

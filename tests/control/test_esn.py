@@ -6,6 +6,7 @@ to 1e-6 relative (RLS starts from a small prior, which the batch solution does n
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -123,7 +124,7 @@ def test_model_round_trip(tmp_path, rng: np.random.Generator) -> None:
     # saving twice gives the same bytes
     path2 = tmp_path / "m2.npz"
     back.save(path2)
-    assert path.read_bytes() == path2.read_bytes()
+    assert hashlib.sha256(path.read_bytes()).digest() == hashlib.sha256(path2.read_bytes()).digest()
     # predictors from the file forecast what the in-memory model does
     ms = [_meas(0.002 * i, rng) for i in range(50)]
     a = make_predictor("esn", {"model_path": str(path)}, CTX)

@@ -1,0 +1,86 @@
+"""Which SIMD kernels the numerical libraries run, so that a run's bits do not depend on the CPU.
+
+OpenBLAS (numpy's and scipy's copies), numpy's own loops and PIQP each pick their kernels at load
+time from the CPU they find: on a CPU with AVX-512 they run other kernels than on one with AVX2
+only, and those kernels round differently (other summation orders, other FMA contractions, other
+approximations of tanh and exp). A closed loop amplifies such last-bit differences into different
+flights, so a model trained on one CPU is not the bits of one trained on the other.
+
+`pin_kernels()` pins all three to their AVX2 + FMA kernels, which every x86-64 CPU since 2013 has:
+OpenBLAS by `OPENBLAS_CORETYPE=Haswell`, numpy by `NPY_DISABLE_CPU_FEATURES` (its AVX-512 dispatch
+targets off), PIQP by `AMC_KERNELS` (read by `control.qp`). The variables must be set before numpy
+loads, so the `amc` entry point calls this first; a variable the user set is left alone, and
+`AMC_KERNELS=native` leaves every library its own choice. On a CPU without AVX2 and FMA nothing is
+pinned (the pinned kernels would not run there).
+
+This module imports nothing heavy: it must run before numpy.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import Any
+
+__all__ = ["KERNELS_ENV", "check_kernels_env", "NUMPY_AVX512_TARGETS", "kernel_signature", "pin_kernels", "pinned_environment"]
+
+KERNELS_ENV = "AMC_KERNELS"
+"""`pinned` (default): AVX2 kernels everywhere; `native`: each library picks for the CPU."""
+
+NUMPY_AVX512_TARGETS = "X86_V4 AVX512_ICL AVX512_SPR"
+"""numpy 2's dispatch targets above AVX2 (`numpy._core._multiarray_umath.__cpu_dispatch__`)."""
+
+
+def _cpu_flags() -> set[str]:
+    """The CPU's feature flags from /proc/cpuinfo (empty where there is none)."""
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return set()
+
+
+def pinned_environment() -> dict[str, str]:
+    """The variables `pin_kernels` sets on this CPU (empty when nothing can or should be pinned)."""
+    mode = os.environ.get(KERNELS_ENV, "pinned")
+    if mode != "pinned" or not {"avx2", "fma"} <= _cpu_flags():
+        return {}
+    return {"OPENBLAS_CORETYPE": "Haswell", "NPY_DISABLE_CPU_FEATURES": NUMPY_AVX512_TARGETS}
+
+
+def check_kernels_env() -> None:
+    """Raise ValueError naming `AMC_KERNELS` and its allowed values when it holds another."""
+    if os.environ.get(KERNELS_ENV, "pinned") not in ("pinned", "native"):
+        raise ValueError(f"{KERNELS_ENV} = {os.environ[KERNELS_ENV]!r}: must be 'pinned' (the default: "
+                         "AVX2 kernels on every CPU) or 'native' (each library picks for the CPU)")
+
+
+def pin_kernels() -> bool:
+    """Set the pinning variables (those the user has not set; nothing for an invalid `AMC_KERNELS`,
+    which `check_kernels_env` reports). Returns False when numpy is already loaded in this process,
+    where it is too late for numpy and OpenBLAS (PIQP is still pinned)."""
+    for key, value in pinned_environment().items():
+        os.environ.setdefault(key, value)
+    return "numpy" not in sys.modules
+
+
+def kernel_signature() -> dict[str, Any]:
+    """What decides a run's bits on this machine: OpenBLAS's kernels per library, numpy's enabled
+    dispatch targets, PIQP's module, and whether the CPU has AVX-512. Two machines with the same
+    signature run the same instructions (recorded in model files; compared by the tests)."""
+    import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS, so that threadpoolctl lists it)
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    from threadpoolctl import threadpool_info
+
+    from control.qp import piqp_module
+
+    blas = sorted({str(i.get("architecture")) for i in threadpool_info() if i.get("internal_api") == "openblas"})
+    return {
+        "openblas": blas,
+        "numpy_dispatch": [t for t in __cpu_dispatch__ if __cpu_features__.get(t)],
+        "piqp": piqp_module().__name__.rsplit(".", 1)[-1],
+        "cpu_avx512f": "avx512f" in _cpu_flags(),
+    }

@@ -1,0 +1,50 @@
+"""Output paths: made and proven writable before any long computation starts, never after."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+__all__ = ["OutputPathError", "prepare_output"]
+
+
+class OutputPathError(ValueError):
+    """An output path that cannot be written; the message names the option and the reason."""
+
+
+def _probe(folder: Path, option: str, shown: str) -> None:
+    """Create and delete a scratch file in `folder`: the only check that holds for every reason
+    a write can fail (permissions, a read-only mount, a full quota, a folder that is a file)."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=".amc-write-probe-", dir=folder)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as exc:
+        raise OutputPathError(f"{option} = {shown!r}: cannot write into {str(folder)!r} "
+                              f"({exc.strerror or exc})") from None
+
+
+def prepare_output(path: str | os.PathLike[str], option: str = "--out", kind: str = "folder") -> Path:
+    """Make the folders an output needs and check that it can be written; return it as a Path.
+
+    `kind` is "folder" (the output is a folder: it is created) or "file" (its parent folders are
+    created; an existing folder of that name is refused). Raises OutputPathError, whose message
+    names `option`, the path and the reason.
+    """
+    if kind not in ("folder", "file"):
+        raise ValueError(f"kind = {kind!r}: must be 'folder' or 'file'")
+    p = Path(path)
+    shown = str(path)
+    if kind == "file" and p.is_dir():
+        raise OutputPathError(f"{option} = {shown!r}: is a folder; give a file name")
+    folder = p if kind == "folder" else (p.parent if str(p.parent) else Path("."))
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputPathError(f"{option} = {shown!r}: cannot create the folder {str(folder)!r} "
+                              f"({exc.strerror or exc})") from None
+    _probe(folder, option, shown)
+    if kind == "file" and p.exists() and not os.access(p, os.W_OK):
+        raise OutputPathError(f"{option} = {shown!r}: the file exists and is not writable")
+    return p
