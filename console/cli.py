@@ -24,13 +24,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from console.kernels import check_kernels_env, pin_kernels
-from console.paths import OutputPathError, prepare_output
+from amc.console.kernels import check_kernels_env, limit_blas_threads, pin_kernels
+from amc.console.paths import OutputPathError, prepare_output
 
 pin_kernels()   # before numpy loads (console.kernels says why); AMC_KERNELS=native opts out
 
-from console.mission import MissionError, load_mission, resolve_mission, shipped_missions  # noqa: E402
-from control.types import ControlConfigError  # noqa: E402
+from amc.console.mission.schema import MissionError, load_mission, resolve_mission, shipped_missions  # noqa: E402
+from amc.control.types import ControlConfigError  # noqa: E402
 
 __all__ = ["main"]
 
@@ -92,8 +92,8 @@ def _cmd_missions(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from console.runner import Runner, write_metrics
-    from control.controllers import controller_names
+    from amc.console.registry import controller_names
+    from amc.console.run.runner import Runner, write_metrics
 
     # a controller or predictor other than the mission's, chosen on the command line, starts from its
     # own defaults (the mission's own keeps the mission's parameters); --set items (applied after)
@@ -144,17 +144,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"amc: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
     recorder = _start_recording(args.record, runner) if args.record else None
-    from console.trials import attach_task
+    from amc.console.studies.trials import attach_task
 
     task = attach_task(runner)      # the peg-in-hole referee, when the scene has the task objects
     progress = None if args.quiet else _progress_printer(sys.stderr)
     try:
         result = runner.run(progress)
     except KeyboardInterrupt:
-        runner._abort("interrupted by the user")
+        runner.abort("interrupted by the user")
         result = None
     if result is None:
-        from console.runner import RunResult
+        from amc.console.run.runner import RunResult
 
         result = RunResult(runner.metrics(float("nan")), runner.telemetry)
     if task is not None:
@@ -180,9 +180,9 @@ def _cmd_trials(args: argparse.Namespace, path: Path, overrides: list[str], miss
     """`amc run MISSION --trials K [--seed S]`: K peg-in-hole trials, seeds S..S+K-1, two workers."""
     import mujoco
 
-    from assets import asset_path
-    from console.trials import format_table, progress_bar, run_trials
-    from sim.task import TaskGeometry
+    from amc.assets import asset_path
+    from amc.console.studies.trials import format_table, progress_bar, run_trials
+    from amc.sim.task import TaskGeometry
 
     if args.trials < 1:
         print(f"amc: error: --trials = {args.trials}: must be at least 1", file=sys.stderr)
@@ -208,7 +208,7 @@ def _cmd_trials(args: argparse.Namespace, path: Path, overrides: list[str], miss
 
 def _start_recording(folder: str, runner: Any) -> Any:
     """A SessionRecorder on the runner; a failure is printed and the run goes on."""
-    from console.recording import SessionRecorder
+    from amc.console.record.recorder import SessionRecorder
 
     rec = SessionRecorder(on_error=lambda msg: print(f"amc: recording failed: {msg}", file=sys.stderr, flush=True))
     rec.start(folder, runner)
@@ -226,7 +226,7 @@ def _stop_recording(rec: Any, metrics: dict[str, Any]) -> None:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from console.replay import serve_replay
+    from amc.console.record.replay import serve_replay
 
     try:
         serve_replay(args.session, port=args.port)
@@ -237,7 +237,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from console.report import write_report
+    from amc.console.record.report import write_report
 
     try:
         summary = write_report(args.session, args.out)
@@ -250,12 +250,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
     if args.what == "servo":
-        from sim.servo_id import measure_bandwidth
+        from amc.sim.servo_id import measure_bandwidth
 
         print(measure_bandwidth().table())
         return EXIT_OK
     if args.what == "amplification":
-        from console.analysis import amplification, write_amplification_plot
+        from amc.console.studies.analysis import amplification, write_amplification_plot
 
         try:
             out = prepare_output(args.out or "amplification.png", "--out", kind="file")
@@ -268,7 +268,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         print(f"plot: {out}")
         return EXIT_OK
     if args.what == "workspace":
-        from console.analysis import compute_workspace, workspace_summary
+        from amc.console.mission.workspace import compute_workspace, workspace_summary
 
         t0 = time.perf_counter()
         ws = compute_workspace(n=args.samples)
@@ -282,8 +282,8 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     import json
 
-    from console.bench import format_bench, run_bench
-    from console.runner import json_safe
+    from amc.console.run.runner import json_safe
+    from amc.console.studies.bench import format_bench, run_bench
 
     if not (math.isfinite(args.seconds) and 0.05 <= args.seconds <= 60.0):
         print(f"amc: error: --seconds = {args.seconds!r}: must be a number in [0.05, 60] s", file=sys.stderr)
@@ -294,7 +294,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
-    from console.app import ConsoleError, serve
+    from amc.console.web.app import ConsoleError, serve
 
     try:
         serve(args.mission, host=args.host, port=args.port)
@@ -308,7 +308,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench_ui(args: argparse.Namespace) -> int:
-    from console.app import bench_ui
+    from amc.console.web.app import bench_ui
 
     bench_ui(args.mission, clients=args.clients, seconds=args.seconds, controller=args.controller,
              predictor=args.predictor)
@@ -316,13 +316,13 @@ def _cmd_bench_ui(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from console.train import main_train
+    from amc.console.studies.train import main_train
 
     return main_train(stage_seconds=args.stage_seconds, seed=args.seed, out=args.out, data=args.data, quiet=args.quiet)
 
 
 def _cmd_experiments(args: argparse.Namespace) -> int:
-    from console.experiments import main_experiments
+    from amc.console.studies.experiments import main_experiments
 
     return main_experiments(args.which, quick=args.quick, out=args.out, seeds=args.seeds)
 
@@ -414,8 +414,6 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the `amc` console script."""
     args = build_parser().parse_args(argv)
     try:
-        from console.runner import limit_blas_threads
-
         check_kernels_env()
         limit_blas_threads()
     except ValueError as exc:

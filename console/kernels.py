@@ -22,7 +22,7 @@ import os
 import sys
 from typing import Any
 
-__all__ = ["KERNELS_ENV", "check_kernels_env", "NUMPY_AVX512_TARGETS", "kernel_signature", "pin_kernels", "pinned_environment"]
+__all__ = ["BLAS_THREADS_ENV", "KERNELS_ENV", "limit_blas_threads", "check_kernels_env", "NUMPY_AVX512_TARGETS", "kernel_signature", "pin_kernels", "pinned_environment"]
 
 KERNELS_ENV = "AMC_KERNELS"
 """`pinned` (default): AVX2 kernels everywhere; `native`: each library picks for the CPU."""
@@ -75,7 +75,7 @@ def kernel_signature() -> dict[str, Any]:
     from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
     from threadpoolctl import threadpool_info
 
-    from control.qp import piqp_module
+    from amc.control.mpc.qp import piqp_module
 
     blas = sorted({str(i.get("architecture")) for i in threadpool_info() if i.get("internal_api") == "openblas"})
     return {
@@ -84,3 +84,36 @@ def kernel_signature() -> dict[str, Any]:
         "piqp": piqp_module().__name__.rsplit(".", 1)[-1],
         "cpu_avx512f": "avx512f" in _cpu_flags(),
     }
+
+
+BLAS_THREADS_ENV = "AMC_BLAS_THREADS"
+"""BLAS threads of the simulation loop (default 1; 0 leaves BLAS its own)."""
+
+_blas_limit: Any = None
+"""The threadpoolctl limiter in force (kept so that it is not collected)."""
+
+
+def blas_threads() -> int:
+    """`AMC_BLAS_THREADS` as an integer in [0, 256] (default 1); ValueError naming it otherwise."""
+    raw = os.environ.get(BLAS_THREADS_ENV, "1")
+    try:
+        n = int(raw)
+        if not 0 <= n <= 256:
+            raise ValueError
+    except ValueError:
+        raise ValueError(f"{BLAS_THREADS_ENV} = {raw!r}: must be an integer in [0, 256] "
+                         "(BLAS threads of the simulation loop; 0 leaves BLAS as it is)") from None
+    return n
+
+
+def limit_blas_threads() -> None:
+    """Run BLAS on `AMC_BLAS_THREADS` threads in this process (one by default). The 500 Hz loop's
+    linear algebra is small (ESN-RLS: mat-vecs and rank-one updates on 131 x 131), where BLAS
+    threads only add synchronisation, and their spin-waits collapse when another process holds
+    the other core (`amc bench` twice at once shows it). One thread also makes the model fit's
+    sums independent of the core count."""
+    global _blas_limit
+    n = blas_threads()
+    from threadpoolctl import threadpool_limits
+
+    _blas_limit = threadpool_limits(n) if n > 0 else False

@@ -6,11 +6,11 @@ forward n ticks with the arm command held at the last one sent. The forecast is 
 when the command does not change over the horizon (e.g. the 'hold' controller) and otherwise
 misses only the effect of the commands still to come.
 
-It lives in console/ because it needs the simulator; importing this module adds it to
-control.predictors.PREDICTORS with causal=False (control/ never imports it). It must be attached
-to the runner whose lab it clones:
+It lives in console/ because it needs the simulator (control/ never imports sim/); the console's
+predictor registry (amc.console.registry) adds it to control's, with causal=False. It must be
+attached to the runner whose lab it clones:
 
-    from console.oracle import attach_oracle
+    from amc.console.oracle import attach_oracle
     runner = Runner(mission)
     attach_oracle(runner)          # replaces runner.predictor, sets runner.predictor_name
     runner.run()
@@ -21,61 +21,17 @@ A runner built with predictor 'oracle' gets an unattached oracle; `attach_oracle
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-import mujoco
 import numpy as np
 
-from control.frames import quat_to_mat
-from control.predictors import MAX_HORIZON, PREDICTORS, PredictorContext, PredictorInfo
-from control.types import ControlConfigError, Forecast, Measurement
-from sim.lab import Lab
+from amc.control.frames import quat_to_mat
+from amc.control.predict.base import MAX_HORIZON, PredictorContext, PredictorInfo
+from amc.control.types import ControlConfigError, Forecast, Measurement
+from amc.sim.lab import Lab
 
-if TYPE_CHECKING:
-    from console.runner import Runner
-
-__all__ = ["OracleConfig", "OraclePredictor", "attach_oracle", "clone_lab", "LabMirror"]
-
-
-_SHARED = frozenset({"model", "idx", "cfg", "nominal", "dt"})
-"""Lab attributes that never change after construction: shared with the clone."""
-_VIEWS = frozenset({"data", "_badqacc", "_gyro", "_accel", "_fingers"})
-"""MjData and views into it: copied with mj_copyData and re-bound."""
-
-
-def _bind_views(twin: Lab) -> None:
-    d, idx = twin.data, twin.idx
-    twin._badqacc = d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)]
-    twin._gyro = d.sensordata[idx.gyro_adr: idx.gyro_adr + 3]
-    twin._accel = d.sensordata[idx.accel_adr: idx.accel_adr + 3]
-    twin._fingers = d.qpos[idx.qpos_fingers[0]: idx.qpos_fingers[0] + 2]
-
-
-def clone_lab(lab: Lab) -> Lab:
-    """An independent copy of the lab's whole state (sharing only the immutable MjModel)."""
-    twin: Lab = copy.deepcopy(lab, {id(lab.model): lab.model})
-    _bind_views(twin)
-    return twin
-
-
-class LabMirror:
-    """A persistent clone brought back to a lab's current state by `sync` (MuJoCo state by
-    mj_copyData, the rest of the lab's state, noise generators included, by deep copy)."""
-
-    def __init__(self, lab: Lab) -> None:
-        self.twin = clone_lab(lab)
-
-    def sync(self, lab: Lab) -> Lab:
-        twin = self.twin
-        mujoco.mj_copyData(twin.data, lab.model, lab.data)
-        memo = {id(lab.model): lab.model}
-        for k, v in lab.__dict__.items():
-            if k not in _SHARED and k not in _VIEWS:
-                setattr(twin, k, copy.deepcopy(v, memo))
-        _bind_views(twin)
-        return twin
+__all__ = ["ORACLE", "OracleConfig", "OraclePredictor", "attach_oracle"]
 
 
 @dataclass(frozen=True)
@@ -91,15 +47,16 @@ class OraclePredictor:
 
     def __init__(self, cfg: OracleConfig, ctx: PredictorContext) -> None:
         self.dt = ctx.dt
-        self.runner: "Runner | None" = None
-        self._mirror: LabMirror | None = None
+        self.runner: Any = None
+        """The runner whose lab is cloned (an amc.console.run.runner.Runner)."""
+        self._twin: Lab | None = None
         self._meas: Measurement | None = None
         self.rollouts = 0
 
-    def attach(self, runner: "Runner") -> None:
+    def attach(self, runner: Any) -> None:
         """Clone this runner's lab on every forecast."""
         self.runner = runner
-        self._mirror = None
+        self._twin = None
 
     def reset(self, meas: Measurement) -> None:
         self._meas = meas
@@ -113,7 +70,7 @@ class OraclePredictor:
             raise RuntimeError("forecast before the first update")
         if self.runner is None:
             raise RuntimeError("the 'oracle' predictor is not attached to a runner: call "
-                               "console.oracle.attach_oracle(runner) after building the Runner")
+                               "amc.console.oracle.attach_oracle(runner) after building the Runner")
         if not 1 <= n <= MAX_HORIZON:
             raise ControlConfigError("forecast n", n, f"must be in [1, {MAX_HORIZON}]")
         runner = self.runner
@@ -121,9 +78,11 @@ class OraclePredictor:
         last = getattr(runner, "last_command", None)
         q_cmd = np.array(last.q if last is not None else lab.servo_target, float)
         grip = float(last.gripper) if last is not None else 0.02
-        if self._mirror is None:
-            self._mirror = LabMirror(lab)
-        twin = self._mirror.sync(lab)
+        if self._twin is None:
+            self._twin = lab.clone()
+        else:
+            self._twin.copy_state_from(lab)
+        twin = self._twin
         pos = np.empty((n, 3))
         rot = np.empty((n, 3, 3))
         for i in range(n):
@@ -137,7 +96,7 @@ class OraclePredictor:
         return {"oracle": {"rollouts": self.rollouts}}
 
 
-def attach_oracle(runner: "Runner") -> OraclePredictor:
+def attach_oracle(runner: Any) -> OraclePredictor:
     """Make the runner forecast with the oracle on its own lab (replaces runner.predictor)."""
     pred = runner.predictor if isinstance(runner.predictor, OraclePredictor) else \
         OraclePredictor(OracleConfig(), PredictorContext(dt=runner.dt))
@@ -147,6 +106,6 @@ def attach_oracle(runner: "Runner") -> OraclePredictor:
     return pred
 
 
-PREDICTORS["oracle"] = PredictorInfo("oracle", "the simulator's true future (analysis only, non-causal; "
-                                     "attach with console.oracle.attach_oracle)", OracleConfig, OraclePredictor,
-                                     causal=False)
+ORACLE = PredictorInfo("oracle", "the simulator's true future (analysis only, non-causal)", OracleConfig,
+                       OraclePredictor, causal=False)
+"""The oracle's registry entry (amc.console.registry adds it to control's predictors)."""

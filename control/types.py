@@ -12,7 +12,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-__all__ = ["Measurement", "ArmCommand", "Forecast", "ReferenceWindow", "ControlConfigError", "check_number",
+__all__ = ["SafeRegion", "Measurement", "ArmCommand", "Forecast", "ReferenceWindow", "ControlConfigError", "check_number",
            "check_int", "hyper_arrays", "hyper_from_arrays", "save_arrays"]
 
 _H = TypeVar("_H")
@@ -130,3 +130,24 @@ class ReferenceWindow:
     tool: tuple[float, float, float] | None = None
     """The point whose path `pos` and `vel` describe, as an offset from the end-effector point in
     the tool frame [m] (e.g. the tip of a held pen: `ArmModel.tool`); None: the end-effector point."""
+
+
+@dataclass(frozen=True)
+class SafeRegion:
+    """The arm's safe workspace as a convex polytope in F_Delta: A p <= b [m] is inside.
+
+    Each row of A is a unit outward normal, so b - A p is the distance [m] to that face.
+    """
+
+    A: np.ndarray
+    """Outward unit normals, shape (m, 3)."""
+    b: np.ndarray
+    """Offsets [m], shape (m,)."""
+
+    def distances(self, p: np.ndarray) -> np.ndarray:
+        """Signed distance [m] of point(s) p (..., 3) to each face, shape (..., m): positive inside."""
+        return self.b - np.asarray(p) @ self.A.T
+
+    def contains(self, p: np.ndarray, margin: float = 0.0) -> bool:
+        """True if p is inside with at least `margin` [m] to every face."""
+        return bool(np.all(self.distances(p) >= margin))

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sim.config import AutopilotGains
+from amc.sim.config import AutopilotGains
 
 __all__ = ["NominalVehicle", "Autopilot", "GRAVITY"]
 

@@ -1,6 +1,6 @@
 """Configuration of the simulated vehicle and lab: frozen dataclasses, validated on construction.
 
-Mission files (console/mission.py) map onto these types field by field, so the CLI, the UI and the
+Mission files (console/mission/schema.py) map onto these types field by field, so the CLI, the UI and the
 files share one schema. Every field documents its unit.
 """
 

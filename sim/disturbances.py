@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-from sim.config import FanConfig, GainPhase, WindConfig
-from sim.noise import ColouredNoise
+from amc.sim.config import FanConfig, GainPhase, WindConfig
+from amc.sim.noise import ColouredNoise
 
 __all__ = ["Fan", "WindField", "GainSchedule"]
 

@@ -9,6 +9,7 @@ through MuJoCo's multibody dynamics: nothing here adds a term that knows what th
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,13 +17,13 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from assets import LAB_XML
-from sim.autopilot import GRAVITY, Autopilot, NominalVehicle
-from sim.config import LabConfig
-from sim.disturbances import GainSchedule, WindField
-from sim.noise import ColouredNoise
-from sim.sensors import Readings, SensorSuite
-from sim.servo import ServoBus
+from amc.assets import LAB_XML
+from amc.sim.autopilot import GRAVITY, Autopilot, NominalVehicle
+from amc.sim.config import LabConfig, RotorNoiseConfig, SensorConfig
+from amc.sim.disturbances import GainSchedule, WindField
+from amc.sim.noise import ColouredNoise
+from amc.sim.sensors import Readings, SensorSuite
+from amc.sim.servo import ServoBus
 
 __all__ = ["Lab", "ModelIndex", "JOINTS", "ROTORS"]
 
@@ -170,13 +171,41 @@ class Lab:
         self.rotor_thrust_cmd = np.full(4, hover_each)
         self.drag_force = np.zeros(3)
         self.diverged: str | None = None
+        self._bind_views()
+        self.readings = self._measure()
+
+    def _bind_views(self) -> None:
+        """Views into this lab's MjData that the tick reads (re-made for a clone's own MjData)."""
+        d, idx = self.data, self.idx
         # MuJoCo resets the state itself when it goes bad and only raises a warning: watch them
         self._bad = [d.warning[w] for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                              mujoco.mjtWarning.mjWARN_BADQACC)]
         self._gyro = d.sensordata[idx.gyro_adr: idx.gyro_adr + 3]
         self._accel = d.sensordata[idx.accel_adr: idx.accel_adr + 3]
         self._fingers = d.qpos[idx.qpos_fingers[0]: idx.qpos_fingers[0] + 2]
-        self.readings = self._measure()
+
+    _STATIC = frozenset({"model", "idx", "cfg", "nominal", "dt"})
+    """Attributes that never change after construction: a clone shares them."""
+    _VIEWS = frozenset({"data", "_bad", "_gyro", "_accel", "_fingers"})
+    """MjData and the views into it: copied with mj_copyData and re-bound."""
+
+    def clone(self) -> "Lab":
+        """An independent copy of the whole lab state (MuJoCo data, autopilot, servo bus, sensors and
+        every noise generator, so that the copy draws the same noise this lab will), sharing only
+        the immutable MjModel."""
+        twin: Lab = copy.deepcopy(self, {id(self.model): self.model})
+        twin._bind_views()
+        return twin
+
+    def copy_state_from(self, other: "Lab") -> None:
+        """Bring this lab (a clone of `other`) to `other`'s current state: MuJoCo's by mj_copyData,
+        the rest, noise generators included, by deep copy. Cheaper than a new clone per call."""
+        mujoco.mj_copyData(self.data, other.model, other.data)
+        memo = {id(other.model): other.model}
+        for k, v in other.__dict__.items():
+            if k not in self._STATIC and k not in self._VIEWS:
+                setattr(self, k, copy.deepcopy(v, memo))
+        self._bind_views()
 
     # ------------------------------------------------------------------ truth
     @property
@@ -231,6 +260,14 @@ class Lab:
         return float(f[0] + f[1])
 
     # ------------------------------------------------------------------ stepping
+    def set_rotor_noise(self, cfg: RotorNoiseConfig) -> None:
+        """Change the rotor thrust noise in flight (its level; the corner stays the run's)."""
+        self.rotor_noise.set_std(cfg.relative_std * self.hover_thrust if cfg.enabled else 0.0)
+
+    def set_sensors(self, cfg: SensorConfig) -> None:
+        """Change the sensors' configuration in flight, keeping the attitude filter's state."""
+        self.sensors = self.sensors.with_config(cfg)
+
     def set_gain_scale(self, translational: float, rotational: float) -> None:
         """Retune the autopilot in flight (scales of the nominal gains)."""
         self.autopilot.set_gain_scale(translational, rotational)

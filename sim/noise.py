@@ -33,6 +33,14 @@ class ColouredNoise:
         self._block = np.empty((0, n))
         self._k = 0
 
+    def set_std(self, std: float) -> None:
+        """Change the stationary standard deviation in flight, scaling the current values with it
+        (no jump in the process's statistics; 0 silences it)."""
+        ratio = float(std) / self.std if self.std > 0 else 0.0
+        self.std = float(std)
+        self.b = self.std * math.sqrt(1.0 - self.a * self.a)
+        self.value = self.value * ratio
+
     def step(self) -> np.ndarray:
         """Advance one sample and return the current values, shape (n,)."""
         if self._k >= len(self._block):

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sim.config import SimConfigError, check_range, check_vec
+from amc.sim.config import SimConfigError, check_range, check_vec
 
 __all__ = ["PegObjects", "CLEARANCE", "MIN_POST", "place_task_objects", "has_task_objects"]
 

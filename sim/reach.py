@@ -17,7 +17,7 @@ bolted to the mount and only turns about its own axis, so it overlaps the mount 
 
 End-effector positions are returned in the arm-base frame F_Delta (site `arm_base`: x forward,
 y right, z down; see control/frames.py), computed from MuJoCo's site positions, which makes them an
-independent check of the POE model in control/kinematics.py.
+independent check of the POE model in control/arm/kinematics.py.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from assets import ROBOT_XML
+from amc.assets import ROBOT_XML
 
 __all__ = ["ReachConfig", "ReachSamples", "ReachSampler", "ReachError", "ARM_BODIES", "AIRFRAME_BODY"]
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.config import SensorConfig
+from amc.sim.config import SensorConfig
 
 __all__ = ["Readings", "SensorSuite", "quat_to_euler"]
 
@@ -93,6 +93,14 @@ class SensorSuite:
         self.roll = 0.0
         self.pitch = 0.0
         self._initialised = False
+
+    def with_config(self, cfg: SensorConfig) -> "SensorSuite":
+        """A suite with another configuration that keeps this one's generator and the attitude
+        filter's state (no jump in roll and pitch when noise is switched in flight)."""
+        new = SensorSuite(cfg, self.rng, self.dt)
+        new.roll, new.pitch = self.roll, self.pitch
+        new._initialised = self._initialised or new._initialised
+        return new
 
     def _noise(self) -> np.ndarray:
         if self._k >= len(self._block):

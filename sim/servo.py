@@ -12,7 +12,7 @@ from collections import deque
 
 import numpy as np
 
-from sim.config import ServoConfig
+from amc.sim.config import ServoConfig
 
 __all__ = ["ServoBus", "COUNTS_PER_RAD"]
 

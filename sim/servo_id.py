@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from assets import LAB_XML
-from sim.config import ServoConfig
-from sim.servo import ServoBus
+from amc.assets import LAB_XML
+from amc.sim.config import ServoConfig
+from amc.sim.servo import ServoBus
 
 __all__ = ["ServoResponse", "measure_bandwidth", "clamped_model"]
 

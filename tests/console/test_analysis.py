@@ -6,18 +6,12 @@ import numpy as np
 import pytest
 from PIL import Image
 
-import console.analysis as analysis
-from assets import ROBOT_XML
-from console.analysis import (
-    PAPER_AMPLIFICATION_CM,
-    AnalysisError,
-    amplification,
-    cache_dir,
-    compute_workspace,
-    workspace_summary,
-    write_amplification_plot,
-)
-from control.workspace import D0, SETPOINT, distance_to_border, operating_points
+import amc.console.mission.workspace as workspace_module
+import amc.console.studies.analysis as analysis
+from amc.assets import ROBOT_XML
+from amc.console.mission.workspace import cache_dir, compute_workspace, workspace_summary
+from amc.console.studies.analysis import PAPER_AMPLIFICATION_CM, AnalysisError, amplification, write_amplification_plot
+from amc.control.arm.workspace import D0, SETPOINT, distance_to_border, operating_points
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +122,7 @@ def test_compute_workspace_reads_the_cache(monkeypatch, tmp_path, cached: tuple)
     def no_sampling(*args, **kwargs):
         raise AssertionError("sampled although a cached workspace exists")
 
-    monkeypatch.setattr(analysis.ReachSampler, "sample", no_sampling)
+    monkeypatch.setattr(workspace_module.ReachSampler, "sample", no_sampling)
     again = compute_workspace(n=20000, seed=0)
     assert again.key == ws.key
     np.testing.assert_array_equal(again.region.b, ws.region.b)

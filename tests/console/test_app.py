@@ -12,16 +12,16 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-import console.app as app_mod
-from console.app import ConsoleApp, ConsoleError, check_port_free, is_loopback, make_server
-from console.commands import Start, SwitchController
-from console.mission import load_mission, parse_mission, resolve_mission
-from console.session import Session, targets
+import amc.console.web.app as app_mod
+from amc.console.live.commands import Start, SwitchController
+from amc.console.live.session import Session, targets
+from amc.console.mission.schema import load_mission, parse_mission, resolve_mission
+from amc.console.web.app import ConsoleApp, ConsoleError, check_port_free, is_loopback, make_server
 
 
 @pytest.fixture(scope="module")
 def workspace():
-    from console.analysis import compute_workspace
+    from amc.console.mission.workspace import compute_workspace
 
     return compute_workspace()
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import json
 import math
 
-from console.bench import format_bench, run_bench
-from console.cli import main
+from amc.console.cli import main
+from amc.console.studies.bench import format_bench, run_bench
 
 
 def test_bench_reports_the_qp_backends_the_loop_and_the_predictor(capsys) -> None:

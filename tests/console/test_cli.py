@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from console.cli import main
+from amc.console.cli import main
 
 METRIC_KEYS = {"mission", "controller", "predictor", "seed", "status", "sim_time_s", "wall_time_s",
                "realtime_factor", "ee_mm", "uav_mm", "uav_tilt_deg", "timing_us"}
@@ -79,7 +79,7 @@ def test_a_diverging_run_exits_3_and_keeps_its_telemetry(tmp_path: Path, capsys:
 
 
 def test_console_script_entry_point(tmp_path: Path) -> None:
-    r = subprocess.run([sys.executable, "-m", "console.cli", "run", "hold", "--duration", "0.5", "--set",
+    r = subprocess.run([sys.executable, "-m", "amc.console.cli", "run", "hold", "--duration", "0.5", "--set",
                         "metrics.start=0", "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "100%" in r.stderr  # progress is shown
@@ -109,7 +109,7 @@ def test_predictor_flag_and_non_causal_label(tmp_path: Path) -> None:
 def test_naming_the_missions_own_controller_keeps_its_parameters(tmp_path) -> None:
     """`--controller mpc` on a mission flown by the MPC keeps the mission's MPC parameters
     (peg-in-hole's tool_pitch); another controller starts from its defaults."""
-    from console.cli import main
+    from amc.console.cli import main
 
     assert main(["run", "peg-in-hole", "--controller", "mpc", "--predictor", "esn-rls", "--duration", "0.2",
                  "--quiet", "--out", str(tmp_path / "a")]) == 0

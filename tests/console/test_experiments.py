@@ -9,10 +9,17 @@ import math
 import numpy as np
 import pytest
 
-from console.cli import main
-from console.experiments import (PAPER_TABLE3, TABLES, _improvement, main_experiments, paired_mae_difference,
-                                 run_experiments, smoke_config)
-from console.plots import nice_ticks
+from amc.console.cli import main
+from amc.console.studies.experiments import (
+    PAPER_TABLE3,
+    TABLES,
+    _improvement,
+    main_experiments,
+    paired_mae_difference,
+    run_experiments,
+    smoke_config,
+)
+from amc.console.studies.plots import nice_ticks
 
 
 def test_improvement_as_the_paper_prints_it() -> None:
@@ -109,7 +116,7 @@ def test_table6_runs_do_not_depend_on_the_worker_count() -> None:
     """Two worker processes fly the same seeded runs as one process, collected in the table's order."""
     from dataclasses import replace
 
-    from console.experiments import table6_runs
+    from amc.console.studies.experiments import table6_runs
 
     cfg = replace(smoke_config(), missions=("setpoint",), seeds=(0, 1), run_duration=2.0, metrics_start=1.0)
     one = table6_runs(replace(cfg, workers=1), lambda msg: None)

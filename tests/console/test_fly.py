@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from console.mission import load_mission, resolve_mission
-from console.runner import Runner, RunResult
-from control.kinematics import ARM
+from amc.console.mission.schema import load_mission, resolve_mission
+from amc.console.run.runner import Runner, RunResult
+from amc.control.arm.kinematics import ARM
 
 pytestmark = pytest.mark.slow
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from console.mission import load_mission, resolve_mission
-from console.runner import Runner
+from amc.console.mission.schema import load_mission, resolve_mission
+from amc.console.run.runner import Runner
 
 pytestmark = pytest.mark.slow
 

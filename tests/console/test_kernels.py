@@ -9,12 +9,12 @@ import sys
 
 import pytest
 
-from console.cli import main
-from console.kernels import NUMPY_AVX512_TARGETS, _cpu_flags, pinned_environment
-from console.paths import OutputPathError, prepare_output
+from amc.console.cli import main
+from amc.console.kernels import NUMPY_AVX512_TARGETS, _cpu_flags, pinned_environment
+from amc.console.paths import OutputPathError, prepare_output
 
 HAS_AVX2 = {"avx2", "fma"} <= _cpu_flags()
-PROBE = ("import json, console.cli; from console.kernels import kernel_signature; "
+PROBE = ("import json, amc.console.cli; from amc.console.kernels import kernel_signature; "
          "print(json.dumps(kernel_signature()))")
 
 
@@ -50,7 +50,7 @@ def test_native_kernels_leave_each_library_its_choice(monkeypatch) -> None:
     monkeypatch.setenv("AMC_KERNELS", "native")
     assert pinned_environment() == {}
     sig = _signature(AMC_KERNELS="native")
-    import piqp     # the package copies the build it chose into itself, __name__ included
+    import piqp  # the package copies the build it chose into itself, __name__ included
 
     assert sig["piqp"] == piqp.__name__.rsplit(".", 1)[-1], sig
 
@@ -89,17 +89,17 @@ def test_prepare_output_refuses_with_the_option_and_the_reason(tmp_path) -> None
 def test_commands_refuse_an_unwritable_output_before_working(tmp_path, capsys, monkeypatch, argv) -> None:
     """A path under a regular file can never be made: each command says so and exits 2 before
     any flight, fit or table starts (each of those is made to fail the test here)."""
-    import console.analysis
-    import console.experiments
-    import console.runner
-    import console.train
-    import console.trials
+    import amc.console.run.runner as runner
+    import amc.console.studies.analysis as analysis
+    import amc.console.studies.experiments as experiments
+    import amc.console.studies.train as train
+    import amc.console.studies.trials as trials
 
     def no_work(*args, **kwargs):
         raise AssertionError("the work started before the output path was checked")
 
-    for module, name in ((console.train, "train"), (console.runner.Runner, "run"), (console.trials, "run_trials"),
-                         (console.experiments, "run_experiments"), (console.analysis, "amplification")):
+    for module, name in ((train, "train"), (runner.Runner, "run"), (trials, "run_trials"),
+                         (experiments, "run_experiments"), (analysis, "amplification")):
         monkeypatch.setattr(module, name, no_work)
     (tmp_path / "file").write_text("x")
     argv = [a.format(blocked=tmp_path / "file", ok=tmp_path / "ok") for a in argv]

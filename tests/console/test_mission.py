@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from console.mission import (
+from amc.console.mission.schema import (
     MissionError,
     load_mission,
     mission_from_dict,
@@ -118,9 +118,9 @@ def test_naming_another_controller_drops_the_old_ones_parameters() -> None:
 
 
 def test_a_learned_predictor_without_scikit_learn_names_the_missing_package(monkeypatch) -> None:
-    from control import predictors
+    from amc.console import registry
 
     for name in ("gpr", "svr-linear", "svr-rbf"):
-        monkeypatch.delitem(predictors.PREDICTORS, name, raising=False)
+        monkeypatch.delitem(registry.PREDICTORS, name, raising=False)
     with pytest.raises(MissionError, match=r"predictor.name = 'gpr': needs scikit-learn.*pip install"):
         load_mission(resolve_mission("setpoint"), ['predictor.name="gpr"'])

@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from console.mission import MissionError, load_mission, resolve_mission
-from console.trials import format_table, run_trial, summarise, wilson95
-from control.sequencer import PegInHoleRef
+from amc.console.mission.schema import MissionError, load_mission, resolve_mission
+from amc.console.studies.trials import format_table, run_trial, summarise, wilson95
+from amc.control.reference.sequencer import PegInHoleRef
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +22,7 @@ def peg():
 def test_shipped_peg_missions_load_and_match_the_scene(peg) -> None:
     import mujoco
 
-    from assets import asset_path
+    from amc.assets import asset_path
 
     wind = load_mission(resolve_mission("peg-in-hole-wind"))
     for m in (peg, wind):
@@ -50,9 +50,9 @@ def test_scene_field_defaults_and_is_validated(tmp_path) -> None:
 
 
 def test_initial_pose_holds_the_tool_horizontal_with_the_grasp_point_at_the_start(peg) -> None:
-    from console.mission import initial_joints
-    from control.frames import world_to_arm_base
-    from control.kinematics import ARM
+    from amc.console.mission.schema import initial_joints
+    from amc.control.arm.kinematics import ARM
+    from amc.control.frames import world_to_arm_base
 
     q = initial_joints(peg)
     assert float(q[1] + q[2] + q[3]) == pytest.approx(0.0, abs=1e-6)
@@ -105,9 +105,9 @@ def test_a_trial_succeeds_reports_the_task_and_the_arm_never_passes_through_the_
 def test_the_shipped_peg_missions_hover_with_the_tasks_in_the_middle_of_the_safe_region_along_x(peg) -> None:
     """The UAV's x swings reach about 9 cm in the wind: the objects are placed so that the end-effector
     works with at least 9 cm of the safe region (less the safe distance d0) on either side along x."""
-    from console.analysis import compute_workspace
-    from control.frames import world_to_arm_base
-    from control.mpc import MPCConfig
+    from amc.console.mission.workspace import compute_workspace
+    from amc.control.frames import world_to_arm_base
+    from amc.control.mpc.controller import MPCConfig
 
     region = compute_workspace().region
     d0 = MPCConfig().d0
@@ -123,7 +123,7 @@ def test_the_shipped_peg_missions_hover_with_the_tasks_in_the_middle_of_the_safe
 
 @pytest.mark.slow
 def test_amc_run_trials_writes_each_trial_and_the_summary(tmp_path, capsys) -> None:
-    from console.cli import main
+    from amc.console.cli import main
 
     out = tmp_path / "trials"
     rc = main(["run", "peg-in-hole", "--trials", "2", "--seed", "3", "--quiet", "--out", str(out)])
@@ -139,7 +139,7 @@ def test_amc_run_trials_writes_each_trial_and_the_summary(tmp_path, capsys) -> N
 
 
 def test_trials_rejects_a_mission_without_the_task(capsys) -> None:
-    from console.cli import main
+    from amc.console.cli import main
 
     assert main(["run", "setpoint", "--trials", "2", "--quiet"]) == 2
     assert "no peg-in-hole task" in capsys.readouterr().err

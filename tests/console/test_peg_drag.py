@@ -10,10 +10,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from console.commands import Reset, SetTarget, Start
-from console.mission import MissionError, load_mission, resolve_mission
-from console.runner import Runner
-from console.session import Session, targets
+from amc.console.live.commands import Reset, SetTarget, Start
+from amc.console.live.session import Session, targets
+from amc.console.mission.schema import MissionError, load_mission, resolve_mission
+from amc.console.run.runner import Runner
 
 PICK, HOLE = 0, 1
 
@@ -24,7 +24,7 @@ def _mission(*overrides: str):
 
 @pytest.fixture(scope="module")
 def workspace():
-    from console.analysis import compute_workspace
+    from amc.console.mission.workspace import compute_workspace
 
     return compute_workspace()
 
@@ -165,7 +165,7 @@ def test_a_set_override_places_the_objects_for_a_headless_run(workspace) -> None
 
 
 def test_a_set_override_that_overlaps_is_an_invalid_mission(workspace, tmp_path, capsys) -> None:
-    from console.cli import main
+    from amc.console.cli import main
 
     shipped = _mission().reference
     hole = np.round(np.asarray(shipped.pick) + (0.0, -0.03, -0.1), 6).tolist()
@@ -180,7 +180,7 @@ def test_a_set_override_that_overlaps_is_an_invalid_mission(workspace, tmp_path,
 # ------------------------------------------------------------------------------ the web scene
 @pytest.fixture
 def server():
-    from console.app import make_server
+    from amc.console.web.app import make_server
 
     srv = make_server("127.0.0.1", 0)
     yield srv
@@ -199,7 +199,7 @@ def _group_of(app, body: int):
 
 
 def test_dragging_the_hole_in_the_console_moves_the_drawn_cylinder(server, workspace) -> None:
-    from console.app import ConsoleApp
+    from amc.console.web.app import ConsoleApp
 
     s = Session(_mission(), safe_region=workspace.region, paced=False)
     app = ConsoleApp(server, s, workspace)
@@ -248,8 +248,8 @@ def test_dragging_the_hole_in_the_console_moves_the_drawn_cylinder(server, works
 
 
 def test_loading_a_mission_on_another_scene_redraws_the_world(server, workspace) -> None:
-    from console.app import ConsoleApp
-    from console.commands import LoadMission
+    from amc.console.live.commands import LoadMission
+    from amc.console.web.app import ConsoleApp
 
     s = Session(load_mission(resolve_mission("setpoint")), safe_region=workspace.region, paced=False)
     app = ConsoleApp(server, s, workspace)

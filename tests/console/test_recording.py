@@ -21,13 +21,12 @@ import numpy as np
 import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
-from console.cli import main
-from console.mcap_io import TOPICS, McapWriter, encode_json, read_mcap
-from console.mission import load_mission
-from console.recording import SessionRecorder, read_changes, read_telemetry
-from console.runner import Runner
-from console.session import with_target
-
+from amc.console.cli import main
+from amc.console.live.session import with_target
+from amc.console.mission.schema import load_mission
+from amc.console.record.mcap_io import TOPICS, McapWriter, encode_json, read_mcap
+from amc.console.record.recorder import SessionRecorder, read_changes, read_telemetry
+from amc.console.run.runner import Runner
 from tests.conftest import mission as shipped
 
 
@@ -37,7 +36,7 @@ def _short(name: str = "setpoint", seconds: float = 1.0, *extra: str):
 
 @pytest.fixture(scope="module")
 def region():
-    from console.analysis import compute_workspace
+    from amc.console.mission.workspace import compute_workspace
 
     return compute_workspace().region
 
@@ -158,7 +157,7 @@ def test_an_unwritable_folder_is_reported_and_the_flight_goes_on(region) -> None
 
 def test_a_full_disk_mid_run_stops_the_recording_not_the_flight(tmp_path: Path, region,
                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
-    import console.recording as recording
+    import amc.console.record.recorder as recording
 
     monkeypatch.setattr(recording, "FLUSH_PERIOD", 0.0)
     errors: list[str] = []
@@ -203,7 +202,7 @@ def test_sigkill_mid_run_leaves_a_readable_prefix(tmp_path: Path, region) -> Non
     group) once a few flushes are on disk; the file reads, and its rows are exactly the first
     rows of the same flight run here."""
     rec_dir = tmp_path / "rec"
-    cmd = [sys.executable, "-m", "console.cli", "run", "setpoint", "--duration", "30", "--quiet",
+    cmd = [sys.executable, "-m", "amc.console.cli", "run", "setpoint", "--duration", "30", "--quiet",
            "--out", str(tmp_path / "out"), "--record", str(rec_dir)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     try:
@@ -250,13 +249,15 @@ def test_cli_record_then_report(tmp_path: Path, capsys: pytest.CaptureFixture) -
     assert f"| end-effector | {metrics['ee_mm']['kappa']:.2f} | {metrics['ee_mm']['mu']:.2f}" in text
 
 
-def test_cli_record_into_an_unwritable_folder_still_flies(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+def test_cli_record_into_an_unwritable_folder_refuses_before_flying(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """A session folder that can never be made is refused at once (exit 2), not after the flight;
+    a recording that fails later (a full disk) is printed and the run goes on (SessionRecorder)."""
     code = main(["run", "hold", "--duration", "0.5", "--set", "metrics.start=0.1", "--out", str(tmp_path),
                  "--quiet", "--record", "/dev/null/rec"])
-    assert code == 0
+    assert code == 2
     err = capsys.readouterr().err
-    assert "amc: recording failed: cannot write the session folder '/dev/null/rec'" in err
-    assert (tmp_path / "metrics.json").is_file()
+    assert "amc: error: --record = '/dev/null/rec': cannot create the folder" in err
+    assert not (tmp_path / "metrics.json").exists()
 
 
 def test_report_of_a_folder_without_telemetry_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
@@ -277,8 +278,8 @@ def test_changes_toml_is_valid_toml_without_changes(tmp_path: Path, region) -> N
 def test_recording_a_live_console_session_from_another_thread(tmp_path: Path, region) -> None:
     """What the web console does: the simulation thread ticks, a GUI thread starts the recorder
     in flight, the operator drags the target and switches the controller, then stops."""
-    from console.commands import SetTarget, Start, SwitchController
-    from console.session import Session
+    from amc.console.live.commands import SetTarget, Start, SwitchController
+    from amc.console.live.session import Session
 
     s = Session(_short("setpoint", 20.0), safe_region=region, paced=True, speed=4.0)
     s.start()
@@ -318,7 +319,7 @@ def test_ctrl_c_ends_the_recording_with_every_file_complete(tmp_path: Path) -> N
     """SIGINT to the whole process group (a terminal's Ctrl-C): the writer process ignores it,
     the CLI stops the recorder, and every file is complete."""
     rec_dir = tmp_path / "rec"
-    proc = subprocess.Popen([sys.executable, "-m", "console.cli", "run", "setpoint", "--duration", "30", "--quiet",
+    proc = subprocess.Popen([sys.executable, "-m", "amc.console.cli", "run", "setpoint", "--duration", "30", "--quiet",
                              "--out", str(tmp_path / "out"), "--record", str(rec_dir)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     try:

@@ -15,11 +15,11 @@ from typing import Any, Iterator
 
 import pytest
 
-from console.recording import SessionRecorder
-from console.replay import ReplayServer, SceneFrames, client_build, ensure_scene, write_scene
-from console.runner import Runner
-
-from tests.conftest import chromium, mission as shipped
+from amc.console.record.recorder import SessionRecorder
+from amc.console.record.replay import ReplayServer, SceneFrames, client_build, ensure_scene, write_scene
+from amc.console.run.runner import Runner
+from tests.conftest import chromium
+from tests.conftest import mission as shipped
 
 UAV_NODE = "/mujoco/uav/opaque"
 
@@ -27,7 +27,7 @@ UAV_NODE = "/mujoco/uav/opaque"
 @pytest.fixture(scope="module")
 def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 2 s recorded setpoint flight (MPC), scene included."""
-    from console.analysis import compute_workspace
+    from amc.console.mission.workspace import compute_workspace
 
     with pytest.MonkeyPatch.context() as mp:
         if "AMC_CACHE_DIR" not in os.environ:
@@ -80,8 +80,8 @@ def test_a_static_body_moved_during_the_recording_is_moved_in_the_scene(tmp_path
     import mujoco
     import numpy as np
 
-    from assets import asset_path
-    from console.scene import BodyScene
+    from amc.assets import asset_path
+    from amc.console.record.scene import BodyScene
 
     model = mujoco.MjModel.from_xml_path(str(asset_path("lab_peg.xml")))
     data = mujoco.MjData(model)
@@ -136,6 +136,7 @@ def test_chromium_plays_the_recording_with_the_robot_moving(session: Path, brows
             assert name in nodes, name
         assert sum(1 for n in nodes if n.startswith("/mujoco/")) >= 5
         # the player applies the recorded pose updates over time: the UAV's batched positions change
+        # (waited for in the page itself: the player loops, so a second read may see the start again)
         read = (f"(() => {{ const n = window.__viserSceneTree.getState()['{UAV_NODE}'];"
                 " return Array.from(n.message.props.batched_positions); })()")
         first = page.evaluate(read)
@@ -143,7 +144,6 @@ def test_chromium_plays_the_recording_with_the_robot_moving(session: Path, brows
             f"(first) => {{ const n = window.__viserSceneTree.getState()['{UAV_NODE}'];"
             " const p = Array.from(n.message.props.batched_positions);"
             " return p.some((v, i) => Math.abs(v - first[i]) > 1e-6); }", arg=first, timeout=30_000)
-        assert page.evaluate(read) != first
     finally:
         page.close()
         srv.stop()

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from console.commands import (
+from amc.console.live.commands import (
     CommandError,
     LoadMission,
     Pause,
@@ -27,9 +27,9 @@ from console.commands import (
     SwitchPredictor,
     UpdateMPC,
 )
-from console.mission import load_mission, mission_to_toml, parse_mission, resolve_mission
-from console.runner import Runner
-from console.session import Session, comparable_metrics, target_is_safe, targets
+from amc.console.live.session import Session, comparable_metrics, target_is_safe, targets
+from amc.console.mission.schema import load_mission, mission_to_toml, parse_mission, resolve_mission
+from amc.console.run.runner import Runner
 
 
 def _mission(name: str = "setpoint", *overrides: str):
@@ -38,7 +38,7 @@ def _mission(name: str = "setpoint", *overrides: str):
 
 @pytest.fixture(scope="module")
 def region():
-    from console.analysis import compute_workspace
+    from amc.console.mission.workspace import compute_workspace
 
     return compute_workspace().region
 

@@ -10,12 +10,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from console.cli import main
-from console.train import (EVAL_HORIZONS, PLANES, STAGE_RATES, default_builders, evaluate, fit_model,
-                           format_tables, load_flights, save_flights, train)
-from control.esn import ESNHyper, ESNModel, default_model_path
-from control.predictors import PREDICTORS, PredictorContext, make_predictor
-
+from amc.console.cli import main
+from amc.console.registry import PREDICTORS, make_predictor
+from amc.console.studies.train import (
+    EVAL_HORIZONS,
+    PLANES,
+    STAGE_RATES,
+    default_builders,
+    evaluate,
+    fit_model,
+    format_tables,
+    load_flights,
+    save_flights,
+    train,
+)
+from amc.control.predict.base import PredictorContext
+from amc.control.predict.esn import ESNHyper, ESNModel, default_model_path
 from tests.conftest import mission
 
 
@@ -91,8 +101,8 @@ def test_shipped_model_loads_and_is_small() -> None:
 
 # ---------------------------------------------------------------------------- oracle
 def test_oracle_is_exact_with_a_held_command() -> None:
-    from console.oracle import OraclePredictor, attach_oracle
-    from console.runner import Runner
+    from amc.console.oracle import OraclePredictor, attach_oracle
+    from amc.console.run.runner import Runner
 
     assert "oracle" in PREDICTORS and not PREDICTORS["oracle"].causal
     runner = Runner(mission("setpoint", "duration=0.3", "metrics.start=0.05", 'controller.name="hold"'))
@@ -108,8 +118,8 @@ def test_oracle_is_exact_with_a_held_command() -> None:
 
 
 def test_unattached_oracle_says_how_to_attach() -> None:
-    import console.oracle  # noqa: F401  (registers it)
-    from control.types import Measurement
+
+    from amc.control.types import Measurement
 
     p = make_predictor("oracle", {}, PredictorContext(dt=0.002))
     z = np.zeros(3)
@@ -162,7 +172,7 @@ def test_amc_train_reproduces_the_shipped_model(tmp_path) -> None:
     shipped = ESNModel.load(shipped_path)
     meta = shipped.meta
     out = tmp_path / "m.npz"
-    cmd = [sys.executable, "-c", "import sys; from console.cli import main; sys.exit(main())", "train",
+    cmd = [sys.executable, "-c", "import sys; from amc.console.cli import main; sys.exit(main())", "train",
            "--stage-seconds", f"{meta['stage_seconds']:g}", "--seed", str(meta["seed"]), "--out", str(out), "--quiet"]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-2000:]
@@ -184,8 +194,8 @@ def test_the_model_comparison_sees_a_changed_readout() -> None:
 
 
 def test_the_circle_starts_at_its_start_angle() -> None:
-    from control.reference import CircleRef
-    from control.types import ControlConfigError
+    from amc.control.reference.trajectories import CircleRef
+    from amc.control.types import ControlConfigError
 
     c = (0.33, 0.0, 0.73)
     near = CircleRef(centre=c, plane="vertical-xz", start_angle=np.pi, stage_duration=10.0).build()
@@ -205,7 +215,7 @@ def test_the_collect_mission_holds_its_first_point_steadily() -> None:
     The shipped collect mission starts at the circle's nearest point; started at the farthest
     (start_angle 0, arm stretched 0.39 m ahead) a 2.4 Hz arm/UAV pitch oscillation grew from 10 to
     110 mm over 48 s and the vehicle crashed at 58 s (seed 1), which a 120 s stage reaches."""
-    from console.runner import Runner
+    from amc.console.run.runner import Runner
 
     r = Runner(mission("collect", "seed=1", "duration=40.0", "reference.stage_duration=40.0", "metrics.start=2.0"))
     result = r.run()

@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.baselines import Baseline1Config, Baseline2Config, BaselineI, BaselineII, sat
-from control.controllers import ControlContext, make_controller
-from control.frames import P_DELTA_FLU, arm_base_to_world
-from control.kinematics import ARM
-from control.types import ControlConfigError, Measurement, ReferenceWindow
+from amc.control.arm.kinematics import ARM
+from amc.control.controllers.base import ControlContext
+from amc.control.controllers.baselines import Baseline1Config, Baseline2Config, BaselineI, BaselineII, sat
+from amc.control.controllers.registry import make_controller
+from amc.control.frames import P_DELTA_FLU, arm_base_to_world
+from amc.control.types import ControlConfigError, Measurement, ReferenceWindow
 
 DT = 0.002
 HOVER = np.array([0.0, 0.0, 1.0])
@@ -105,7 +106,7 @@ def test_baseline_config_validation_names_field_and_range():
 
 
 def test_commands_respect_the_servo_speed_and_joint_limits():
-    from control.baselines import QDOT_MAX
+    from amc.control.controllers.baselines import QDOT_MAX
 
     c = BaselineI(Baseline1Config(beta=1e4), stub_ctx())
     dp = np.array([0.5, -0.5, 0.5])  # a huge error asks for a huge rate

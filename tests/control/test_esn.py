@@ -12,11 +12,22 @@ import math
 import numpy as np
 import pytest
 
-from control.esn import (RLS, ESNConfig, ESNHyper, ESNModel, ESNPredictor, ESNRLSConfig, ESNRLSPredictor,
-                         ModelFileError, Reservoir, ridge_readout)
-from control.predictors import PredictorContext, make_predictor
-from control.state import N_FEATURES, StateFeatures, heading_rot
-from control.types import ControlConfigError, Measurement
+from amc.control.predict.base import PredictorContext
+from amc.control.predict.esn import (
+    RLS,
+    ESNConfig,
+    ESNHyper,
+    ESNModel,
+    ESNPredictor,
+    ESNRLSConfig,
+    ESNRLSPredictor,
+    ModelFileError,
+    Reservoir,
+    ridge_readout,
+)
+from amc.control.predict.features import N_FEATURES, StateFeatures, heading_rot
+from amc.control.predict.registry import make_predictor
+from amc.control.types import ControlConfigError, Measurement
 
 CTX = PredictorContext(dt=0.002)
 

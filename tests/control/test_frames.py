@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from control.frames import (
+from amc.control.frames import (
     P_DELTA_FLU,
     arm_base_to_world,
     euler_to_mat,

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from assets import ROBOT_XML
-from control.frames import R_DELTA_FLU, quat_to_mat, world_to_arm_base
-from control.kinematics import ARM, IKError, twist_exp
+from amc.assets import ROBOT_XML
+from amc.control.arm.kinematics import ARM, IKError, twist_exp
+from amc.control.frames import R_DELTA_FLU, quat_to_mat, world_to_arm_base
 
 
 @pytest.fixture(scope="module")

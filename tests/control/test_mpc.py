@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.controllers import CONTROLLERS, ControlContext, SafeRegion, make_controller
-from control.frames import arm_base_to_world, euler_to_mat, world_to_arm_base
-from control.kinematics import ARM
-from control.mpc import MPCConfig, MPCController, damped_pinv
-from control.mpc_terms import MPCState
-from control.qp import QPProblem, QPResult, make_backend
-from control.types import ControlConfigError, Forecast, Measurement, ReferenceWindow
+from amc.control.arm.kinematics import ARM, damped_pinv
+from amc.control.controllers.base import ControlContext
+from amc.control.controllers.registry import CONTROLLERS, make_controller
+from amc.control.frames import arm_base_to_world, euler_to_mat, world_to_arm_base
+from amc.control.mpc.controller import MPCConfig, MPCController
+from amc.control.mpc.qp import QPProblem, QPResult, make_backend
+from amc.control.mpc.terms import MPCState
+from amc.control.types import ControlConfigError, Forecast, Measurement, ReferenceWindow, SafeRegion
 
 DT = 0.002
 HOVER = np.array([0.0, 0.0, 1.0])
@@ -78,7 +79,6 @@ def test_solutions_respect_bounds_and_joint_rows():
     c.recorder = []
     q_start = np.array([0.0, ARM.q_max[1] - 0.02, 0.3, -0.6])
     p_far = ARM.position(np.array([0.0, ARM.q_max[1] + 0.3, 0.3, -0.6]))
-    p_near = ARM.position(np.array([0.0, ARM.q_max[1] + 0.01, 0.3, -0.6]))
     ref = window(arm_base_to_world(p_far, HOVER, np.eye(3)))
     q = q_start.copy()
     c.reset(meas(q), ref)
@@ -324,7 +324,7 @@ class ReferenceMPC:
         qdot = jp @ self.v
         # the servos' bounds: rates scaled together to QDOT_MAX, joints stopped at their limits,
         # and then the velocity the joints really take
-        from control.kinematics import QDOT_MAX
+        from amc.control.arm.kinematics import QDOT_MAX
         scale = min(1.0, QDOT_MAX / np.max(np.abs(qdot)))
         q_next = np.clip(self.q_nom + DT * scale * qdot, ARM.q_min, ARM.q_max)
         if scale < 1.0 or np.any(q_next != self.q_nom + DT * qdot):
@@ -491,7 +491,7 @@ def test_damped_pinv_matches_the_svd_formula():
     assert np.allclose(damped_pinv(j2), j2.T @ np.linalg.inv(j2 @ j2.T + 1e-8 * np.eye(2)), atol=1e-14)
 
 
-TOOL = (-0.018, 0.0, 0.122)     # a pen's tip held in the gripper (control/sequencer.py)
+TOOL = (-0.018, 0.0, 0.122)     # a pen's tip held in the gripper (control/reference/sequencer.py)
 
 
 def test_the_mpc_tracks_the_tool_point_the_reference_names():
@@ -503,7 +503,7 @@ def test_the_mpc_tracks_the_tool_point_the_reference_names():
     q = Q0.copy()
     c.reset(meas(q), ref_ee)
     for k in range(50):
-        q_prev, q = q, c.step(meas(q, k * DT), ref_ee, None).q
+        q = c.step(meas(q, k * DT), ref_ee, None).q
     goal = arm_base_to_world(arm.position(Q0) + np.array([0.01, -0.008, 0.006]), HOVER, np.eye(3))
     ref_tip = ReferenceWindow(0.0, DT, np.tile(goal, (16, 1)), np.zeros((16, 3)), tool=TOOL)
     q_next = c.step(meas(q, 50 * DT), ref_tip, None).q
@@ -541,7 +541,7 @@ def test_with_a_tool_point_the_safe_region_still_bounds_the_end_effector():
 
 
 def test_weighted_pinv_gives_the_velocity_with_less_pitch_rate():
-    from control.mpc import weighted_pinv
+    from amc.control.mpc.controller import weighted_pinv
 
     q = np.array([0.2, 0.3, 0.4, -0.5])
     _, jv = ARM.position_and_jacobian(q)
@@ -562,7 +562,7 @@ def test_a_blocked_arm_chasing_an_unreachable_tool_point_never_commands_past_the
     walked into a singular fold and the commands grew to -60 rad. Now the nominal joint rates stay
     within QDOT_MAX, the nominal joints and the commands within the joint limits, and the counter
     says the bound acted."""
-    from control.kinematics import QDOT_MAX
+    from amc.control.arm.kinematics import QDOT_MAX
 
     tool = (-0.018, 0.0, -0.122)
     c = MPCController(MPCConfig(), ctx(None))

@@ -7,14 +7,23 @@ import math
 import numpy as np
 import pytest
 
-from control.predictors import MAX_HORIZON, PREDICTORS, PredictorContext, make_predictor, predictor_names
-from control.predictors_extra import (AR_LAGS, ARConfig, ARPredictor, LinearizedConfig, LinearizedPredictor,
-                                      discretise, fit_ar, hover_dynamics)
-from control.state import StateFeatures, euler_to_mats, quadratic_fit_weights
-from control.frames import euler_to_mat
-from control.types import ControlConfigError, Measurement
-import control.esn
-import control.predictors_extra
+import amc.control.predict.classic as classic_module
+import amc.control.predict.esn as esn_module
+from amc.control.frames import euler_to_mat
+from amc.control.predict.base import MAX_HORIZON, PredictorContext
+from amc.control.predict.classic import (
+    AR_LAGS,
+    ARConfig,
+    ARPredictor,
+    LinearizedConfig,
+    LinearizedPredictor,
+    discretise,
+    fit_ar,
+    hover_dynamics,
+)
+from amc.control.predict.features import StateFeatures, euler_to_mats, quadratic_fit_weights
+from amc.control.predict.registry import PREDICTORS, make_predictor, predictor_names
+from amc.control.types import ControlConfigError, Measurement
 
 DT = 0.002
 CTX = PredictorContext(dt=DT)
@@ -25,7 +34,7 @@ def test_registry_names() -> None:
         assert name in PREDICTORS
         assert PREDICTORS[name].causal
     assert set(predictor_names(causal_only=True)) >= {"none", "esn", "esn-rls", "ar", "linearized"}
-    assert control.esn.MAX_HORIZON == MAX_HORIZON == control.predictors_extra.MAX_HORIZON
+    assert esn_module.MAX_HORIZON == MAX_HORIZON == classic_module.MAX_HORIZON
 
 
 def test_unknown_parameter_is_named() -> None:
@@ -94,7 +103,7 @@ def test_ar_predicts_a_sinusoid() -> None:
 
 
 def test_ar_from_a_model_file_without_coefficients_names_the_command(tmp_path, rng: np.random.Generator) -> None:
-    from control.esn import ESNHyper, ESNModel, ModelFileError
+    from amc.control.predict.esn import ESNHyper, ESNModel, ModelFileError
 
     m = ESNModel(ESNHyper(n=5), np.zeros((120, 36)), np.zeros(30), np.ones(30), np.eye(36))
     m.save(tmp_path / "m.npz")
@@ -154,9 +163,9 @@ def test_linearized_rate_carries_the_attitude() -> None:
 
 
 def test_rls_switch_freezes_the_readout() -> None:
-    from control.esn import ESNRLSConfig, ESNRLSPredictor
-    from control.predictors import PredictorContext
-    from control.types import Measurement
+    from amc.control.predict.base import PredictorContext
+    from amc.control.predict.esn import ESNRLSConfig, ESNRLSPredictor
+    from amc.control.types import Measurement
 
     p = ESNRLSPredictor(ESNRLSConfig(), PredictorContext(dt=0.002))
     rng = np.random.default_rng(0)

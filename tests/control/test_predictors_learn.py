@@ -11,13 +11,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from control.frames import euler_to_mat
-from control.predictors import MAX_HORIZON, PREDICTORS, PredictorContext, make_predictor
-from control.predictors_learn import (LEARNED_PREDICTORS, LearnedConfig, LearnedHyper, LearnedModel,
-                                      LearnedPredictor, MissingDependencyError, fit_arrays, fit_components,
-                                      registry_entries, require_sklearn, sklearn_available)
-from control.state import N_FEATURES
-from control.types import ControlConfigError, Measurement
+from amc.control.frames import euler_to_mat
+from amc.control.predict.base import MAX_HORIZON, PredictorContext
+from amc.control.predict.features import N_FEATURES
+from amc.control.predict.learned import (
+    LEARNED_PREDICTORS,
+    LearnedConfig,
+    LearnedHyper,
+    LearnedModel,
+    LearnedPredictor,
+    MissingDependencyError,
+    fit_arrays,
+    fit_components,
+    registry_entries,
+    require_sklearn,
+    sklearn_available,
+)
+from amc.control.predict.registry import PREDICTORS, make_predictor
+from amc.control.types import ControlConfigError, Measurement
 
 pytest.importorskip("sklearn")
 # the GP optimiser warns when a hyperparameter reaches a bound (a linear system: an infinite length scale)

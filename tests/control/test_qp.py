@@ -5,13 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.controllers import SafeRegion
-from control.mpc import MPCQP, MPCConfig
-from control import mpc_terms
-from control.mpc_terms import ROOM_TOL, MPCState
-from control.kinematics import ARM
-from control.qp import PIQP_TOLERANCES, PiqpDenseBackend, QPProblem, _blocks, benchmark_backends, make_backend
-from control.types import ControlConfigError
+from amc.control.arm.kinematics import ARM
+from amc.control.mpc import terms as mpc_terms
+from amc.control.mpc.controller import MPCQP, MPCConfig
+from amc.control.mpc.qp import PIQP_TOLERANCES, PiqpDenseBackend, QPProblem, _blocks, benchmark_backends, make_backend
+from amc.control.mpc.terms import ROOM_TOL, MPCState
+from amc.control.types import ControlConfigError, SafeRegion
 
 DT = 0.002
 

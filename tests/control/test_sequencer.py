@@ -1,4 +1,4 @@
-"""The peg-in-hole sequencer (control/sequencer.py) on scripted measurements, and the MPC's
+"""The peg-in-hole sequencer (control/reference/sequencer.py) on scripted measurements, and the MPC's
 null-space tool-pitch task it relies on."""
 
 from __future__ import annotations
@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from control.controllers import ControlContext, SafeRegion
-from control.frames import arm_base_pose, world_to_arm_base
-from control.kinematics import ARM
-from control.mpc import MPCConfig, MPCController, pitch_task_rate
-from control.reference import GRIPPER_CLOSED, GRIPPER_OPEN, REFERENCE_KINDS
-from control.sequencer import DEFAULT_TIMEOUTS, PHASES, PegInHoleRef, PegInHoleSequencer
-from control.types import ControlConfigError, Measurement, ReferenceWindow
+from amc.control.arm.kinematics import ARM
+from amc.control.controllers.base import ControlContext
+from amc.control.frames import arm_base_pose, world_to_arm_base
+from amc.control.mpc.controller import MPCConfig, MPCController, pitch_task_rate
+from amc.control.reference.sequencer import DEFAULT_TIMEOUTS, PHASES, PegInHoleRef, PegInHoleSequencer
+from amc.control.reference.trajectories import GRIPPER_CLOSED, GRIPPER_OPEN, REFERENCE_KINDS
+from amc.control.types import ControlConfigError, Measurement, ReferenceWindow, SafeRegion
 
 tool_rotation = ARM.tool_rotation
 
@@ -64,7 +64,7 @@ def test_tool_pitch_task_holds_the_tool_down_while_the_end_effector_moves() -> N
 def test_pitch_task_rate_is_in_the_null_space() -> None:
     q = np.array([0.3, 0.4, -0.3, -1.2])
     p, jv = ARM.position_and_jacobian(q)
-    from control.mpc import damped_pinv
+    from amc.control.arm.kinematics import damped_pinv
 
     r = pitch_task_rate(q, jv, damped_pinv(jv), DOWN, 5.0)
     assert np.linalg.norm(jv @ r) < 1e-6

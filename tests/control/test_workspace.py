@@ -7,9 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from control.controllers import SafeRegion
-from control.kinematics import ARM, IKError
-from control.workspace import (
+from amc.control.arm.kinematics import ARM, IKError
+from amc.control.arm.workspace import (
     D0,
     FACE_NORMALS,
     SETPOINT,
@@ -25,7 +24,8 @@ from control.workspace import (
     scott_bandwidth,
     workspace_key,
 )
-from sim.reach import ReachSampler
+from amc.control.types import SafeRegion
+from amc.sim.reach import ReachSampler
 
 CUBE = SafeRegion(A=np.vstack([np.eye(3), -np.eye(3)]), b=np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0]))
 """The unit cube [0, 1]^3."""

@@ -27,10 +27,10 @@ def browser() -> Iterator[Any]:
 @pytest.fixture(scope="module")
 def console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     """A running console (server, app) on a free loopback port, mission 'setpoint'."""
-    from console.analysis import compute_workspace
-    from console.app import ConsoleApp, make_server
-    from console.mission import load_mission, resolve_mission
-    from console.session import Session
+    from amc.console.live.session import Session
+    from amc.console.mission.schema import load_mission, resolve_mission
+    from amc.console.mission.workspace import compute_workspace
+    from amc.console.web.app import ConsoleApp, make_server
 
     with pytest.MonkeyPatch.context() as mp:
         if "AMC_CACHE_DIR" not in os.environ:

@@ -11,7 +11,7 @@ from typing import Any, Callable
 import numpy as np
 import pytest
 
-from console.session import targets
+from amc.console.live.session import targets
 from tests.e2e.conftest import click, open_console
 
 pytestmark = pytest.mark.slow
@@ -157,7 +157,7 @@ def test_three_browsers_for_a_minute_of_flight(browser: Any) -> None:
     tightly here: this machine is shared (AMC_BENCH_UI_SECONDS sets the length, default 20 s)."""
     import os
 
-    from console.app import bench_ui
+    from amc.console.web.app import bench_ui
 
     seconds = float(os.environ.get("AMC_BENCH_UI_SECONDS", "20"))
     r = bench_ui("setpoint", clients=3, seconds=seconds, browser=browser)

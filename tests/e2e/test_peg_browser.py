@@ -20,10 +20,10 @@ HOLE_NODE = "/mujoco/hole/opaque"
 @pytest.fixture(scope="module")
 def peg_console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     """A running console on a free loopback port, mission 'peg-in-hole', paused at t = 0."""
-    from console.analysis import compute_workspace
-    from console.app import ConsoleApp, make_server
-    from console.mission import load_mission, resolve_mission
-    from console.session import Session
+    from amc.console.live.session import Session
+    from amc.console.mission.schema import load_mission, resolve_mission
+    from amc.console.mission.workspace import compute_workspace
+    from amc.console.web.app import ConsoleApp, make_server
 
     with pytest.MonkeyPatch.context() as mp:
         if "AMC_CACHE_DIR" not in os.environ:

@@ -7,14 +7,15 @@ import math
 import mujoco
 import numpy as np
 
-from sim.servo_id import clamped_model
+from amc.assets import LAB_XML
+from amc.sim.servo_id import clamped_model
 
 PEN_RADIUS = 0.0055  # 11 mm pen
 PEN_HALF_LENGTH = 0.07
 
 
 def _model_with_pen() -> tuple[mujoco.MjModel, mujoco.MjData]:
-    spec = mujoco.MjSpec.from_file(str(__import__("assets").LAB_XML))
+    spec = mujoco.MjSpec.from_file(str(LAB_XML))
     for j in list(spec.body("uav").joints):
         spec.delete(j)
     pen = spec.worldbody.add_body(name="pen")

@@ -10,9 +10,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from control.metrics import error_stats, tilt_deg
-from sim.config import FanConfig, GainPhase, LabConfig, RotorNoiseConfig, SensorConfig, SimConfigError, WindConfig
-from sim.lab import Lab
+from amc.control.metrics import error_stats, tilt_deg
+from amc.sim.config import FanConfig, GainPhase, LabConfig, RotorNoiseConfig, SensorConfig, SimConfigError, WindConfig
+from amc.sim.lab import Lab
 
 Q_SETPOINT = (-0.124, -0.231, 0.046, 0.186)  # the setpoint mission's pose
 
@@ -97,7 +97,7 @@ def test_fans_raise_the_uav_error() -> None:
 
 
 def test_fan_jet_speed_at_the_target_and_falling_with_distance() -> None:
-    from sim.disturbances import Fan
+    from amc.sim.disturbances import Fan
 
     fan = Fan(FanConfig(position=(0.0, -1.0, 1.0), target=(0.0, 0.0, 1.0), speed=6.0, turbulence=0.0),
               np.random.default_rng(0), 0.002)
@@ -133,7 +133,7 @@ def test_sensors_quantise_encoders_and_add_seeded_noise() -> None:
 def test_complementary_filter_tracks_the_true_attitude() -> None:
     r = fly(LabConfig(q0=Q_SETPOINT, seed=5), 6.0, start=1.0)
     lab = r["lab"]
-    from control.frames import quat_to_euler
+    from amc.control.frames import quat_to_euler
 
     roll, pitch, _ = quat_to_euler(lab.uav_quat)
     assert abs(lab.readings.roll - roll) < math.radians(1.5)

@@ -9,10 +9,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from assets import LAB_XML, ROBOT_XML, asset_path
-from control.frames import P_DELTA_FLU, R_DELTA_FLU
-from control.kinematics import ARM
-from sim.lab import JOINTS, ROTORS
+from amc.assets import LAB_XML, ROBOT_XML, asset_path
+from amc.control.arm.kinematics import ARM
+from amc.control.frames import P_DELTA_FLU, R_DELTA_FLU
+from amc.sim.lab import JOINTS, ROTORS
 
 TABLE_II = [  # omega_i, r_i [m] in F_Delta, link mass [kg]
     ((0, 0, 1), (0, 0, 0.077), 0.210),

@@ -10,11 +10,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from assets import asset_path
-from sim.config import LabConfig, SimConfigError
-from sim.lab import Lab
-from sim.peg_scene import CLEARANCE, PegObjects, has_task_objects, place_task_objects
-from sim.task import TaskGeometry
+from amc.assets import asset_path
+from amc.sim.config import LabConfig, SimConfigError
+from amc.sim.lab import Lab
+from amc.sim.peg_scene import CLEARANCE, PegObjects, has_task_objects, place_task_objects
+from amc.sim.task import TaskGeometry
 
 PEG_XML = asset_path("lab_peg.xml")
 TIP = 0.122

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.kinematics import ARM
-from sim.reach import ReachConfig, ReachError, ReachSampler
+from amc.control.arm.kinematics import ARM
+from amc.sim.reach import ReachConfig, ReachError, ReachSampler
 
 
 @pytest.fixture(scope="module")

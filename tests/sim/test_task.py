@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from assets import asset_path
-from sim.task import FAILURES, IN_BORE_DEPTH, TaskGeometry, TaskMonitor
+from amc.assets import asset_path
+from amc.sim.task import FAILURES, IN_BORE_DEPTH, TaskGeometry, TaskMonitor
 
 PEG_XML = asset_path("lab_peg.xml")
 
@@ -168,7 +168,7 @@ def test_pen_dropped_from_closed_fingers() -> None:
 
 
 def test_collision_of_the_arm_with_the_cylinder_is_detected_and_not_passed_through() -> None:
-    from control.kinematics import ARM
+    from amc.control.arm.kinematics import ARM
 
     m, d = _clamped()
     servos = [m.actuator(f"servo{i}").id for i in range(1, 5)]

@@ -1,0 +1,239 @@
+"""Typed commands from the web console to the simulation thread.
+
+GUI callbacks (viser's thread pool) never touch MuJoCo, the runner or the controllers: they
+validate what the user typed, build one of these small frozen dataclasses and enqueue it with
+`Session.submit`. The simulation thread drains the queue between two control ticks and applies
+each command (console/live/session.py); a command that still fails there is reported back as a
+notification and never stops the simulation.
+
+`client` is the viser client id of whoever sent the command (None: the server itself, a test or
+the CLI): replies about that command go to that client only; state changes reach every client
+through the shared GUI handles.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Union
+
+from amc.console.mission.schema import Mission
+
+__all__ = [
+    "Command",
+    "CommandError",
+    "Start",
+    "Pause",
+    "Step",
+    "Reset",
+    "SetSpeed",
+    "LoadMission",
+    "SetTarget",
+    "SwitchController",
+    "SwitchPredictor",
+    "SetPredictorFlag",
+    "UpdateMPC",
+    "SetFan",
+    "SetRotorNoise",
+    "SetSensorNoise",
+    "SetGainScale",
+    "finite",
+    "SPEED_RANGE",
+]
+
+SPEED_RANGE = (0.05, 4.0)
+"""Allowed speed factors: simulated seconds per wall second [-]."""
+
+
+class CommandError(ValueError):
+    """A command's argument is invalid; the message names the field, the value and the range."""
+
+    def __init__(self, field: str, value: object, allowed: str) -> None:
+        self.field = field
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f"{field} = {value!r}: {allowed}")
+
+
+def finite(field: str, value: Any, lo: float = -math.inf, hi: float = math.inf) -> float:
+    """`value` as a float if it is a finite number in [lo, hi]; else CommandError naming `field`."""
+    if isinstance(value, bool):
+        raise CommandError(field, value, "must be a number")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise CommandError(field, value, "must be a number") from None
+    if not math.isfinite(v):
+        raise CommandError(field, value, "must be a finite number")
+    if not lo <= v <= hi:
+        raise CommandError(field, value, f"must be in [{lo:g}, {hi:g}]")
+    return v
+
+
+@dataclass(frozen=True)
+class Start:
+    """Run (paced to real time times the speed factor)."""
+
+    client: int | None = None
+
+
+@dataclass(frozen=True)
+class Pause:
+    """Stop stepping; the state is kept."""
+
+    client: int | None = None
+
+
+@dataclass(frozen=True)
+class Step:
+    """Advance `ticks` control ticks now, then stay paused."""
+
+    ticks: int = 1
+    client: int | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.ticks, bool) or not isinstance(self.ticks, int) or not 1 <= self.ticks <= 50_000:
+            raise CommandError("ticks", self.ticks, "must be an integer in [1, 50000]")
+
+
+@dataclass(frozen=True)
+class Reset:
+    """Restart the current mission (with its edited targets and settings) from t = 0, paused."""
+
+    client: int | None = None
+
+
+@dataclass(frozen=True)
+class SetSpeed:
+    """Speed factor: simulated seconds per wall second [-]."""
+
+    factor: float
+    client: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "factor", finite("speed", self.factor, *SPEED_RANGE))
+
+
+@dataclass(frozen=True)
+class LoadMission:
+    """Replace the mission (already parsed and validated) and reset, paused."""
+
+    mission: Mission
+    client: int | None = None
+
+
+@dataclass(frozen=True)
+class SetTarget:
+    """Move one target of the reference: index 0 for a setpoint or an ellipse/circle centre,
+    the waypoint index for waypoints, 0 (pick) or 1 (hole) for the peg-in-hole task (its
+    objects move with it). Position in the world frame [m]."""
+
+    index: int
+    position: tuple[float, float, float]
+    client: int | None = None
+    dragging: bool = False
+    """Sent while a gizmo is being dragged (not its last position): a peg-in-hole object that
+    cannot go there stays where it is without a notification; the drag's end reports it."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.index, bool) or not isinstance(self.index, int) or self.index < 0:
+            raise CommandError("target index", self.index, "must be a non-negative integer")
+        if len(self.position) != 3:
+            raise CommandError("target position", self.position, "must be 3 numbers [m]")
+        p = tuple(finite(f"target position[{i}]", v, -20.0, 20.0) for i, v in enumerate(self.position))
+        object.__setattr__(self, "position", p)
+
+
+@dataclass(frozen=True)
+class SwitchController:
+    """Fly on with another registered controller, started from the current measurement."""
+
+    name: str
+    client: int | None = None
+
+
+@dataclass(frozen=True)
+class SwitchPredictor:
+    """Predict with another registered predictor, started from the current measurement."""
+
+    name: str
+    client: int | None = None
+
+
+@dataclass(frozen=True)
+class SetPredictorFlag:
+    """Set a boolean attribute of the running predictor (e.g. `rls`: online learning on/off)."""
+
+    name: str
+    value: bool
+    client: int | None = None
+
+
+@dataclass(frozen=True)
+class UpdateMPC:
+    """Change MPC config fields (`MPCConfig` names and values); applied at the next tick."""
+
+    changes: tuple[tuple[str, Any], ...]
+    client: int | None = None
+
+
+@dataclass(frozen=True)
+class SetFan:
+    """Switch fan `index` on or off and set its speed at the target point [m/s]."""
+
+    index: int
+    enabled: bool
+    speed: float
+    client: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "speed", finite(f"wind.fans[{self.index}].speed", self.speed, 0.0, 15.0))
+
+
+@dataclass(frozen=True)
+class SetRotorNoise:
+    """Rotor thrust noise on/off and its size relative to hover thrust [-]."""
+
+    enabled: bool
+    relative_std: float
+    client: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "relative_std", finite("rotor_noise.relative_std", self.relative_std, 0.0, 0.3))
+
+
+@dataclass(frozen=True)
+class SetSensorNoise:
+    """Sensor noise on (the hardware's) or off (exact sensors)."""
+
+    enabled: bool
+    client: int | None = None
+
+
+@dataclass(frozen=True)
+class SetGainScale:
+    """Scale the autopilot's translational and rotational loop gains [-] (in-flight retune)."""
+
+    translational: float
+    rotational: float
+    client: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "translational", finite("translational gain scale", self.translational, 0.3, 2.0))
+        object.__setattr__(self, "rotational", finite("rotational gain scale", self.rotational, 0.5, 1.5))
+
+
+@dataclass(frozen=True)
+class SetRecording:
+    """Start (True) or stop (False) recording the session to a folder under the recordings root."""
+
+    on: bool
+    client: int | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.on, bool):
+            raise CommandError("record", self.on, "must be true or false")
+
+
+Command = Union[Start, Pause, Step, Reset, SetSpeed, LoadMission, SetTarget, SwitchController, SwitchPredictor,
+                SetPredictorFlag, UpdateMPC, SetFan, SetRotorNoise, SetSensorNoise, SetGainScale, SetRecording]

@@ -1,0 +1,633 @@
+"""Session recordings: one folder per recorded flight.
+
+    mission.toml        the mission as flown (its state at the end: dragged targets, changed weights,
+                        switched controller), loadable by `amc run`; a comment block lists the changes
+    mission_initial.toml  the mission when the recording started (only if it changed since)
+    changes.toml        every change with its simulated time: [[changes]] t, kind, field, from, to
+    metrics.json        as `amc run` writes it
+    telemetry.mcap      every control tick, JSON channels (Foxglove, PlotJuggler): see TOPICS
+    scene.viser         the 3-D scene at 30 Hz for viser's player (`amc replay`)
+
+How it stays cheap (STYLE item 9, "batch what moves"): the runner already keeps every tick in
+its pre-allocated telemetry buffer, so a tick only copies what the buffer lacks (measured
+velocity, angular rates, the MPC's plan and status: one row of a block) and, at 30 Hz of
+simulated time, a scene frame (body poses, forecast, plan). Twice a second of wall time the
+block goes, as numpy arrays through a pipe, to a writer process (console/record/mcap_io.py's
+ProcessSink, multiprocessing 'spawn') that encodes it (one JSON message per row and topic,
+msgspec), writes it as one zstd chunk and flushes the file to the OS: a recording process killed
+with SIGKILL leaves a file that reads up to the last flush (and a writer that outlives it still
+finishes the file). At stop the writer also builds scene.viser from the frames (viser's scene
+serializer, sleeps of the frames' simulated time), so the control loop never pays for JSON or
+viser messages. `amc replay` rebuilds a missing scene.viser from the MCAP's /scene/frame topic.
+
+Failures never stop the flight: an OSError (unwritable folder, full disk) marks the recorder
+failed, `error` says why, `on_error` is called once, and the ticks go on unrecorded.
+
+Threads: `on_tick` runs on the simulation thread (a `Runner.on_tick` hook); `start`, `stop`,
+`event` and `zip_bytes` may be called from any thread (one lock).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import threading
+import time
+import zipfile
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from amc.console.mission.schema import Mission, mission_to_dict, mission_to_toml
+from amc.console.record.mcap_io import TOPICS, InlineSink, ProcessSink, read_mcap
+from amc.console.record.scene_file import SCENE_HZ
+from amc.console.run.runner import PREDICTION_HORIZONS, Runner, Telemetry, json_safe, write_metrics
+
+__all__ = [
+    "SessionRecorder",
+    "RecordingError",
+    "TOPICS",
+    "SCENE_HZ",
+    "FLUSH_PERIOD",
+    "read_telemetry",
+    "read_changes",
+    "default_session_folder",
+    "mission_phase",
+    "benchmark",
+]
+
+FLUSH_PERIOD = 0.5
+"""Wall time between two flushes of the telemetry file [s] (the issue asks for <= 1 s)."""
+
+_STATUS_FALLBACK = "fallback"
+
+
+class RecordingError(RuntimeError):
+    """A recorder call that cannot be honoured (e.g. zip_bytes while recording)."""
+
+
+def default_session_folder(mission_name: str, root: Path | str = "recordings", now: datetime | None = None) -> Path:
+    """recordings/<mission>-<YYYYmmdd-HHMMSS> (a suffix -2, -3 ... if it exists)."""
+    stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in mission_name) or "session"
+    base = Path(root) / f"{safe}-{stamp}"
+    p, i = base, 2
+    while p.exists():
+        p = base.with_name(f"{base.name}-{i}")
+        i += 1
+    return p
+
+
+def mission_phase(runner: Runner) -> str:
+    """The mission phase in words: settling / metrics window / after, gain phase, task phase,
+    waypoint."""
+    m, t = runner.mission, runner.lab.t
+    if runner.status != "ok":
+        return f"aborted: {runner.reason}"
+    end = m.metrics.end if m.metrics.end is not None else m.duration
+    parts = ["settling" if t < m.metrics.start else "metrics window" if t <= end else "after the metrics window"]
+    k = getattr(runner.lab, "gain_phase", -1)
+    if m.gain_schedule and 0 <= k < len(m.gain_schedule):
+        ph = m.gain_schedule[k]
+        parts.append(f"gains {ph.label or k} (x{ph.translational:g}/x{ph.rotational:g})")
+    traj = runner.trajectory
+    task_phase = getattr(traj, "phase", None)   # a sequenced task (peg-in-hole): its own phase
+    if isinstance(task_phase, str):
+        failure = getattr(traj, "failure", None)
+        parts.append(f"task: {task_phase}" + (f" (failed: {failure})" if failure else ""))
+    if hasattr(traj, "end_hold") and hasattr(traj, "points"):
+        i = int(np.clip(np.searchsorted(traj.end_hold, t, side="right"), 0, len(traj.points) - 1))
+        parts.append(f"waypoint {i + 1}/{len(traj.points)}")
+    return ", ".join(parts)
+
+
+def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and v:
+            out.update(_flat(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def mission_diff(old: Mission, new: Mission) -> dict[str, tuple[Any, Any]]:
+    """Changed fields, dotted key -> (old value, new value)."""
+    a, b = _flat(mission_to_dict(old)), _flat(mission_to_dict(new))
+    return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+
+
+def _reference_path(runner: Runner, max_points: int = 1500) -> np.ndarray:
+    d = runner.mission.duration
+    n = int(min(max_points, max(2, d * 25)))
+    pos, _ = runner.trajectory.sample(np.linspace(0.0, d, n))
+    return np.asarray(pos, float)
+
+
+# ------------------------------------------------------------------------------ the recorder
+class SessionRecorder:
+    """Records one flight (one Runner) into a session folder.
+
+    Args:
+        on_error: called once (from the thread that hit it) with a one-line message when the
+            recording fails; the flight goes on.
+        scene: write scene.viser at stop.
+        workspace: the arm's workspace model for the scene's point cloud (default the cached
+            `amc.console.mission.workspace.compute_workspace()`; False: no cloud).
+        background: encode and write in a separate process (default); False: in the thread
+            that flushes (tests; the control loop then pays for the encoding).
+    """
+
+    def __init__(self, on_error: Callable[[str], None] | None = None, scene: bool = True,
+                 workspace: Any = None, background: bool = True) -> None:
+        self.on_error = on_error
+        self.scene = scene
+        self.workspace = workspace
+        self.background = background
+        self.folder: Path | None = None
+        self.error: str | None = None
+        """Why the recording failed (None: it has not)."""
+        self.runner: Runner | None = None
+        self.rows = 0
+        """Control ticks recorded [-]."""
+        self.flushes = 0
+        self.info: dict[str, Any] = {}
+        """What the writer reported at stop (rows, mcap_bytes, scene_bytes, scene_s)."""
+        self.timing = {"tick_s": 0.0, "flush_s": 0.0, "stop_s": 0.0}
+        """Wall time spent in on_tick (copies and hand-overs), of which in flushes, and in stop [s]."""
+        self._lock = threading.RLock()
+        self._active = False
+        self._sink: Any = None
+        self._hook = self.on_tick
+        self._atexit = False
+
+    # -- public ------------------------------------------------------------------------------------
+    @property
+    def active(self) -> bool:
+        """Recording now."""
+        return self._active
+
+    def start(self, folder: Path | str, runner: Runner) -> bool:
+        """Start recording `runner` (from its next tick) into `folder` (created). Returns False,
+        with `error` set (and `on_error` called), if the folder or the files cannot be written;
+        the flight is unaffected either way."""
+        with self._lock:
+            if self._active:
+                raise RecordingError(f"already recording into {self.folder}")
+            self.folder = Path(folder)
+            self.runner = runner
+            self.error = None
+            self.rows = self.flushes = 0
+            self.info = {}
+            for k in self.timing:
+                self.timing[k] = 0.0
+            self._events: list[tuple[float, str, str, dict[str, Any]]] = []
+            self._changes: list[dict[str, Any]] = []
+            self._phases: list[tuple[float, str]] = []
+            self._refs: list[tuple[float, np.ndarray]] = []
+            self._mission0 = self._mission = runner.mission
+            self._ctrl_name, self._pred_name = runner.controller_name, runner.predictor_name
+            self._k_done = runner.telemetry.k
+            self._cap = 1024
+            self._x = np.full((self._cap, 11), np.nan)
+            self._obj: list[tuple[Any, str, str, str]] = []
+            self._n = 0
+            self._phase = ""
+            self._status = "-"
+            self._next_frame = -math.inf
+            self._new_frames()
+            lab = runner.lab
+            self._wall0 = time.perf_counter()
+            self._last_flush = self._wall0
+            try:
+                self.folder.mkdir(parents=True, exist_ok=True)
+                (self.folder / "mission.toml").write_text(self._mission_text(runner.mission, []))
+                meta = self._meta(runner)
+                path = self.folder / "telemetry.mcap"
+                self._sink = ProcessSink(path, meta) if self.background else InlineSink(path, meta)
+            except OSError as exc:
+                self._fail(f"cannot write the session folder {str(self.folder)!r}: {exc.strerror or exc}")
+                return False
+            self._active = True
+            self._add_event(lab.t, "start", f"recording {runner.mission.name} with {runner.controller_name}", {})
+            self._refs.append((float(lab.t), _reference_path(runner)))
+            runner.on_tick = runner.on_tick + [self._hook]   # a new list: a running loop keeps its own
+            if not self._atexit:
+                import atexit
+                import weakref
+
+                ref = weakref.ref(self)
+                atexit.register(lambda: ref() is not None and ref().stop())   # a clean end on exit
+                self._atexit = True
+            return True
+
+    def event(self, kind: str, text: str, detail: dict[str, Any] | None = None, t: float | None = None) -> None:
+        """Record an event (e.g. kind 'operator', text 'fan 1 on'); `t` defaults to now [s sim].
+        Mission changes, controller and predictor switches, QP fallbacks and failures are
+        detected by the recorder itself."""
+        with self._lock:
+            if self._active and self.runner is not None:
+                self._add_event(self.runner.lab.t if t is None else t, kind, text, dict(detail or {}))
+
+    def stop(self, metrics: dict[str, Any] | None = None) -> Path | None:
+        """End the recording: the last rows, the MCAP summary, mission.toml, changes.toml,
+        metrics.json (`metrics`, default the runner's metrics now) and scene.viser. Blocks until
+        the files are complete (scene.viser: ~1 s per minute recorded, in the writer process).
+        Returns the folder (None if never started). Safe to call twice."""
+        w0 = time.perf_counter()
+        with self._lock:
+            if self.runner is None or self.folder is None:
+                return None
+            if not self._active:
+                return self.folder
+            runner = self.runner
+            runner.on_tick = [f for f in runner.on_tick if f is not self._hook]
+            t = float(runner.lab.t)
+            if runner.status != "ok":
+                self._add_event(t, "failure", runner.reason, {"status": runner.status})
+            self._detect_changes(runner)
+            self._add_event(t, "stop", f"{self.rows} ticks recorded", {})
+            self._flush()
+            self._active = False
+            sink, self._sink = self._sink, None
+            if self.error is None and sink is not None:
+                try:
+                    self.info = sink.finish(scene=self.scene)
+                except OSError as exc:
+                    self._fail(f"cannot finish the recording: {exc.strerror or exc}")
+            elif sink is not None:
+                sink.close()
+            if self.error is None:
+                try:
+                    if metrics is None:
+                        metrics = runner.metrics(time.perf_counter() - self._wall0)
+                    self._write_files(runner, metrics)
+                except OSError as exc:
+                    self._fail(f"cannot write the session files: {exc.strerror or exc}")
+            self.timing["stop_s"] = time.perf_counter() - w0
+            return self.folder
+
+    def zip_bytes(self) -> bytes:
+        """The stopped session folder as one zip (for a browser download)."""
+        with self._lock:
+            if self._active:
+                raise RecordingError("stop the recording before downloading it")
+            if self.folder is None or not self.folder.is_dir():
+                raise RecordingError("nothing recorded yet")
+            return zip_folder(self.folder)
+
+    @property
+    def zip_name(self) -> str:
+        """File name for the download, e.g. 'setpoint-20260101-120000.zip'."""
+        return f"{self.folder.name if self.folder else 'session'}.zip"
+
+    # -- the tick hook (simulation thread) -----------------------------------------------------------
+    def on_tick(self, runner: Runner) -> None:
+        """Runner.on_tick hook: copy what the telemetry buffer lacks; hand a block to the writer
+        twice a second."""
+        if not self._active or runner is not self.runner:
+            return
+        c0 = time.perf_counter()
+        with self._lock:
+            if not self._active:
+                return
+            i = self._n
+            if self.rows == 0:   # started from another thread between two ticks: align on this row
+                self._k_done = runner.telemetry.k - 1
+            if i >= self._cap:
+                self._grow()
+            lab = runner.lab
+            ctrl = runner.controller
+            ctrl = getattr(ctrl, "inner", ctrl)
+            row = self._x[i]
+            # measured velocity of this tick; true body rates and gyro as of the next tick
+            np.concatenate((runner.last_measurement.uav_vel, lab.data.qvel[3:6], lab.readings.gyro), out=row[:9])
+            status = getattr(ctrl, "last_status", None)
+            if status is not None:
+                row[9] = ctrl.last_solve_us
+                row[10] = ctrl.last_refinements
+                self._obj.append((ctrl.last_plan, status, runner.controller_name, runner.predictor_name))
+                if status == _STATUS_FALLBACK and self._status != _STATUS_FALLBACK:
+                    self._add_event(lab.t, "qp_fallback", "the MPC held its last feasible plan", {})
+                self._status = status
+            else:
+                row[9] = row[10] = math.nan
+                self._obj.append((None, "-", runner.controller_name, runner.predictor_name))
+            self._n = i + 1
+            self.rows += 1
+            if runner.mission is not self._mission or runner.controller_name != self._ctrl_name \
+                    or runner.predictor_name != self._pred_name:
+                self._detect_changes(runner)
+            if lab.t >= self._next_frame:
+                self._capture_frame(runner, ctrl)
+            if c0 - self._last_flush >= FLUSH_PERIOD:
+                f0 = time.perf_counter()
+                self._flush()
+                self.timing["flush_s"] += time.perf_counter() - f0
+        self.timing["tick_s"] += time.perf_counter() - c0
+
+    # -- internals -----------------------------------------------------------------------------------
+    def _grow(self) -> None:
+        x = np.full((2 * self._cap, self._x.shape[1]), np.nan)
+        x[: self._cap] = self._x
+        self._x, self._cap = x, 2 * self._cap
+
+    def _new_frames(self) -> None:
+        self._fr: dict[str, list[Any]] = {k: [] for k in ("t", "xpos", "xquat", "ee", "ee_ref", "forecast", "plan_y",
+                                                          "plan_fp", "plan_frot")}
+
+    def _fail(self, message: str) -> None:
+        if self.error is not None:
+            return
+        self.error = message
+        self._active = False
+        if self._sink is not None:
+            self._sink.close()
+            self._sink = None
+        if self.runner is not None:
+            self.runner.on_tick = [f for f in self.runner.on_tick if f is not self._hook]
+        if self.on_error is not None:
+            try:
+                self.on_error(message)
+            except Exception:   # a reporting callback must not break the flight
+                pass
+
+    def _add_event(self, t: float, kind: str, text: str, detail: dict[str, Any]) -> None:
+        self._events.append((float(t), kind, text, json_safe(detail)))
+
+    def _detect_changes(self, runner: Runner) -> None:
+        t = float(runner.lab.t)
+        if runner.mission is not self._mission:
+            diff = mission_diff(self._mission, runner.mission)
+            for k, (a, b) in diff.items():
+                self._changes.append({"t": t, "kind": "mission", "field": k, "from": a, "to": b})
+            if diff:
+                self._add_event(t, "mission_change", ", ".join(diff),
+                                {k: {"from": a, "to": b} for k, (a, b) in diff.items()})
+            self._mission = runner.mission
+            if any(k.startswith("reference.") for k in diff):
+                self._refs.append((t, _reference_path(runner)))
+        for attr, kind, fld in (("controller_name", "controller", "controller.name"),
+                                ("predictor_name", "predictor", "predictor.name")):
+            mine = "_ctrl_name" if kind == "controller" else "_pred_name"
+            old, new = getattr(self, mine), getattr(runner, attr)
+            if new != old:
+                self._changes.append({"t": t, "kind": kind, "field": fld, "from": old, "to": new})
+                self._add_event(t, f"{kind}_switch", f"{old} -> {new}", {"from": old, "to": new})
+                setattr(self, mine, new)
+
+    def _capture_frame(self, runner: Runner, ctrl: Any) -> None:
+        lab, fr = runner.lab, self._fr
+        t = float(lab.t)
+        self._next_frame = (math.floor(t * SCENE_HZ + 1e-9) + 1) / SCENE_HZ
+        k = runner.telemetry.k
+        fr["t"].append(t)
+        fr["xpos"].append(lab.data.xpos.copy())
+        fr["xquat"].append(lab.data.xquat.copy())
+        fr["ee"].append(np.array(lab.ee_pos))
+        fr["ee_ref"].append(np.array(runner.telemetry.arrays["ee_ref"][k - 1]) if k > 0 else np.array(lab.ee_pos))
+        fc = getattr(runner, "last_forecast", None)
+        fpos = np.array(fc.pos) if fc is not None else np.array(lab.uav_pos)[None, :]
+        fr["forecast"].append(fpos)
+        if fc is not None and hasattr(ctrl, "last_prediction"):
+            y = np.array(ctrl.last_prediction)
+            n = min(len(y), len(fc.pos))
+            fr["plan_y"].append(y[:n])
+            fr["plan_fp"].append(fpos[:n])
+            fr["plan_frot"].append(np.array(fc.rot[:n]))
+        else:
+            fr["plan_y"].append(np.zeros((0, 3)))
+            fr["plan_fp"].append(np.zeros((0, 3)))
+            fr["plan_frot"].append(np.zeros((0, 3, 3)))
+        phase = mission_phase(runner)
+        if phase != self._phase:
+            self._phase = phase
+            self._phases.append((t, phase))
+
+    def _meta(self, runner: Runner) -> dict[str, Any]:
+        lab = runner.lab
+        names = [lab.model.body(b).name or f"body{b}" for b in range(lab.model.nbody)]
+        scene = None
+        if self.scene:
+            ws = self._workspace()
+            scene = {"path": str(self.folder / "scene.viser"), "model": lab.model, "body_names": names,
+                     "workspace": (np.asarray(ws.points), np.asarray(ws.density)) if ws is not None else None,
+                     "hover": tuple(runner.mission.hover), "yaw": float(runner.mission.yaw)}
+        return {
+            "spec": dict(Telemetry.SPEC), "horizons": list(PREDICTION_HORIZONS),
+            "carry": np.concatenate((lab.data.qvel[3:6], lab.readings.gyro)), "scene": scene,
+            "metadata": {
+                "session": {"mission": runner.mission.name, "controller": runner.controller_name,
+                            "predictor": runner.predictor_name, "seed": str(runner.mission.seed), "dt": repr(runner.dt),
+                            "started": datetime.now().isoformat(timespec="seconds"), "start_t": repr(float(lab.t)),
+                            "prediction_horizons": ",".join(str(h) for h in PREDICTION_HORIZONS)},
+                "mission": {"toml": mission_to_toml(runner.mission)},
+                "scene": {"body_names": ",".join(names), "scene_hz": repr(SCENE_HZ)},
+                "units": {k: v for k, v in Telemetry.UNITS.items()},
+            },
+        }
+
+    def _flush(self) -> None:
+        """Hand the rows, events and frames gathered since the last flush to the writer."""
+        self._last_flush = time.perf_counter()
+        r, sink = self.runner, self._sink
+        if sink is None or self.error is not None or r is None:
+            return
+        k0 = self._k_done
+        n = min(self._n, r.telemetry.k - k0)
+        objs = self._obj[:n]
+        plans: Any = [o[0] for o in objs]
+        try:
+            plans = np.array(plans, float) if n and all(p is not None for p in plans) else plans
+        except ValueError:   # horizons changed inside the block
+            pass
+        fr = self._fr
+        frames = None
+        if fr["t"]:
+            frames = dict(fr)
+            frames["xpos"] = np.array(fr["xpos"])
+            frames["xquat"] = np.array(fr["xquat"])
+            frames["ee"] = np.array(fr["ee"])
+            frames["ee_ref"] = np.array(fr["ee_ref"])
+        block = {"tel": r.telemetry.buffer[k0:k0 + n].copy(), "x": self._x[:n].copy(), "plans": plans,
+                 "status": [o[1] for o in objs], "ctrl": [o[2] for o in objs], "pred": [o[3] for o in objs],
+                 "events": self._events, "phases": self._phases, "refs": self._refs, "frames": frames}
+        self._events, self._phases, self._refs = [], [], []
+        self._new_frames()
+        rest = self._n - n
+        if rest > 0:   # rows whose telemetry is not there yet (not in practice): keep them
+            self._x[:rest] = self._x[n:self._n]
+        self._n = rest
+        self._obj = self._obj[n:]
+        self._k_done = k0 + n
+        try:
+            sink.send(block)
+            self.flushes += 1
+        except OSError as exc:
+            self._fail(f"cannot write telemetry.mcap: {exc.strerror or exc} (recording stopped, the flight goes on)")
+
+    def _mission_text(self, mission: Mission, changes: list[dict[str, Any]]) -> str:
+        head = ["# The mission as flown, recorded by `amc` (load it with `amc run mission.toml`)."]
+        if changes:
+            head.append("# It is the state at the end; changes during the flight (also in changes.toml):")
+            for c in changes:
+                head.append(f"#   t = {c['t']:8.3f} s  {c['field']}: {c['from']!r} -> {c['to']!r}")
+        return "\n".join(head) + "\n\n" + mission_to_toml(mission)
+
+    def _write_files(self, runner: Runner, metrics: dict[str, Any]) -> None:
+        import tomli_w
+
+        assert self.folder is not None
+        (self.folder / "mission.toml").write_text(self._mission_text(runner.mission, self._changes))
+        if self._changes:
+            (self.folder / "mission_initial.toml").write_text(
+                "# The mission when the recording started (see changes.toml)\n\n" + mission_to_toml(self._mission0))
+        doc = {"changes": [{k: v for k, v in json_safe(c).items() if v is not None} for c in self._changes]}
+        (self.folder / "changes.toml").write_text(
+            "# Changes during the recorded flight: t [s simulated], kind, field, from, to\n" + tomli_w.dumps(doc))
+        write_metrics(metrics, self.folder / "metrics.json")
+
+    def _workspace(self) -> Any:
+        if self.workspace is False:
+            return None
+        if self.workspace is None:
+            from amc.console.mission.workspace import compute_workspace
+
+            self.workspace = compute_workspace()
+        return self.workspace
+
+
+def zip_folder(folder: Path) -> bytes:
+    """A folder's files as one zip (deflated; the folder name as the top directory)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as z:
+        for p in sorted(folder.rglob("*")):
+            if p.is_file():
+                z.write(p, arcname=f"{folder.name}/{p.relative_to(folder)}")
+    return buf.getvalue()
+
+
+# ------------------------------------------------------------------------------ reading back
+_TELEMETRY_FIELDS = {
+    # Telemetry-like name: (topic, field, width)
+    "t": ("/uav/state", "t"), "uav_pos": ("/uav/state", "true.position"), "uav_quat": ("/uav/state", "true.orientation"),
+    "uav_vel": ("/uav/state", "true.linear_velocity"), "uav_omega": ("/uav/state", "true.angular_velocity"),
+    "uav_pos_meas": ("/uav/state", "measured.position"), "uav_rpy_meas": ("/uav/state", "measured.rpy"),
+    "uav_vel_meas": ("/uav/state", "measured.linear_velocity"), "gyro": ("/uav/state", "measured.angular_velocity"),
+    "imu_rp": ("/uav/state", "measured.imu_roll_pitch"), "rotor_cmd": ("/uav/state", "rotor_thrust_cmd"),
+    "wind": ("/uav/state", "wind"), "drag": ("/uav/state", "drag"),
+    "q": ("/arm/joints", "position"), "qd": ("/arm/joints", "velocity"), "q_meas": ("/arm/joints", "measured"),
+    "q_cmd": ("/arm/joints", "command"), "servo_target": ("/arm/joints", "servo_target"),
+    "gripper": ("/arm/joints", "gripper"), "gripper_cmd": ("/arm/joints", "gripper_command"),
+    "ee_ref": ("/ee", "desired"), "ee_pos": ("/ee", "actual"), "ee_err_mm": ("/ee", "error_mm"),
+    "solve_us": ("/controller", "solve_us"), "refinements": ("/controller", "refinements"),
+    "controller_us": ("/controller", "controller_us"), "tick_us": ("/controller", "tick_us"),
+    "qp_status": ("/controller", "status"), "controller": ("/controller", "name"),
+    "forecast_pos": ("/predictor", "position"), "forecast_rpy": ("/predictor", "rpy"),
+    "predictor_us": ("/predictor", "predictor_us"), "predictor": ("/predictor", "name"),
+}
+
+
+def read_telemetry(path: Path | str) -> dict[str, Any]:
+    """telemetry.mcap (complete or cut short) as numpy arrays named like `Telemetry`'s signals
+    (plus uav_omega, uav_vel_meas, gyro, ee_err_mm, solve_us, qp_status, controller, ...), one row
+    per recorded tick, rows shared by every control-rate topic (the shortest wins when a file was
+    cut inside a flush). forecast_pos / forecast_rpy have shape (n, 4, 3). Also: 'events' (list of
+    dicts), 'phases' (list of (t, phase)), 'truncated' (bool), 'metadata'."""
+    d = read_mcap(path, keep_messages=("/events", "/mission/phase"))
+    n = min((d.counts.get(tp, 0) for tp in ("/uav/state", "/arm/joints", "/ee", "/controller", "/predictor")),
+            default=0)
+    out: dict[str, Any] = {}
+    for name, (topic, fld) in _TELEMETRY_FIELDS.items():
+        col = d.topics.get(topic, {}).get(fld)
+        if col is None:
+            out[name] = np.zeros((0,))
+            continue
+        out[name] = col[:n] if isinstance(col, np.ndarray) else np.asarray(col[:n], float)
+    plan = d.topics.get("/controller", {}).get("plan")
+    out["plan"] = plan[:n] if plan is not None else []
+    out["events"] = d.messages.get("/events", [])
+    out["phases"] = [(m["t"], m["phase"]) for m in d.messages.get("/mission/phase", [])]
+    out["truncated"] = d.truncated
+    out["metadata"] = d.metadata
+    return out
+
+
+def read_changes(folder: Path | str) -> list[dict[str, Any]]:
+    """changes.toml of a session folder (empty if none)."""
+    import tomllib
+
+    p = Path(folder) / "changes.toml"
+    if not p.is_file():
+        return []
+    return list(tomllib.loads(p.read_text()).get("changes", []))
+
+
+# ------------------------------------------------------------------------------ benchmark
+def benchmark(mission: str = "setpoint", controller: str = "mpc", seconds: float = 60.0, repeats: int = 1,
+              background: bool = True, out: Any = None) -> dict[str, Any]:
+    """Fly the same mission unpaced without and with recording (`repeats` pairs, the best of
+    each kept) and print the control loop's time both ways: wall time and the loop thread's CPU
+    time (the writer process runs on another core), the recorder's share, the stop time and the
+    files' sizes."""
+    import sys
+    import tempfile
+
+    from amc.console.mission.schema import load_mission, resolve_mission
+    from amc.console.mission.workspace import compute_workspace
+
+    out = out or sys.stdout
+    ws = compute_workspace()
+    m = load_mission(resolve_mission(mission), [f'controller.name="{controller}"', f"duration={seconds}",
+                                                f"metrics.start={min(10.0, 0.25 * seconds)}"])
+    runs: dict[str, list[tuple[float, float]]] = {"base": [], "rec": []}
+    stop_s, info, timing, sizes = [], {}, {}, {}
+    for _ in range(repeats):
+        for mode in ("base", "rec"):
+            r = Runner(m, safe_region=ws.region)
+            rec = None
+            with tempfile.TemporaryDirectory() as tmp:
+                if mode == "rec":
+                    rec = SessionRecorder(workspace=ws, background=background)
+                    if not rec.start(Path(tmp) / "s", r):
+                        raise RuntimeError(rec.error)
+                w0, c0 = time.perf_counter(), time.thread_time()
+                r.run()
+                runs[mode].append((time.perf_counter() - w0, time.thread_time() - c0))
+                if rec is not None:
+                    s0 = time.perf_counter()
+                    folder = rec.stop()
+                    stop_s.append(time.perf_counter() - s0)
+                    if rec.error:
+                        raise RuntimeError(rec.error)
+                    info, timing = dict(rec.info), dict(rec.timing)
+                    sizes = {p.name: p.stat().st_size for p in sorted(folder.iterdir())}
+    bw, bc = min(w for w, _ in runs["base"]), min(c for _, c in runs["base"])
+    rw, rc = min(w for w, _ in runs["rec"]), min(c for _, c in runs["rec"])
+    res = {"mission": mission, "controller": controller, "seconds": seconds, "ticks": r.telemetry.k,
+           "loop_wall_s": bw, "loop_wall_recording_s": rw, "loop_cpu_s": bc, "loop_cpu_recording_s": rc,
+           "wall_overhead": rw / bw - 1.0, "cpu_overhead": rc / bc - 1.0,
+           "recorder_in_loop_s": timing.get("tick_s", math.nan), "stop_s": min(stop_s), "info": info,
+           "sizes": sizes}
+    print(f"{mission} [{controller}] {seconds:g} s simulated, {res['ticks']} ticks, unpaced, best of {repeats}:\n"
+          f"  control loop wall time {bw:.2f} s -> {rw:.2f} s recording ({100 * res['wall_overhead']:+.1f} %)\n"
+          f"  control loop thread CPU {bc:.2f} s -> {rc:.2f} s recording ({100 * res['cpu_overhead']:+.1f} %); "
+          f"the recorder's hook itself: {res['recorder_in_loop_s']:.2f} s "
+          f"({100 * res['recorder_in_loop_s'] / bw:.1f} % of the loop)\n"
+          f"  writer process CPU: {info.get('writer_cpu_s', math.nan):.2f} s for the telemetry "
+          f"({100 * info.get('writer_cpu_s', math.nan) / bc:.1f} % of the loop's CPU), "
+          f"{info.get('writer_cpu_total_s', math.nan):.2f} s with scene.viser\n"
+          f"  stop (summary + scene.viser in the writer process): {res['stop_s']:.2f} s\n"
+          "  files: " + ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in sizes.items()), file=out)
+    return res
+
+
+if __name__ == "__main__":   # python -m console.recording [seconds] [controller] [repeats]
+    import sys
+
+    benchmark(seconds=float(sys.argv[1]) if len(sys.argv) > 1 else 60.0,
+              controller=sys.argv[2] if len(sys.argv) > 2 else "mpc",
+              repeats=int(sys.argv[3]) if len(sys.argv) > 3 else 1)

@@ -1,0 +1,164 @@
+"""scene.viser: a recording's scene frames played back in viser's own client.
+
+`write_scene` turns recorded `SceneFrames` into the .viser file with viser's scene serializer
+(`ViserServer.get_scene_serializer()`, `insert_sleep(dt)` between frames of simulated time,
+`serialize()`): a private server on a free loopback port that no client ever sees builds the
+scene through the public scene API (amc.console.record.scene's batched bodies included).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SceneFrames", "write_scene", "SCENE_HZ", "TRAIL_SECONDS", "WORKSPACE_POINTS"]
+
+SCENE_HZ = 30.0
+"""Scene frames per second of simulated time [Hz]."""
+TRAIL_SECONDS = 0.5
+"""The end-effector's path in the scene is added in pieces of this much simulated time [s]."""
+WORKSPACE_POINTS = 4000
+"""Points of the workspace cloud drawn in the replay (evenly subsampled)."""
+
+
+@dataclass
+class SceneFrames:
+    """Scene frames of one recording (what scene.viser plays)."""
+
+    body_names: list[str]
+    t: list[float] = field(default_factory=list)
+    xpos: list[np.ndarray] = field(default_factory=list)
+    """Body positions per frame, shape (nbody, 3) [m]."""
+    xquat: list[np.ndarray] = field(default_factory=list)
+    """Body orientations per frame (w, x, y, z), shape (nbody, 4)."""
+    ee: list[np.ndarray] = field(default_factory=list)
+    ee_ref: list[np.ndarray] = field(default_factory=list)
+    forecast: list[np.ndarray] = field(default_factory=list)
+    """Predicted UAV positions, shape (N, 3) [m]."""
+    plan: list[np.ndarray] = field(default_factory=list)
+    """The MPC's end-effector path in the world, shape (N, 3) [m], or (0, 3)."""
+    references: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    """(time [s], reference path (M, 3) [m]) at the start and after each change."""
+
+
+
+# ------------------------------------------------------------------------------ scene.viser
+def _segments(p: np.ndarray) -> np.ndarray:
+    p = np.asarray(p, np.float32)
+    if len(p) < 2:
+        p = np.vstack((p, p)) if len(p) else np.zeros((2, 3), np.float32)
+    return np.stack((p[:-1], p[1:]), axis=1)
+
+
+def _moved(frames: SceneFrames, i: int, ids: np.ndarray, tol: float = 1e-6) -> bool:
+    """Whether any of the bodies `ids` moved between frame i - 1 and frame i."""
+    return bool(np.max(np.abs(frames.xpos[i][ids] - frames.xpos[i - 1][ids]), initial=0.0) > tol
+                or np.max(np.abs(frames.xquat[i][ids] - frames.xquat[i - 1][ids]), initial=0.0) > tol)
+
+
+def write_scene(path: Path | str, model: Any, frames: SceneFrames, workspace: Any = None,
+                hover: tuple[float, float, float] = (0.0, 0.0, 1.0), yaw: float = 0.0) -> Path:
+    """Write scene.viser from recorded frames: the MuJoCo bodies (batched, console/record/scene.py; the
+    bodies welded to the world re-posed in the frame where the recording shows them moved), the
+    reference path (redrawn after each change), the end-effector's path so far, the
+    forecast, the MPC's plan and the workspace cloud (once), with sleeps of the frames'
+    simulated time so viser's player runs at the real pace. Uses a private viser server on a
+    free loopback port that no client ever sees.
+
+    Args:
+        model: the MuJoCo model the frames' bodies belong to.
+        workspace: anything with `points` (K, 3) in F_Delta [m] and `density` (K,), or None.
+        hover, yaw: the nominal hover pose [m], [rad] the workspace cloud is placed at.
+    """
+    import viser
+
+    from amc.console.record.scene import BodyScene
+
+    path = Path(path)
+    with contextlib.redirect_stdout(io.StringIO()):   # viser prints a banner whatever `verbose` says
+        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        sc = server.scene
+        n = len(frames.t)
+        if n == 0:
+            raise ValueError("no scene frames recorded")
+        server.initial_camera.position = (1.25, -1.15, 1.3)
+        server.initial_camera.look_at = (0.2, 0.0, 0.85)
+        sc.add_grid("/grid", width=8.0, height=8.0, cell_size=0.25, section_size=1.0, position=(0.0, 0.0, 0.001))
+        bodies = BodyScene(sc, model, frames.xpos[0], frames.xquat[0], root="/mujoco")
+        if workspace is not None:
+            from amc.control.frames import arm_base_pose, euler_to_mat, mat_to_quat
+
+            origin, rot = arm_base_pose(np.asarray(hover, float), euler_to_mat(0.0, 0.0, float(yaw)))
+            pts, dens = np.asarray(workspace.points, np.float32), np.asarray(workspace.density, float)
+            if len(pts) > WORKSPACE_POINTS:   # a light cloud: the arm stays visible through it
+                keep = np.linspace(0, len(pts) - 1, WORKSPACE_POINTS).astype(int)
+                pts, dens = pts[keep], dens[keep]
+            dn = (dens - dens.min()) / max(1e-12, float(np.ptp(dens)))
+            cols = (np.stack([0.55 + 0.45 * dn, 0.75 - 0.35 * dn, 1.0 - 0.6 * dn], axis=1) * 255).astype(np.uint8)
+            sc.add_point_cloud("/workspace", points=pts, colors=cols,
+                               point_size=0.002, point_shape="circle", position=tuple(float(v) for v in origin),
+                               wxyz=tuple(float(v) for v in mat_to_quat(rot)))
+        refs = list(frames.references)
+        ref_i = 0
+        h_ref = None
+
+        def draw_ref(points: np.ndarray) -> Any:
+            return sc.add_line_segments("/trajectories/reference", points=_segments(points), colors=(220, 40, 40),
+                                        thickness=1.5, thickness_units="screen")
+
+        if refs and refs[0][0] <= frames.t[0] + 1e-9:
+            h_ref = draw_ref(refs[0][1])
+            ref_i = 1
+        f0 = np.asarray(frames.forecast[0], np.float32)
+        h_fc = sc.add_point_cloud("/uav_forecast", points=f0, colors=(255, 140, 0), point_size=0.008,
+                                  point_shape="circle")
+        p0 = frames.plan[0] if len(frames.plan) and len(frames.plan[0]) else frames.ee[0][None, :]
+        h_plan = sc.add_point_cloud("/mpc/plan", points=np.asarray(p0, np.float32), colors=(20, 170, 60),
+                                    point_size=0.004, point_shape="circle")
+        h_ee = sc.add_icosphere("/ee/actual", radius=0.006, color=(30, 90, 220), position=tuple(frames.ee[0]))
+        h_des = sc.add_icosphere("/ee/desired", radius=0.006, color=(220, 40, 40), opacity=0.6,
+                                 position=tuple(frames.ee_ref[0]))
+        h_trail = sc.add_line_segments("/trajectories/actual/current", points=_segments(frames.ee[0][None, :]),
+                                       colors=(30, 90, 220), thickness=2.0, thickness_units="screen")
+        ser = server.get_scene_serializer()
+        static_ids = np.nonzero(np.asarray(model.body_weldid) == 0)[0]   # bodies welded to the world
+        per_piece = max(2, int(round(TRAIL_SECONDS * SCENE_HZ)))
+        piece_start, pieces = 0, 0
+        for i in range(n):
+            if i > 0:
+                ser.insert_sleep(max(0.0, frames.t[i] - frames.t[i - 1]))
+            with server.atomic():
+                while ref_i < len(refs) and refs[ref_i][0] <= frames.t[i] + 1e-9:
+                    if h_ref is not None:
+                        h_ref.remove()
+                    h_ref = draw_ref(refs[ref_i][1])
+                    ref_i += 1
+                if i > 0 and _moved(frames, i, static_ids):   # e.g. the operator moved the hole
+                    bodies.refresh_static(model, frames.xpos[i], frames.xquat[i])
+                bodies.update(frames.xpos[i], frames.xquat[i])
+                h_ee.position = tuple(float(v) for v in frames.ee[i])
+                h_des.position = tuple(float(v) for v in frames.ee_ref[i])
+                h_fc.points = np.asarray(frames.forecast[i], np.float32)
+                if i < len(frames.plan) and len(frames.plan[i]):
+                    h_plan.points = np.asarray(frames.plan[i], np.float32)
+                if i - piece_start + 1 >= per_piece:   # the path so far grows in fixed pieces
+                    sc.add_line_segments(f"/trajectories/actual/p{pieces:05d}",
+                                         points=_segments(np.asarray(frames.ee[piece_start:i + 1])),
+                                         colors=(30, 90, 220), thickness=2.0, thickness_units="screen")
+                    pieces += 1
+                    piece_start = i
+                    h_trail.points = _segments(np.asarray(frames.ee[i:i + 1]))
+                elif i > piece_start:
+                    h_trail.points = _segments(np.asarray(frames.ee[piece_start:i + 1]))
+        data = ser.serialize()
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
+    path.write_bytes(data)
+    return path

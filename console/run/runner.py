@@ -1,0 +1,349 @@
+"""The headless runner: steps sim/ and calls control/ at their rates, records telemetry and
+computes the metrics. The only place (with the web app) that imports both sim/ and control/: it
+adapts sim readings into control's Measurement and control's ArmCommand into sim inputs.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from amc.assets import asset_path
+from amc.console.kernels import limit_blas_threads
+from amc.console.mission.schema import Mission, initial_joints
+from amc.console.registry import make_controller, make_predictor
+from amc.control.controllers.base import ControlContext, Controller
+from amc.control.estimation import MeasurementAdapter
+from amc.control.frames import mats_to_euler
+from amc.control.metrics import error_stats, tilt_deg
+from amc.control.predict.base import MAX_HORIZON, Predictor, PredictorContext
+from amc.control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow, SafeRegion
+from amc.sim.lab import Lab
+
+__all__ = ["Runner", "RunResult", "Telemetry", "HORIZON", "json_safe", "write_metrics"]
+
+HORIZON = MAX_HORIZON
+"""Reference window and forecast length handed to controllers (steps ahead); they use up to this."""
+
+PREDICTION_HORIZONS = (5, 10, 15, 20)
+"""Forecast steps whose errors metrics.json reports."""
+
+@dataclass
+class Telemetry:
+    """Time series of one run, one row per control tick, in one pre-allocated buffer; `arrays`
+    holds a view per signal (shape (n,) or (n, width))."""
+
+    n: int
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    k: int = 0
+
+    SPEC = {
+        "t": 1, "uav_pos": 3, "uav_quat": 4, "uav_vel": 3, "uav_pos_meas": 3, "uav_rpy_meas": 3,
+        "imu_rp": 2, "ee_pos": 3, "ee_ref": 3, "q": 4, "qd": 4, "q_meas": 4, "q_cmd": 4, "servo_target": 4,
+        "gripper": 1, "gripper_cmd": 1, "rotor_cmd": 4, "wind": 3, "drag": 3,
+        "forecast_pos": 3 * len(PREDICTION_HORIZONS), "forecast_rot": 9 * len(PREDICTION_HORIZONS),
+        "predictor_us": 1, "controller_us": 1, "tick_us": 1,
+    }
+    UNITS = {
+        "t": "s", "uav_pos": "m world", "uav_quat": "wxyz world-from-body", "uav_vel": "m/s world",
+        "uav_pos_meas": "m world (mocap)", "uav_rpy_meas": "rad (mocap attitude as the companion computer sees it)", "imu_rp": "rad roll, pitch from the autopilot's complementary filter",
+        "ee_pos": "m world, true position of the controlled point (the end-effector, or the tool point the reference names: the held pen's tip)",
+        "ee_ref": "m world, reference of that point", "q": "rad (true)", "qd": "rad/s (true)", "q_meas": "rad (encoders)",
+        "q_cmd": "rad (controller command)", "servo_target": "rad (after bus latency and profile)",
+        "gripper": "m opening", "gripper_cmd": "m opening", "rotor_cmd": "N (autopilot, before noise)",
+        "wind": "m/s world at the vehicle", "drag": "N world",
+        "forecast_pos": "m world, predicted P_b at steps 5, 10, 15, 20 ahead (x, y, z each)",
+        "forecast_rot": "predicted R_FLU^W (row-major 3x3) at steps 5, 10, 15, 20 ahead",
+        "predictor_us": "us wall time of predictor update + forecast", "controller_us": "us wall time of the controller",
+        "tick_us": "us wall time of the whole tick",
+    }
+
+    def __post_init__(self) -> None:
+        width = sum(self.SPEC.values())
+        self.buffer = np.full((self.n, width), np.nan)
+        c = 0
+        for name, w in self.SPEC.items():
+            self.arrays[name] = self.buffer[:, c] if w == 1 else self.buffer[:, c: c + w]
+            c += w
+        self._tick_col = c - 1
+
+    def append(self, parts: tuple[Any, ...]) -> None:
+        """Record one row from the signals in SPEC order but the last (tick_us), each an array
+        or a 1-element array."""
+        np.concatenate(parts, out=self.buffer[self.k, : self._tick_col])
+        self.k += 1
+
+    def set_tick_time(self, us: float) -> None:
+        """Fill tick_us of the last recorded row [us]."""
+        self.buffer[self.k - 1, self._tick_col] = us
+
+    def trimmed(self) -> dict[str, np.ndarray]:
+        """The rows recorded so far."""
+        return {k: v[: self.k] for k, v in self.arrays.items()}
+
+    def save(self, path: Path) -> None:
+        """Write the recorded rows to an .npz file."""
+        np.savez_compressed(path, **self.trimmed())
+
+
+@dataclass
+class RunResult:
+    """What a run produced."""
+
+    metrics: dict[str, Any]
+    telemetry: Telemetry
+
+    @property
+    def ok(self) -> bool:
+        return self.metrics["status"] == "ok"
+
+
+def quats_to_euler(q: np.ndarray) -> np.ndarray:
+    """(roll, pitch, yaw) [rad] of quaternions (K, 4) (w, x, y, z), shape (K, 3)."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.stack([roll, pitch, yaw], axis=1)
+
+
+def json_safe(obj: Any) -> Any:
+    """A copy of obj with NaN/inf replaced by None and numpy scalars by Python ones (strict JSON)."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_metrics(metrics: dict[str, Any], path: Path) -> None:
+    """Write metrics.json (strict JSON: NaN becomes null)."""
+    import json
+
+    path.write_text(json.dumps(json_safe(metrics), indent=2, allow_nan=False) + "\n")
+
+
+def _percentiles(x: np.ndarray) -> dict[str, float]:
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return {"median": math.nan, "p99": math.nan}
+    return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99))}
+
+
+class Runner:
+    """Runs one mission headless.
+
+    Args:
+        mission: the validated mission.
+        controller: override of the mission's controller name.
+        model_path: override of the MJCF scene (tests).
+    """
+
+    def __init__(self, mission: Mission, controller: str | None = None, model_path: Path | str | None = None,
+                 predictor: str | None = None, safe_region: SafeRegion | None = None) -> None:
+        limit_blas_threads()
+        self.mission = mission
+        self.q0 = initial_joints(mission)
+        cfg = mission.lab_config(self.q0)
+        self.lab = Lab(cfg, asset_path(mission.scene) if model_path is None else model_path)
+        if mission.reference.kind == "peg-in-hole":   # the pen and the cylinder stand where the mission says
+            from amc.console.mission.schema import MissionError
+            from amc.sim.config import SimConfigError
+            from amc.sim.peg_scene import has_task_objects, place_task_objects
+
+            if has_task_objects(self.lab.model):
+                ref = mission.reference
+                try:
+                    place_task_objects(self.lab.model, self.lab.data, ref.pick, ref.hole, ref.tip_below_grasp)
+                except SimConfigError as exc:
+                    raise MissionError(exc.field, exc.value, exc.allowed) from exc
+        self.dt = self.lab.dt
+        self.set_trajectory(mission.reference.build())
+        self.last_measurement: Measurement | None = None
+        """What the companion computer measured in the last tick (None before the first)."""
+        self.controller_name = controller or mission.controller.name
+        params = mission.controller.params if self.controller_name == mission.controller.name else {}
+        self.controller_params: dict[str, Any] = dict(params)
+        """The controller's parameters as flown (the mission's for its own controller, else defaults)."""
+        if safe_region is None:
+            from amc.console.mission.workspace import compute_workspace
+
+            safe_region = compute_workspace().region
+        self.context = ControlContext(dt=self.dt, hover_pos=np.asarray(mission.hover), hover_yaw=mission.yaw,
+                                      safe_region=safe_region)
+        self.controller: Controller = make_controller(self.controller_name, params, self.context)
+        self.predictor_name = predictor or mission.predictor.name
+        pparams = mission.predictor.params if self.predictor_name == mission.predictor.name else {}
+        self.predictor_params: dict[str, Any] = dict(pparams)
+        self.predictor: Predictor = make_predictor(self.predictor_name, pparams, PredictorContext(dt=self.dt))
+        attach = getattr(self.predictor, "attach", None)
+        if attach is not None:  # analysis predictors that read the simulator (oracle): non-causal
+            attach(self)
+        self._fc_rows = np.array(PREDICTION_HORIZONS) - 1
+        self.on_tick: list[Callable[["Runner"], None]] = []
+        """Called after every recorded tick (recorders, live views); must be quick."""
+        self.adapter = MeasurementAdapter(self.dt)
+        self.n_ticks = int(round(mission.duration / self.dt))
+        self.telemetry = Telemetry(self.n_ticks)
+        self._offsets = np.arange(HORIZON + 1) * self.dt
+        self.status = "ok"
+        self.reason = ""
+        self._started = False
+
+    def reference_window(self, t: float) -> ReferenceWindow:
+        """The world-frame reference over the horizon from time t [s]."""
+        pos, vel = self.trajectory.sample(t + self._offsets)
+        return ReferenceWindow(t=t, dt=self.dt, pos=pos, vel=vel, gripper=self.trajectory.gripper(t),
+                               tool=getattr(self.trajectory, "tool_point", None))
+
+    def tick(self) -> bool:
+        """One control tick. Returns False when the run has ended (finished or aborted)."""
+        if self.status != "ok" or self.telemetry.k >= self.n_ticks:
+            return False
+        t0 = time.perf_counter_ns()
+        lab = self.lab
+        meas = self.adapter(lab.readings)
+        self.last_measurement = meas
+        if self._observe is not None:  # references that react to measurements (the peg-in-hole sequencer)
+            self._observe(meas)
+        ref = self.reference_window(lab.t)
+        p0 = time.perf_counter_ns()
+        if not self._started:
+            self.predictor.reset(meas)
+            self.controller.reset(meas, ref)
+            self._started = True
+        self.predictor.update(meas)
+        forecast = self.predictor.forecast(HORIZON)
+        c0 = time.perf_counter_ns()
+        try:
+            cmd: ArmCommand = self.controller.step(meas, ref, forecast)
+        except (ValueError, ControlConfigError, np.linalg.LinAlgError) as exc:
+            self.abort(f"controller {self.controller_name} failed: {exc}")
+            return False
+        c1 = time.perf_counter_ns()
+        self.last_forecast = forecast
+        self.last_command = cmd
+        self._record(meas, ref, cmd, forecast, (c0 - p0) * 1e-3, (c1 - c0) * 1e-3)
+        lab.step(cmd.q, cmd.gripper)
+        self.telemetry.set_tick_time((time.perf_counter_ns() - t0) * 1e-3)
+        for fn in self.on_tick:
+            fn(self)
+        if lab.diverged:
+            self.abort(lab.diverged)
+            return False
+        return self.telemetry.k < self.n_ticks
+
+    def _record(self, meas: Measurement, ref: ReferenceWindow, cmd: ArmCommand, forecast: Forecast,
+                pred_us: float, ctrl_us: float) -> None:
+        lab = self.lab
+        rows = self._fc_rows
+        self.telemetry.append((
+            (lab.t,), lab.uav_pos, lab.uav_quat, lab.uav_vel, meas.uav_pos, meas.uav_rpy,
+            (lab.readings.roll, lab.readings.pitch), lab.ee_pos if ref.tool is None else lab.tool_point(ref.tool),
+            ref.pos[0],
+            lab.q, lab.qd, meas.q, cmd.q, lab.servo_target, (lab.gripper_opening,), (cmd.gripper,),
+            lab.rotor_thrust_cmd, lab.wind.last_wind, lab.drag_force, forecast.pos[rows].ravel(),
+            forecast.rot[rows].ravel(), (pred_us,), (ctrl_us,),
+        ))
+
+    def prediction_errors(self, window: np.ndarray) -> dict[str, Any]:
+        """Mean forecast errors over the window against the true future pose: `prediction_mm`
+        (Euclidean, per horizon), `prediction_axis_mm` ([x, y, z] absolute), `prediction_deg`
+        ([roll, pitch, yaw] absolute)."""
+        a = self.telemetry.trimmed()
+        k = len(a["t"])
+        true_rpy = None
+        pos_e: dict[str, float] = {}
+        axis_e: dict[str, list[float]] = {}
+        deg_e: dict[str, list[float]] = {}
+        idx = np.nonzero(window)[0]
+        for j, h in enumerate(PREDICTION_HORIZONS):
+            src = idx[idx + h < k]
+            key = str(h)
+            if len(src) == 0:
+                pos_e[key], axis_e[key], deg_e[key] = math.nan, [math.nan] * 3, [math.nan] * 3
+                continue
+            if true_rpy is None:
+                true_rpy = quats_to_euler(a["uav_quat"])
+            d = a["forecast_pos"][src, 3 * j: 3 * j + 3] - a["uav_pos"][src + h]
+            pos_e[key] = float(np.mean(np.linalg.norm(d, axis=1)) * 1000.0)
+            axis_e[key] = (np.mean(np.abs(d), axis=0) * 1000.0).tolist()
+            fc_rpy = mats_to_euler(a["forecast_rot"][src, 9 * j: 9 * j + 9].reshape(-1, 3, 3))
+            dr = fc_rpy - true_rpy[src + h]
+            dr = (dr + math.pi) % (2 * math.pi) - math.pi
+            deg_e[key] = np.degrees(np.mean(np.abs(dr), axis=0)).tolist()
+        return {"prediction_mm": pos_e, "prediction_axis_mm": axis_e, "prediction_deg": deg_e}
+
+    def set_trajectory(self, trajectory: Any) -> None:
+        """Fly another reference from the next tick on (one that observes measurements, like the
+        peg-in-hole sequencer, is fed them from then on)."""
+        self.trajectory = trajectory
+        self._observe = getattr(trajectory, "observe", None)
+
+    def abort(self, reason: str) -> None:
+        self.status = "aborted"
+        self.reason = reason
+
+    def run(self, progress: Callable[[float, float], None] | None = None) -> RunResult:
+        """Run to the end (or until aborted). `progress(sim_time, duration)` is called about
+        twice a second of wall time."""
+        wall0 = time.perf_counter()
+        last = wall0
+        while self.tick():
+            if progress is not None:
+                now = time.perf_counter()
+                if now - last > 0.5:
+                    last = now
+                    progress(self.lab.t, self.mission.duration)
+        wall = time.perf_counter() - wall0
+        if progress is not None:
+            progress(self.lab.t, self.mission.duration)
+        return RunResult(self.metrics(wall), self.telemetry)
+
+    def metrics(self, wall_time: float) -> dict[str, Any]:
+        """metrics.json for the ticks recorded so far."""
+        m = self.mission
+        a = self.telemetry.trimmed()
+        t = a["t"]
+        end = m.metrics.end if m.metrics.end is not None else m.duration
+        win = (t >= m.metrics.start) & (t <= end + 1e-9)
+        hover = np.broadcast_to(np.asarray(m.hover), (int(win.sum()), 3))
+        tilt = tilt_deg(a["uav_quat"][win]) if win.any() else np.zeros(0)
+        sim_time = float(self.lab.t)
+        out: dict[str, Any] = {
+            "mission": m.name,
+            "controller": self.controller_name,
+            "controller_params": dict(self.controller_params),
+            "predictor": self.predictor_name,
+            "predictor_params": dict(self.predictor_params),
+            "predictor_causal": bool(getattr(self.predictor, "causal", True)),
+            "seed": m.seed,
+            "status": self.status,
+            "sim_time_s": sim_time,
+            "wall_time_s": wall_time,
+            "realtime_factor": sim_time / wall_time if wall_time > 0 else math.nan,
+            "metrics_window_s": [m.metrics.start, end],
+            "ee_mm": error_stats(a["ee_ref"][win], a["ee_pos"][win]),
+            "uav_mm": error_stats(hover, a["uav_pos"][win]),
+            "uav_tilt_deg": {
+                "max": float(tilt.max()) if len(tilt) else math.nan,
+                "rms": float(np.sqrt(np.mean(tilt**2))) if len(tilt) else math.nan,
+            },
+            "timing_us": {"tick": _percentiles(a["tick_us"]), "controller": _percentiles(a["controller_us"]),
+                          "predictor": _percentiles(a["predictor_us"])},
+        }
+        out.update(self.prediction_errors(win))
+        if self.status != "ok":
+            out["reason"] = self.reason
+        out.update(self.controller.stats())
+        out.update(self.predictor.stats())
+        return out

@@ -1,0 +1,143 @@
+"""`amc bench`: speed figures measured in one run, so ratios compare like with like on a shared
+machine. Sections:
+
+- `mpc`: replays the MPC problems logged from a real `ellipse` run through each QP backend (our
+  warm PIQP dense path, the same QP through a plain `qpsolvers.solve_qp(..., solver="piqp")` with
+  the same `PIQP_TOLERANCES`, and DAQP / ProxQP where installed) and reports per-solve median and
+  p99 and the largest difference between their solutions and ours. The plain call leaves PIQP's
+  other settings at their defaults; `qpsolvers_piqp_our_tuning`, timed in a second pass against
+  ours, is the same call given our `PIQP_TUNING` as well: the speedup left over it is what the
+  kept workspaces and the per-axis split of bound-only problems bring;
+- `loop`: the real-time factor of the full loop (physics, autopilot, sensors, MPC, predictor
+  `none`), of the proposed stack (MPC + ESN-RLS) and of the lab alone (`hold`), headless and
+  unpaced;
+- `predictor`: per tick, in the proposed stack's run, the wall time of ESN-RLS's update + forecast
+  (the N = 20 poses) beside the MPC's step, median and p99 [us]. (Table IV's timing per 1 s of
+  prediction for every predictor is `amc experiments table4`.)
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from amc.console.mission.schema import load_mission, resolve_mission
+from amc.console.run.runner import Runner
+from amc.control.mpc.controller import MPCController
+from amc.control.mpc.qp import (
+    PIQP_TOLERANCES,
+    PIQP_TUNING,
+    QPProblem,
+    QpsolversBackend,
+    backend_names,
+    benchmark_backends,
+)
+
+__all__ = ["record_problems", "run_bench", "format_bench"]
+
+
+def record_problems(seconds: float = 4.0, mission: str = "ellipse", seed: int = 0) -> list[QPProblem]:
+    """The QP problems the MPC built over `seconds` of a real run (after 1 s of settling)."""
+    m = load_mission(resolve_mission(mission), [f"duration={seconds + 1.0}", "metrics.start=0",
+                                                 f"seed={seed}", 'controller.name="mpc"', 'predictor.name="none"'])
+    runner = Runner(m)
+    ctrl = runner.controller
+    assert isinstance(ctrl, MPCController)
+    settle = int(1.0 / runner.dt)
+    for _ in range(settle):
+        runner.tick()
+    ctrl.recorder = []
+    while runner.tick():
+        pass
+    return ctrl.recorder
+
+
+def _loop_rtf(mission: str, controller: str, seconds: float, predictor: str = "none") -> float:
+    return _loop(mission, controller, seconds, predictor)[0]
+
+
+def _loop(mission: str, controller: str, seconds: float, predictor: str = "none") -> tuple[float, Runner]:
+    """(real-time factor, the runner after the run) of `seconds` of the mission, unpaced."""
+    m = load_mission(resolve_mission(mission), [f"duration={seconds}", "metrics.start=0",
+                                                 f'controller.name="{controller}"', "controller.params={}",
+                                                 f'predictor.name="{predictor}"', "predictor.params={}"])
+    runner = Runner(m)
+    t0 = time.perf_counter()
+    while runner.tick():
+        pass
+    return seconds / (time.perf_counter() - t0), runner
+
+
+def _us(x: np.ndarray) -> dict[str, float]:
+    return {"median_us": float(np.median(x)), "p99_us": float(np.percentile(x, 99))}
+
+
+def run_bench(seconds: float = 4.0, loop_seconds: float = 10.0) -> dict[str, Any]:
+    """All sections as one dictionary (the `--json` output)."""
+    problems = record_problems(seconds)
+    names = [n for n in ("piqp", "qpsolvers-piqp", "daqp", "proxqp") if n in backend_names()]
+    res = benchmark_backends(problems, names, reference="piqp")
+    ours = res.pop("piqp")
+    # a pass of its own, so a fourth interleaved backend does not crowd the caches of the first three
+    tuned = benchmark_backends(problems, ["piqp"], reference="piqp", extra={
+        "qpsolvers-piqp-our-tuning": lambda: QpsolversBackend("piqp", **PIQP_TOLERANCES, **PIQP_TUNING)})
+    constrained = [p for p in problems if p.m > 0]
+    mpc: dict[str, Any] = {
+        "problems": len(problems),
+        "problems_with_inequality_rows": len(constrained),
+        "variables": int(np.median([p.n for p in problems])) if problems else 0,
+        "ours": {"backend": "piqp", "median_us": ours["median_us"], "p99_us": ours["p99_us"],
+                 "failures": ours["failures"]},
+    }
+    for name, r in res.items():
+        mpc[name.replace("-", "_")] = {"median_us": r["median_us"], "p99_us": r["p99_us"],
+                                       "failures": r["failures"], "max_abs_diff": r["max_abs_diff"]}
+    diffs = [r["max_abs_diff"] for r in res.values() if np.isfinite(r["max_abs_diff"])]
+    mpc["max_abs_diff"] = max(diffs) if diffs else float("nan")
+    if "qpsolvers_piqp" in mpc:
+        mpc["speedup_vs_qpsolvers"] = mpc["qpsolvers_piqp"]["median_us"] / ours["median_us"]
+    t = tuned["qpsolvers-piqp-our-tuning"]
+    mpc["qpsolvers_piqp_our_tuning"] = {"median_us": t["median_us"], "p99_us": t["p99_us"], "failures": t["failures"],
+                                        "max_abs_diff": t["max_abs_diff"]}
+    mpc["speedup_vs_qpsolvers_our_tuning"] = t["median_us"] / tuned["piqp"]["median_us"]
+    proposed_rtf, proposed = _loop("ellipse", "mpc", loop_seconds, "esn-rls")
+    loop = {
+        "realtime_factor": _loop_rtf("ellipse", "mpc", loop_seconds),
+        "proposed_realtime_factor": proposed_rtf,
+        "lab_realtime_factor": _loop_rtf("hold", "hold", loop_seconds),
+        "sim_seconds": loop_seconds,
+    }
+    tel = proposed.telemetry.trimmed()
+    predictor = {"esn-rls": _us(tel["predictor_us"]), "mpc_step": _us(tel["controller_us"]),
+                 "horizon": 20, "ticks": int(len(tel["predictor_us"]))}
+    return {"mpc": mpc, "loop": loop, "predictor": predictor}
+
+
+def format_bench(b: dict[str, Any]) -> str:
+    """A human-readable table of run_bench's output."""
+    mpc = b["mpc"]
+    lines = [f"MPC QP replay: {mpc['problems']} problems from an ellipse run "
+             f"({mpc['problems_with_inequality_rows']} with inequality rows), {mpc['variables']} variables",
+             f"{'backend':18s} {'median us':>10s} {'p99 us':>10s} {'max |dx|':>10s}"]
+    o = mpc["ours"]
+    lines.append(f"{'ours (piqp dense)':18s} {o['median_us']:10.1f} {o['p99_us']:10.1f} {'-':>10s}")
+    for key, label in (("qpsolvers_piqp", "qpsolvers_piqp"), ("qpsolvers_piqp_our_tuning", "  with our tuning"),
+                       ("daqp", "daqp"), ("proxqp", "proxqp")):
+        if key in mpc:
+            r = mpc[key]
+            lines.append(f"{label:18s} {r['median_us']:10.1f} {r['p99_us']:10.1f} {r['max_abs_diff']:10.2e}")
+    if "speedup_vs_qpsolvers" in mpc:
+        lines.append(f"ours vs qpsolvers-piqp: {mpc['speedup_vs_qpsolvers']:.2f}x faster (median); "
+                     f"vs the same call with our tuning: {mpc['speedup_vs_qpsolvers_our_tuning']:.2f}x (own pass)")
+    lp = b["loop"]
+    lines.append(f"full loop (ellipse, mpc, predictor none): {lp['realtime_factor']:.1f}x real time; "
+                 f"proposed (mpc + esn-rls): {lp['proposed_realtime_factor']:.1f}x; "
+                 f"lab alone (hold): {lp['lab_realtime_factor']:.1f}x")
+    pr = b["predictor"]
+    e, c = pr["esn-rls"], pr["mpc_step"]
+    lines.append(f"per tick in the proposed run: esn-rls update + forecast (N = {pr['horizon']}) "
+                 f"{e['median_us']:.0f} us median, {e['p99_us']:.0f} us p99; mpc step {c['median_us']:.0f} / "
+                 f"{c['p99_us']:.0f} us")
+    return "\n".join(lines)

@@ -1,0 +1,44 @@
+"""What the companion computer derives from the raw sensor readings: the Measurement every
+controller and predictor sees. The attitude is converted once per tick here (rotation matrix and
+roll / pitch / yaw from the same motion-capture quaternion)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from amc.control.frames import quat_to_mat
+from amc.control.types import Measurement
+
+__all__ = ["MeasurementAdapter"]
+
+
+class MeasurementAdapter:
+    """Turns sim sensor readings into control's Measurement: what the companion computer
+    derives from the raw sensors (velocity by differencing motion capture, low-passed at ~25 Hz;
+    the attitude from motion capture, which the ground station streams to the companion computer;
+    the IMU filter's roll/pitch is the autopilot's, recorded for comparison)."""
+
+    def __init__(self, dt: float, corner_hz: float = 25.0) -> None:
+        self.dt = dt
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * corner_hz * dt)
+        self._prev: np.ndarray | None = None
+        self._vel = np.zeros(3)
+
+    def __call__(self, r: Any) -> Measurement:
+        """One tick's measurement from the raw readings `r` (amc.sim.sensors.Readings: mocap_pos [m],
+        mocap_quat (w, x, y, z), mocap_yaw [rad], gyro [rad/s], q [rad], qd [rad/s], gripper [m])."""
+        p = r.mocap_pos
+        if self._prev is not None:
+            self._vel += self.alpha * ((p - self._prev) / self.dt - self._vel)
+        self._prev = p
+        rot = quat_to_mat(r.mocap_quat)
+        # roll and pitch from the matrix; yaw is the reading's (the same quaternion)
+        pitch = math.asin(max(-1.0, min(1.0, -float(rot[2, 0]))))
+        roll = math.atan2(float(rot[2, 1]), float(rot[2, 2]))
+        return Measurement(
+            t=r.t, uav_pos=p, uav_vel=self._vel.copy(), uav_rot=rot, uav_rpy=np.array((roll, pitch, r.mocap_yaw)),
+            uav_omega=r.gyro, q=r.q, qd=r.qd, gripper=r.gripper,
+        )

@@ -1,0 +1,92 @@
+"""The interface every UAV motion predictor implements (paper Section IV-A), what it may know,
+and the 'none' predictor. A predictor sees each tick's Measurement (`update`) and forecasts the UAV
+pose at steps 1..N ahead (`forecast`); the MPC transforms its reference with those poses (eq. 10,
+Algorithm 3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from amc.control.types import Forecast, Measurement
+
+__all__ = ["Predictor", "PredictorContext", "PredictorInfo", "HoldConfig", "HoldPose", "MAX_HORIZON"]
+
+MAX_HORIZON = 20
+"""Longest forecast any predictor must support [steps]."""
+
+
+class Predictor(Protocol):
+    """The interface every UAV motion predictor implements."""
+
+    name: str
+    causal: bool
+    """False only for analysis tools that see the simulator's future (never a mission default)."""
+
+    def reset(self, meas: Measurement) -> None:
+        """Start from the current measurement (clears history, keeps learned weights)."""
+
+    def update(self, meas: Measurement) -> None:
+        """Take one tick's measurement (online learning happens here)."""
+
+    def forecast(self, n: int) -> Forecast:
+        """UAV poses at steps 1..n ahead of the last measurement, n <= MAX_HORIZON."""
+
+    def stats(self) -> dict[str, Any]:
+        """Counters for metrics.json; empty if none."""
+
+
+@dataclass(frozen=True)
+class PredictorContext:
+    """What every predictor may know at construction."""
+
+    dt: float
+    """Control period, also the forecast step [s]."""
+
+
+@dataclass(frozen=True)
+class HoldConfig:
+    """No parameters."""
+
+
+class HoldPose:
+    """`none`: no prediction, the current measured pose held over the horizon (the MPC then
+    reacts to the floating base instead of anticipating it)."""
+
+    name = "none"
+    causal = True
+
+    def __init__(self, cfg: HoldConfig, ctx: PredictorContext) -> None:
+        self.dt = ctx.dt
+        self._meas: Measurement | None = None
+
+    def reset(self, meas: Measurement) -> None:
+        self._meas = meas
+
+    def update(self, meas: Measurement) -> None:
+        self._meas = meas
+
+    def forecast(self, n: int) -> Forecast:
+        m = self._meas
+        if m is None:
+            raise RuntimeError("forecast before the first update")
+        return Forecast(t0=m.t, dt=self.dt, pos=np.repeat(m.uav_pos[None], n, axis=0),
+                        rot=np.repeat(m.uav_rot[None], n, axis=0))
+
+    def stats(self) -> dict[str, Any]:
+        return {}
+
+
+@dataclass(frozen=True)
+class PredictorInfo:
+    """A registry entry."""
+
+    name: str
+    description: str
+    config_type: type
+    build: Callable[[Any, PredictorContext], Predictor]
+    """Called as build(config, context)."""
+    causal: bool = True

@@ -1,0 +1,565 @@
+"""Echo state network predictors of the UAV motion (paper Section IV-A, Algorithms 1 and 2).
+
+- `Reservoir`: W_in acting on [1; input], recurrent W scaled to the spectral radius rho_d,
+  h(t) = tanh(W_in [1; u(t)] + W g(t-1)), g(t) = (1 - gamma) g(t-1) + gamma h(t) (eq. 19).
+  W_in and W are regenerated from the seed, so a saved model stores only W_out, the input
+  scaling and the hyperparameters.
+- `ridge_readout`: W_out = Y Xi^T (Xi Xi^T + varpi I)^-1 on Xi = [1; u; g] (Algorithm 1, step 3),
+  from the accumulated Gram matrices so training data never has to sit in memory at once.
+- `RLS`: Algorithm 2 on all outputs at once (they share the regressor Xi, so the gain L and the
+  auxiliary matrix Phi are common), rank-1 updates in preallocated arrays, Phi symmetrised and its
+  trace bounded.
+- `ESNPredictor` ('esn') and `ESNRLSPredictor` ('esn-rls'): the input is the measured state
+  (control/predict/features.py: UAV position, velocity, attitude, rate; joint positions, velocities and
+  filtered accelerations), normalised with the training mean and standard deviation; the output
+  is the pose increment at every horizon step 1..H (direct multi-horizon): heading-frame
+  position deltas [m] and roll/pitch/yaw deltas [rad], 6 H outputs ordered (step, axis).
+
+ESN-RLS targets (Algorithm 2's Y(t)) are known only once the future has happened: at tick t the
+predictor updates W_out with the regressor Xi(t - H) stored H ticks ago and the pose increments
+observed since, pose(t - H + h) - pose(t - H) for h = 1..H (all H horizons in one update).
+
+Where the offline readout is already right, RLS can only add variance: its a-priori errors look
+better than they are (consecutive regressors are nearly equal and the unexplained motion is
+correlated over many ticks, so a window of 1 / (1 - varphi) ticks holds far fewer independent
+samples than ticks), and on an axis the circle hardly excites (y in the vertical x-z pass) it
+fits noise. ESN-RLS therefore forecasts, per pose axis a, with the convex combination
+W0 Xi + lambda_a (W_out - W0) Xi of the offline readout W0 and the adapted one (the combination
+of a fixed and an adaptive filter), lambda_a in [0, 1] fitted by exponentially weighted least
+squares on the errors of the forecasts both readouts actually made H ticks before each target
+was observed (not the RLS a-priori errors), pooled over the H horizons. lambda_a = 1 is
+Algorithm 2 as printed (`combine = False`).
+
+Model files are .npz: `w_out` (6H, 1+d+n), `in_mean`, `in_scale` (d,), `gram` (1+d+n, 1+d+n, the
+training regressors' mean outer product, used to start RLS), the hyperparameters, optional AR
+coefficients (control/predict/classic.py) and a JSON `meta` string. `amc train` writes them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.linalg.blas import dger as _dger
+
+from amc.control.predict.base import MAX_HORIZON, PredictorContext
+from amc.control.predict.features import N_FEATURES, StateFeatures, euler_to_mats, heading_rot
+from amc.control.types import ControlConfigError, Forecast, Measurement, hyper_arrays, hyper_from_arrays, save_arrays
+from amc.control.types import check_int as _check_int
+from amc.control.types import check_number as _check
+
+__all__ = ["ESNHyper", "Reservoir", "ESNModel", "ridge_readout", "RLS", "ESNConfig", "ESNRLSConfig",
+           "ESNPredictor", "ESNRLSPredictor", "ModelFileError", "default_model_path", "load_model",
+           "TRAIN_COMMAND"]
+
+TRAIN_COMMAND = "amc train"
+"""The command that (re)creates the shipped model file."""
+
+MODEL_FORMAT = 1
+"""Version of the model file layout."""
+
+_MIX_SEED = 1e-30
+"""Initial value of both sums of the ESN-RLS combination weight (so lambda starts at 1, and the
+denominator stays positive: once RLS has moved W_out it grows by about (1e-5 m)^2 a tick)."""
+
+
+class ModelFileError(FileNotFoundError):
+    """A predictor model file is missing or unreadable."""
+
+
+def default_model_path() -> Path:
+    """The shipped pre-trained model, assets/esn_default.npz."""
+    from importlib import resources
+
+    return Path(str(resources.files("amc.assets"))) / "esn_default.npz"
+
+
+@dataclass(frozen=True)
+class ESNHyper:
+    """Manually selected ESN parameters (Algorithm 1, line 1)."""
+
+    n: int = 100
+    """Reservoir size n [-]."""
+    spectral_radius: float = 0.9
+    """Desired spectral radius rho_d of W [-]."""
+    leak: float = 0.7
+    """Mixing coefficient gamma of eq. 19 [-] (paper: 0.7)."""
+    input_scaling: float = 0.3
+    """W_in entries on the normalised inputs are uniform in [-s, s] [-]."""
+    bias_scaling: float = 0.2
+    """W_in entries on the constant input are uniform in [-s, s] [-]."""
+    ridge: float = 1e-3
+    """Regularisation varpi, relative: the ridge term is varpi N tr(G) / D for N training samples
+    of the D-dimensional regressor with mean outer product G [-]."""
+    seed: int = 0
+    """Seed of W_in and W."""
+    horizon: int = MAX_HORIZON
+    """Forecast steps H the readout predicts [-]."""
+
+    def __post_init__(self) -> None:
+        _check_int("esn.n", self.n, 1, 2000)
+        _check("esn.spectral_radius", self.spectral_radius, 0.0, 2.0)
+        _check("esn.leak", self.leak, 1e-3, 1.0)
+        _check("esn.input_scaling", self.input_scaling, 0.0, 10.0)
+        _check("esn.bias_scaling", self.bias_scaling, 0.0, 10.0)
+        _check("esn.ridge", self.ridge, 0.0, 1e6)
+        _check_int("esn.seed", self.seed, 0, 2**32 - 1)
+        _check_int("esn.horizon", self.horizon, 1, MAX_HORIZON)
+
+
+class Reservoir:
+    """The ESN reservoir (Algorithm 1, steps 1-2), regenerated from its seed.
+
+    Args:
+        hyper: the hyperparameters (n, rho_d, gamma, scalings, seed).
+        d: input dimension (without the constant).
+        w_in, w: explicit matrices, shapes (n, 1 + d) and (n, n), instead of the seeded ones
+            (tests); w is used as given (not rescaled).
+    """
+
+    def __init__(self, hyper: ESNHyper, d: int, w_in: np.ndarray | None = None, w: np.ndarray | None = None) -> None:
+        self.hyper = hyper
+        self.d = d
+        n = hyper.n
+        if w_in is None or w is None:
+            rng = np.random.default_rng(hyper.seed)
+            w_in0 = rng.uniform(-1.0, 1.0, (n, 1 + d))
+            w_in0[:, 0] *= hyper.bias_scaling
+            w_in0[:, 1:] *= hyper.input_scaling
+            w0 = rng.standard_normal((n, n))
+            radius = float(np.max(np.abs(np.linalg.eigvals(w0))))
+            w0 *= hyper.spectral_radius / radius  # Step 1: W = W rho_d / l(W)
+        self.w_in = np.ascontiguousarray(w_in if w_in is not None else w_in0, float)
+        self.w = np.ascontiguousarray(w if w is not None else w0, float)
+        if self.w_in.shape != (n, 1 + d) or self.w.shape != (n, n):
+            raise ControlConfigError("esn.reservoir", (self.w_in.shape, self.w.shape),
+                                     f"W_in must be ({n}, {1 + d}) and W ({n}, {n})")
+        self.bias = self.w_in[:, 0].copy()
+        self.w_u = np.ascontiguousarray(self.w_in[:, 1:])
+        self.gamma = hyper.leak
+        self.g = np.zeros(n)
+        """Reservoir state g(t), shape (n,) (updated in place)."""
+        self._h = np.empty(n)
+        self._t = np.empty(n)
+
+    def reset(self) -> None:
+        """g = 0."""
+        self.g[:] = 0.0
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        """One step with the (normalised) input u (d,): returns g(t) (the state array itself)."""
+        h, t = self._h, self._t
+        np.dot(self.w_u, u, out=h)
+        np.dot(self.w, self.g, out=t)
+        h += t
+        h += self.bias
+        np.tanh(h, out=h)
+        # g = (1 - gamma) g + gamma h  (eq. 19)
+        self.g *= 1.0 - self.gamma
+        h *= self.gamma
+        self.g += h
+        return self.g
+
+    def run(self, u: np.ndarray) -> np.ndarray:
+        """States for an input sequence u (T, d), from the current state: shape (T, n)."""
+        out = np.empty((len(u), self.hyper.n))
+        for i in range(len(u)):
+            out[i] = self.step(u[i])
+        return out
+
+
+def ridge_readout(gram: np.ndarray, cross: np.ndarray, ridge: float) -> np.ndarray:
+    """W_out = Y Xi^T (Xi Xi^T + varpi I)^-1 from gram = Xi Xi^T (D, D) and cross = Y Xi^T (m, D):
+    shape (m, D). varpi is absolute here (callers scale it)."""
+    a = gram + ridge * np.eye(len(gram))
+    return np.linalg.solve(a, cross.T).T
+
+
+class RLS:
+    """Recursive least squares on W_out (Algorithm 2), all outputs sharing one Phi.
+
+    Args:
+        w_out: initial weights (m, D) (copied).
+        phi0: initial auxiliary matrix (D, D), symmetric positive definite (copied).
+        forgetting: the forgetting rate varphi in (0, 1].
+        trace_max: bound on trace(Phi): when exceeded, Phi is scaled back to it (no wind-up when
+            the excitation fades).
+        symmetrise_every: updates between symmetrisations of Phi.
+    """
+
+    def __init__(self, w_out: np.ndarray, phi0: np.ndarray, forgetting: float, trace_max: float,
+                 symmetrise_every: int = 50) -> None:
+        self.w = np.array(w_out, float, order="C")   # C order: dger updates its transpose in place
+        self._phi = np.array(phi0, float, order="C")
+        self._scale = 1.0
+        """Phi = _scale * _phi: the forgetting divides the scalar, not the matrix, each update."""
+        self.forgetting = float(forgetting)
+        self.trace_max = float(trace_max)
+        self.symmetrise_every = int(symmetrise_every)
+        d = self._phi.shape[0]
+        self._px = np.empty(d)
+        self._k = np.empty(d)
+        self._err = np.empty(self.w.shape[0])
+        self.updates = 0
+        self.clamps = 0
+        self.skipped = 0
+
+    @property
+    def phi(self) -> np.ndarray:
+        """The auxiliary matrix Phi (D, D) (a new array)."""
+        return self._scale * self._phi
+
+    def update(self, xi: np.ndarray, y: np.ndarray) -> None:
+        """One update with regressor xi (D,) and target y (m,)."""
+        phi, px, k, err = self._phi, self._px, self._k, self._err
+        s = self._scale
+        np.dot(phi, xi, out=px)  # Phi(t-1) Xi(t) / s
+        denom = self.forgetting + s * float(xi @ px)
+        if not denom > 0.0 or not math.isfinite(denom):
+            self.skipped += 1  # Phi lost definiteness or the input is non-finite: skip, keep W_out
+            return
+        np.multiply(px, s / denom, out=k)  # L(t)
+        np.dot(self.w, xi, out=err)
+        np.subtract(y, err, out=err)  # pi(t) = Y(t) - W_out(t-1) Xi(t)
+        # the two rank-one corrections in place through BLAS dger on the transposed (Fortran-order)
+        # views, a quarter of the time of an outer product and a subtraction (measured 5 vs 24 us)
+        _dger(1.0, k, err, a=self.w.T, overwrite_a=True)  # W_out(t) = W_out(t-1) + pi L^T
+        # Phi(t) = (Phi - L Xi^T Phi) / varphi = (s / varphi) (phi - k px^T)  (Phi symmetric)
+        _dger(-1.0, px, k, a=phi.T, overwrite_a=True)
+        s /= self.forgetting
+        self.updates += 1
+        if self.updates % self.symmetrise_every == 0:
+            phi += phi.T
+            phi *= 0.5
+        tr = s * float(np.trace(phi))
+        if tr > self.trace_max:
+            s *= self.trace_max / tr
+            self.clamps += 1
+        if not 1e-6 < s < 1e6:           # keep the two factors in range (about every 9 min at 0.99995)
+            phi *= s
+            s = 1.0
+        self._scale = s
+
+
+@dataclass
+class ESNModel:
+    """A trained ESN readout (what a model file holds)."""
+
+    hyper: ESNHyper
+    w_out: np.ndarray
+    """Readout, shape (6 H, 1 + d + n): rows ordered (step, [dx, dy, dz, droll, dpitch, dyaw])."""
+    in_mean: np.ndarray
+    """Feature mean subtracted before the reservoir, shape (d,)."""
+    in_scale: np.ndarray
+    """Feature standard deviation divided out, shape (d,)."""
+    gram: np.ndarray
+    """Mean outer product of the training regressors Xi, shape (D, D) (RLS start)."""
+    qdd_corner_hz: float = 15.0
+    """Corner of the joint-acceleration filters used in training [Hz]."""
+    fit_window: int = 40
+    """Samples of the position fit of the features (control/predict/features.py) [-]."""
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+    """Further arrays stored alongside (the AR predictor's coefficients: keys 'ar_*')."""
+    meta: dict[str, Any] = field(default_factory=dict)
+    """JSON-serialisable training information."""
+
+    @property
+    def d(self) -> int:
+        return len(self.in_mean)
+
+    def reservoir(self) -> Reservoir:
+        """The reservoir regenerated from the seed."""
+        return Reservoir(self.hyper, self.d)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Everything as named arrays (the npz layout)."""
+        out: dict[str, np.ndarray] = {
+            "format": np.array(MODEL_FORMAT), "w_out": self.w_out, "in_mean": self.in_mean,
+            "in_scale": self.in_scale, "gram": self.gram, "qdd_corner_hz": np.array(self.qdd_corner_hz),
+            "fit_window": np.array(self.fit_window),
+            "meta": np.array(json.dumps(self.meta, sort_keys=True)),
+        }
+        out.update(hyper_arrays(self.hyper))
+        out.update(self.extra)
+        return out
+
+    def save(self, path: Path | str) -> None:
+        """Write the model to an .npz file (uncompressed: the bytes depend only on the arrays)."""
+        save_arrays(path, self.arrays())
+
+    @staticmethod
+    def load(path: Path | str) -> "ESNModel":
+        """Read a model file. Raises ModelFileError naming the command that creates it."""
+        a = load_model(path)
+        hyper = hyper_from_arrays(ESNHyper, a)
+        known = {"format", "w_out", "in_mean", "in_scale", "gram", "qdd_corner_hz", "fit_window", "meta"}
+        known |= set(hyper_arrays(hyper))
+        return ESNModel(hyper=hyper, w_out=a["w_out"], in_mean=a["in_mean"], in_scale=a["in_scale"], gram=a["gram"],
+                        qdd_corner_hz=float(a["qdd_corner_hz"]), fit_window=int(a["fit_window"]), meta=json.loads(str(a["meta"])),
+                        extra={k: v for k, v in a.items() if k not in known})
+
+
+def load_model(path: Path | str | None) -> dict[str, np.ndarray]:
+    """The arrays of a model file (None: the shipped one). Raises ModelFileError."""
+    p = default_model_path() if path is None else Path(path)
+    if not p.is_file():
+        which = "the shipped predictor model" if path is None else "predictor model file"
+        raise ModelFileError(f"{which} {str(p)!r} does not exist; create it with `{TRAIN_COMMAND}`"
+                             + ("" if path is None else f" --out {p}"))
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            a = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise ModelFileError(f"predictor model file {str(p)!r} cannot be read ({exc}); recreate it with "
+                             f"`{TRAIN_COMMAND}`") from exc
+    if int(a.get("format", np.array(-1))) != MODEL_FORMAT:
+        raise ModelFileError(f"predictor model file {str(p)!r} has format {a.get('format')}, expected "
+                             f"{MODEL_FORMAT}; recreate it with `{TRAIN_COMMAND}`")
+    return a
+
+
+_MODEL_CACHE: dict[tuple[str, int], ESNModel] = {}
+
+
+def _cached_model(path: str | None) -> ESNModel:
+    """Load a model file once per (path, modification time)."""
+    p = default_model_path() if path is None else Path(path)
+    if not p.is_file():
+        load_model(path)  # raises ModelFileError with the command to run
+    key = (str(p.resolve()), p.stat().st_mtime_ns)
+    if key not in _MODEL_CACHE:
+        _MODEL_CACHE[key] = ESNModel.load(p)
+    return _MODEL_CACHE[key]
+
+
+@dataclass(frozen=True)
+class ESNConfig:
+    """'esn': the offline-trained readout, fixed."""
+
+    model_path: str | None = None
+    """Model file (.npz from `amc train`); None: the shipped assets/esn_default.npz."""
+
+
+@dataclass(frozen=True)
+class ESNRLSConfig:
+    """'esn-rls': the offline readout adapted online by RLS (Algorithm 2)."""
+
+    model_path: str | None = None
+    """Model file (.npz from `amc train`); None: the shipped assets/esn_default.npz."""
+    forgetting: float = 0.9999
+    """Forgetting rate varphi [-] (memory about 1 / (1 - varphi) ticks)."""
+    phi0_scale: float = 1.0
+    """Phi(0) = phi0_scale (L (G + varpi tr(G) / D I))^-1 with G the training regressors' mean
+    outer product, L = 1 / (1 - varphi) and varpi the model's ridge: RLS starts as if it had seen
+    one forgetting window of training-like data (a small Phi(0): no jump from the offline W_out)."""
+    trace_bound: float = 100.0
+    """trace(Phi) is kept below trace_bound * trace(Phi(0)) [-]."""
+    combine: bool = True
+    """Forecast with the per-axis combination of the offline and the adapted readout (module
+    docstring); False: the adapted readout alone (Algorithm 2 as printed)."""
+    combine_forgetting: float = 0.998
+    """Forgetting rate of the combination's error statistics [-] (memory about 1 / (1 - rate)
+    ticks: 0.998 is 1 s at 500 Hz, a twentieth of the RLS memory, so the weight follows a change of
+    regime that W_out has not caught up with yet). Chosen on the training stages (0.45-1.2 rad/s)
+    of `collect` flights of sim seeds 100 and 7: mean forecast error over x, y, z and N = 5..20
+    lowest at 0.995-0.998, 0.3-0.6 % above that at 0.999-0.9995."""
+
+    def __post_init__(self) -> None:
+        _check("predictor.esn-rls.forgetting", self.forgetting, 0.9, 1.0)
+        _check("predictor.esn-rls.phi0_scale", self.phi0_scale, 1e-6, 1e6)
+        _check("predictor.esn-rls.trace_bound", self.trace_bound, 1.0, 1e9)
+        if not isinstance(self.combine, bool):
+            raise ControlConfigError("predictor.esn-rls.combine", self.combine, "must be true or false")
+        _check("predictor.esn-rls.combine_forgetting", self.combine_forgetting, 0.9, 1.0)
+
+
+class ESNPredictor:
+    """'esn': Algorithm 1's network with the readout fixed (see the module docstring)."""
+
+    name = "esn"
+    causal = True
+
+    def __init__(self, cfg: ESNConfig, ctx: PredictorContext, model: ESNModel | None = None) -> None:
+        self.cfg = cfg
+        self.dt = ctx.dt
+        self.model = model if model is not None else _cached_model(cfg.model_path)
+        m = self.model
+        if m.d != N_FEATURES:
+            raise ModelFileError(f"model has {m.d} inputs, this version builds {N_FEATURES}; recreate it with "
+                                 f"`{TRAIN_COMMAND}`")
+        self.horizon = m.hyper.horizon
+        self.features = StateFeatures(ctx.dt, m.qdd_corner_hz, m.fit_window)
+        self.reservoir = m.reservoir()
+        self.w_out = np.array(m.w_out, float)
+        d, n = m.d, m.hyper.n
+        self.xi = np.zeros(1 + d + n)
+        """The current regressor Xi(t) = [1; u(t); g(t)]."""
+        self.xi[0] = 1.0
+        self._u = self.xi[1: 1 + d]
+        self._g = self.xi[1 + d:]
+        self._mean = np.array(m.in_mean, float)
+        self._inv_scale = 1.0 / np.array(m.in_scale, float)
+        self._y = np.empty(6 * self.horizon)
+        self._rpy_buf = np.empty((MAX_HORIZON, 3))
+        self._meas: Measurement | None = None
+        self._started = False
+        self._ref_rot = np.eye(3)
+
+    def reset(self, meas: Measurement) -> None:
+        self.features.reset(meas)
+        self._ref_rot = heading_rot(self.features.ref_yaw)
+        self.reservoir.reset()
+        self._meas = None
+        self._started = True
+
+    def _step(self, meas: Measurement) -> None:
+        if not self._started:
+            self.reset(meas)
+        x = self.features.step(meas)
+        u = self._u
+        np.subtract(x, self._mean, out=u)
+        u *= self._inv_scale
+        self._g[:] = self.reservoir.step(u)
+        self._meas = meas
+
+    def update(self, meas: Measurement) -> None:
+        self._step(meas)
+
+    def increments(self, n: int) -> np.ndarray:
+        """Predicted pose increments at steps 1..n, shape (n, 6) (heading-frame position [m],
+        roll/pitch/yaw [rad])."""
+        y = self._y[: 6 * n]
+        np.dot(self.w_out[: 6 * n], self.xi, out=y)
+        return y.reshape(n, 6)
+
+    def forecast(self, n: int) -> Forecast:
+        m = self._meas
+        if m is None:
+            raise RuntimeError("forecast before the first update")
+        if not 1 <= n <= self.horizon:
+            raise ControlConfigError("forecast n", n, f"must be in [1, {self.horizon}] (the model's horizon)")
+        inc = self.increments(n)
+        pos = m.uav_pos + inc[:, 0:3] @ self._ref_rot.T
+        rpy = self._rpy_buf[:n]
+        np.add(m.uav_rpy, inc[:, 3:6], out=rpy)
+        rot = euler_to_mats(rpy)
+        return Forecast(t0=m.t, dt=self.dt, pos=pos, rot=rot)
+
+    def stats(self) -> dict[str, Any]:
+        return {}
+
+
+class ESNRLSPredictor(ESNPredictor):
+    """'esn-rls': the ESN with W_out adapted online by RLS (Algorithm 2), updated at tick t with
+    Xi(t - H) and the pose increments observed since, and forecasting with the per-axis
+    combination of the offline and the adapted readout (module docstring)."""
+
+    name = "esn-rls"
+
+    def __init__(self, cfg: ESNRLSConfig, ctx: PredictorContext, model: ESNModel | None = None) -> None:
+        super().__init__(ESNConfig(cfg.model_path), ctx, model)
+        self.rls_cfg = cfg
+        h = self.horizon
+        dim = len(self.xi)
+        gram = np.array(self.model.gram, float)
+        lam = 1.0 / (1.0 - cfg.forgetting) if cfg.forgetting < 1.0 else 1e4
+        ridge = self.model.hyper.ridge * float(np.trace(gram)) / dim
+        self.phi0 = cfg.phi0_scale * np.linalg.inv(gram * lam + ridge * lam * np.eye(dim))
+        self.phi0 = 0.5 * (self.phi0 + self.phi0.T)
+        self.w_fixed = np.array(self.model.w_out, float)
+        """The offline readout W0, shape (6 H, D)."""
+        self.rls = RLS(self.w_fixed, self.phi0, cfg.forgetting, cfg.trace_bound * float(np.trace(self.phi0)))
+        self.w_out = self.rls.w  # the adapted weights (updated in place)
+        self._xi_ring = np.zeros((h + 1, dim))
+        self._pose_ring = np.zeros((h + 1, 6))
+        self._fixed_ring = np.zeros((h + 1, 6 * h))
+        """W0 Xi(s) of the last H + 1 ticks: the offline readout's forecast made at tick s."""
+        self._adapted_ring = np.zeros((h + 1, 6 * h))
+        """W_out(s) Xi(s): the adapted readout's forecast made at tick s (after that tick's update)."""
+        self._count = 0
+        self._target = np.empty((h, 6))
+        self._steps = np.arange(1, h + 1)
+        self._num = np.full(6, _MIX_SEED)
+        """Exponentially weighted sum of e0 (e0 - e1) per axis (e0, e1: errors of the offline and
+        the adapted forecast against the observed increments) [m^2] or [rad^2]."""
+        self._den = np.full(6, _MIX_SEED)
+        """Exponentially weighted sum of (e0 - e1)^2 per axis, the same units."""
+        self._prod = np.empty((2, h, 6))
+        self.mix = np.ones(6)
+        """Combination weight lambda per pose axis (x, y, z, roll, pitch, yaw) in [0, 1]."""
+        self._y_mix = np.empty(6 * h)
+        self.rls_enabled = True
+        """False freezes W_out and the combination weights at their current values (the operator's
+        RLS switch); forecasts go on."""
+
+    def reset(self, meas: Measurement) -> None:
+        super().reset(meas)
+        self._count = 0
+
+    def update(self, meas: Measurement) -> None:
+        self._step(meas)
+        h = self.horizon
+        slot = self._count % (h + 1)
+        self._xi_ring[slot] = self.xi
+        self._pose_ring[slot] = self.features.pose
+        self._count += 1
+        if self._count > h and self.rls_enabled:
+            old = self._count % (h + 1)  # slot of tick t - H
+            idx = (old + self._steps) % (h + 1)
+            y = self._target
+            np.subtract(self._pose_ring[idx], self._pose_ring[old], out=y)
+            yaw = y[:, 5]
+            yaw += math.pi
+            np.mod(yaw, 2.0 * math.pi, out=yaw)
+            yaw -= math.pi
+            if self.rls_cfg.combine:
+                self._update_mix(y, old)
+            self.rls.update(self._xi_ring[old], y.reshape(-1))
+        if self.rls_cfg.combine:
+            np.dot(self.w_fixed, self.xi, out=self._fixed_ring[slot])
+        np.dot(self.rls.w, self.xi, out=self._adapted_ring[slot])
+
+    def _update_mix(self, y: np.ndarray, old: int) -> None:
+        """Fold the errors of the two forecasts made at tick t - H (ring slot `old`) against the
+        increments y (H, 6) observed since into the per-axis least-squares combination weight:
+        lambda = argmin sum_s beta^(t-s) |e0 - lambda (e0 - e1)|^2 = num / den, clipped to [0, 1]."""
+        h = self.horizon
+        f0 = self._fixed_ring[old].reshape(h, 6)
+        prod = self._prod
+        np.subtract(y, f0, out=prod[0])  # e0
+        np.subtract(self._adapted_ring[old].reshape(h, 6), f0, out=prod[1])  # e0 - e1 = f1 - f0
+        prod *= prod[1]  # [e0 (e0 - e1), (e0 - e1)^2]
+        sums = prod.sum(axis=1)
+        beta = self.rls_cfg.combine_forgetting
+        self._num *= beta
+        self._num += sums[0]
+        self._den *= beta
+        self._den += sums[1]
+        np.divide(self._num, self._den, out=self.mix)
+        np.clip(self.mix, 0.0, 1.0, out=self.mix)
+
+    def increments(self, n: int) -> np.ndarray:
+        """Predicted pose increments at steps 1..n, shape (n, 6): W0 Xi + lambda (W_out - W0) Xi
+        per axis, or W_out Xi with `combine` off."""
+        if self._count == 0:
+            return super().increments(n)
+        slot = (self._count - 1) % (self.horizon + 1)
+        f1 = self._adapted_ring[slot, : 6 * n]
+        if not self.rls_cfg.combine:
+            return f1.reshape(n, 6)
+        f0 = self._fixed_ring[slot, : 6 * n]
+        y = self._y_mix[: 6 * n].reshape(n, 6)
+        np.subtract(f1.reshape(n, 6), f0.reshape(n, 6), out=y)
+        y *= self.mix
+        y += f0.reshape(n, 6)
+        return y
+
+    def stats(self) -> dict[str, Any]:
+        r = self.rls
+        return {"rls": {"updates": r.updates, "trace_clamps": r.clamps, "skipped": r.skipped,
+                        "phi_trace": float(np.trace(r.phi)),
+                        "mix": [float(v) for v in self.mix] if self.rls_cfg.combine else None}}

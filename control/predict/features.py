@@ -1,0 +1,172 @@
+"""The UAV and arm state as the companion computer measures it, turned into predictor features.
+
+Every learned predictor (ESN, ESN-RLS, AR) sees the same measured state, built here one tick at a
+time from `Measurement` (so the offline training in console/studies/train.py and the online predictors
+share one code path):
+
+- UAV position relative to the reference pose (the pose at `reset`, which is the hover setpoint
+  when a run starts), in the *heading frame* (world axes rotated by the reference yaw, so a model
+  trained at yaw 0 applies at any hover yaw) [m];
+- UAV velocity [m/s] and acceleration [m/s^2], and the smoothed position minus the measured one
+  [m], from a local quadratic least-squares fit of the last `window` motion-capture positions
+  evaluated at the newest sample (a causal Savitzky-Golay filter: exact for constant
+  acceleration, so no lag from the smoothing). The Measurement's own velocity (differences
+  low-passed at 25 Hz) is not used: with 0.2 mm motion-capture noise at 500 Hz it carries about
+  5 cm/s of noise, 0.5 mm over 10 ms;
+- roll, pitch and yaw relative to the reference yaw [rad]; body angular rate (gyro) [rad/s];
+- joint positions [rad] and velocities [rad/s] from the encoders, and joint accelerations
+  [rad/s^2] by filtering: the encoder velocity (quantised to 0.229 rpm) differenced and passed
+  through two cascaded first-order low-passes (corner `qdd_corner_hz` each).
+
+The vector, in order (FEATURE_NAMES): position (3), fitted velocity (3), roll, pitch, yaw (3),
+gyro (3), q (4), qd (4), filtered qdd (4), fitted minus measured position (3), fitted
+acceleration (3).
+
+Pose increments (the learned predictors' outputs) are also in the heading frame: position deltas
+[m] and roll/pitch/yaw deltas [rad] (yaw wrapped to [-pi, pi)).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from amc.control.types import Measurement
+
+__all__ = ["FEATURE_NAMES", "N_FEATURES", "POSE_NAMES", "StateFeatures", "pose_vector", "wrap_angle",
+           "heading_rot", "euler_to_mats", "quadratic_fit_weights"]
+
+FEATURE_NAMES = (
+    "dx", "dy", "dz", "vx", "vy", "vz", "roll", "pitch", "dyaw", "wx", "wy", "wz",
+    "q1", "q2", "q3", "q4", "qd1", "qd2", "qd3", "qd4", "qdd1", "qdd2", "qdd3", "qdd4",
+    "sx", "sy", "sz", "ax", "ay", "az",
+)
+"""Names of the feature vector's entries, in order (see the module docstring for units)."""
+N_FEATURES = len(FEATURE_NAMES)
+
+POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
+"""Pose vector entries: heading-frame position [m] and roll/pitch/yaw [rad]."""
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Angle(s) wrapped to [-pi, pi) [rad]."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def heading_rot(yaw: float) -> np.ndarray:
+    """Rz(yaw), shape (3, 3): heading frame -> world."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def euler_to_mats(rpy: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) for each row of rpy (K, 3) [rad]: shape (K, 3, 3)."""
+    c = np.cos(rpy)
+    s = np.sin(rpy)
+    cr, cp, cy = c[:, 0], c[:, 1], c[:, 2]
+    sr, sp, sy = s[:, 0], s[:, 1], s[:, 2]
+    r = np.empty((len(rpy), 3, 3)) if out is None else out
+    r[:, 0, 0] = cy * cp
+    r[:, 0, 1] = cy * sp * sr - sy * cr
+    r[:, 0, 2] = cy * sp * cr + sy * sr
+    r[:, 1, 0] = sy * cp
+    r[:, 1, 1] = sy * sp * sr + cy * cr
+    r[:, 1, 2] = sy * sp * cr - cy * sr
+    r[:, 2, 0] = -sp
+    r[:, 2, 1] = cp * sr
+    r[:, 2, 2] = cp * cr
+    return r
+
+
+def quadratic_fit_weights(window: int, dt: float) -> np.ndarray:
+    """Weights w (3, window) such that w @ x[-window:] gives the value, first and second
+    derivative at the newest sample of a least-squares quadratic through the last `window`
+    samples (oldest first) spaced dt [s]."""
+    if window < 3:
+        raise ValueError(f"window = {window}: must be at least 3 samples")
+    tt = (np.arange(window) - (window - 1)) * dt
+    a = np.vander(tt, 3, increasing=True)  # [1, t, t^2]
+    w = np.linalg.pinv(a)
+    w[2] *= 2.0
+    return w
+
+
+def pose_vector(meas: Measurement, ref_pos: np.ndarray, ref_rot_t: np.ndarray, ref_yaw: float,
+                out: np.ndarray | None = None) -> np.ndarray:
+    """The measured pose relative to the reference pose: heading-frame position [m], roll, pitch,
+    yaw - ref_yaw [rad]; shape (6,). `ref_rot_t` is heading_rot(ref_yaw).T."""
+    o = np.empty(6) if out is None else out
+    o[0:3] = ref_rot_t @ (meas.uav_pos - ref_pos)
+    o[3] = meas.uav_rpy[0]
+    o[4] = meas.uav_rpy[1]
+    o[5] = wrap_angle(float(meas.uav_rpy[2]) - ref_yaw)
+    return o
+
+
+class StateFeatures:
+    """Builds the measured-state feature vector, shape (N_FEATURES,), one tick at a time.
+
+    Args:
+        dt: control period [s].
+        qdd_corner_hz: corner of each of the two low-passes on the differenced joint velocity [Hz].
+        window: samples of the quadratic fit of the position [-].
+    """
+
+    def __init__(self, dt: float, qdd_corner_hz: float = 15.0, window: int = 40) -> None:
+        self.dt = dt
+        self.window = int(window)
+        self._fit = quadratic_fit_weights(self.window, dt)
+        self._hist = np.zeros((self.window, 3))
+        self._est = np.zeros((3, 3))
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * qdd_corner_hz * dt)
+        self.x = np.zeros(N_FEATURES)
+        """The latest feature vector (overwritten in place by `step`)."""
+        self.pose = np.zeros(6)
+        """The latest pose vector (see pose_vector), overwritten in place by `step`."""
+        self.ref_pos = np.zeros(3)
+        self.ref_yaw = 0.0
+        self.ref_rot_t = np.eye(3)
+        self._qd_prev: np.ndarray | None = None
+        self._fresh = True
+        self._f1 = np.zeros(4)
+        self._f2 = np.zeros(4)
+
+    def reset(self, meas: Measurement) -> None:
+        """Take the reference pose from this measurement and clear the filters."""
+        self.ref_pos = np.array(meas.uav_pos, float)
+        self.ref_yaw = float(meas.uav_rpy[2])
+        self.ref_rot_t = heading_rot(self.ref_yaw).T
+        self._qd_prev = None
+        self._fresh = True
+        self._f1[:] = 0.0
+        self._f2[:] = 0.0
+
+    def step(self, meas: Measurement) -> np.ndarray:
+        """Features of this tick's measurement (the returned array is `self.x`, reused)."""
+        x = self.x
+        pose_vector(meas, self.ref_pos, self.ref_rot_t, self.ref_yaw, out=self.pose)
+        hist = self._hist
+        if self._fresh:
+            hist[:] = self.pose[0:3]  # no history yet: as if the vehicle had been still
+            self._fresh = False
+        else:
+            hist[:-1] = hist[1:]
+            hist[-1] = self.pose[0:3]
+        est = np.dot(self._fit, hist, out=self._est)  # rows: position, velocity, acceleration
+        x[0:3] = self.pose[0:3]
+        x[3:6] = est[1]
+        x[6:9] = self.pose[3:6]
+        x[9:12] = meas.uav_omega
+        x[12:16] = meas.q
+        x[16:20] = meas.qd
+        qd = meas.qd
+        if self._qd_prev is not None:
+            raw = (qd - self._qd_prev) / self.dt
+            self._f1 += self.alpha * (raw - self._f1)
+            self._f2 += self.alpha * (self._f1 - self._f2)
+        self._qd_prev = np.array(qd, float)
+        x[20:24] = self._f2
+        np.subtract(est[0], self.pose[0:3], out=x[24:27])
+        x[27:30] = est[2]
+        return x
