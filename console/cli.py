@@ -30,7 +30,7 @@ from amc.console.paths import OutputPathError, prepare_output
 pin_kernels()   # before numpy loads (console.kernels says why); AMC_KERNELS=native opts out
 
 from amc.console.mission.schema import MissionError, load_mission, resolve_mission, shipped_missions  # noqa: E402
-from amc.control.types import ControlConfigError  # noqa: E402
+from amc.control.validate import ControlConfigError  # noqa: E402
 
 __all__ = ["main"]
 

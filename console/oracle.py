@@ -28,7 +28,8 @@ import numpy as np
 
 from amc.control.frames import quat_to_mat
 from amc.control.predict.base import MAX_HORIZON, PredictorContext, PredictorInfo
-from amc.control.types import ControlConfigError, Forecast, Measurement
+from amc.control.types import Forecast, Measurement
+from amc.control.validate import ControlConfigError
 from amc.sim.lab import Lab
 
 __all__ = ["ORACLE", "OracleConfig", "OraclePredictor", "attach_oracle"]

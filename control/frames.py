@@ -29,6 +29,7 @@ __all__ = [
     "S_FLIP",
     "P_DELTA_PAPER",
     "P_DELTA_FLU",
+    "world_to_arm_base_along",
     "R_DELTA_FLU",
     "quat_to_mat",
     "mat_to_quat",
@@ -135,6 +136,10 @@ def paper_to_world(p: np.ndarray) -> np.ndarray:
     return np.asarray(p) * np.array([1.0, -1.0, -1.0])
 
 
+_S_DIAG = np.diag(R_DELTA_FLU).copy()
+"""The diagonal of R_Delta^FLU (it is diagonal): R R_Delta^FLU scales R's columns by it."""
+
+
 def arm_base_pose(uav_pos: np.ndarray, uav_rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World pose of F_Delta: (origin [m] shape (3,), R_Delta^W shape (3, 3)) from the UAV pose
     (P_b [m], R_FLU^W). This is the constant part T_Delta^B of paper eq. (9)."""
@@ -146,6 +151,19 @@ def world_to_arm_base(p_world: np.ndarray, uav_pos: np.ndarray, uav_rot: np.ndar
     UAV pose (P_b [m] shape (3,), R_FLU^W shape (3, 3))."""
     o, r = arm_base_pose(uav_pos, uav_rot)
     return (np.asarray(p_world) - o) @ r
+
+
+def world_to_arm_base_along(p_world: np.ndarray, uav_pos: np.ndarray, uav_rot: np.ndarray) -> np.ndarray:
+    """Paper eq. (10) along a predicted trajectory: world points p_i (N, 3) [m] each in the F_Delta
+    of its own UAV pose (P_b,i [m] shape (N, 3), R_i = R_FLU^W,i shape (N, 3, 3)), shape (N, 3).
+
+    Per step (p_i - o_i) R_Delta,i with o_i = P_b,i + R_i P_Delta and R_Delta,i = R_i S, where
+    S = R_Delta^FLU = diag(1, -1, -1) flips the y and z columns: S R_i^T (p_i - o_i), stacked as
+    (N, 1, 3) @ (N, 3, 3). The same numbers as `world_to_arm_base` pose by pose (tested)."""
+    d = p_world - (uav_pos + uav_rot @ P_DELTA_FLU)
+    y = np.matmul(d[:, None, :], uav_rot)[:, 0, :]
+    y *= _S_DIAG
+    return y
 
 
 def arm_base_to_world(p_delta: np.ndarray, uav_pos: np.ndarray, uav_rot: np.ndarray) -> np.ndarray:

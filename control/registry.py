@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-from amc.control.types import ControlConfigError
+from amc.control.validate import ControlConfigError
 
 __all__ = ["build_registered"]
 

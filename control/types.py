@@ -5,62 +5,11 @@ All world-frame quantities are in MuJoCo's z-up world frame; see control/frames.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields
-from pathlib import Path
-from typing import Any, TypeVar
+from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SafeRegion", "Measurement", "ArmCommand", "Forecast", "ReferenceWindow", "ControlConfigError", "check_number",
-           "check_int", "hyper_arrays", "hyper_from_arrays", "save_arrays"]
-
-_H = TypeVar("_H")
-
-
-class ControlConfigError(ValueError):
-    """A control configuration value is out of its allowed range.
-
-    Attributes:
-        field: dotted name of the offending field; value: the value given; allowed: what is allowed.
-    """
-
-    def __init__(self, field: str, value: object, allowed: str) -> None:
-        self.field = field
-        self.value = value
-        self.allowed = allowed
-        super().__init__(f"{field} = {value!r}: {allowed}")
-
-
-def check_number(name: str, v: Any, lo: float, hi: float) -> None:
-    """ControlConfigError naming `name` unless v is a finite number (not a bool) in [lo, hi]."""
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-        raise ControlConfigError(name, v, f"must be a finite number in [{lo:g}, {hi:g}]")
-
-
-def check_int(name: str, v: Any, lo: int, hi: int) -> None:
-    """ControlConfigError naming `name` unless v is an integer (not a bool) in [lo, hi]."""
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
-        raise ControlConfigError(name, v, f"must be an integer in [{lo}, {hi}]")
-
-
-def hyper_arrays(hyper: Any) -> dict[str, np.ndarray]:
-    """A hyper-parameter dataclass as model-file arrays, one `hyper_<field>` 0-d array per field."""
-    return {f"hyper_{f.name}": np.array(getattr(hyper, f.name)) for f in fields(hyper)}
-
-
-def hyper_from_arrays(cls: type[_H], a: dict[str, np.ndarray]) -> _H:
-    """The inverse of hyper_arrays: each field cast to the type of its default. KeyError if one is missing."""
-    default = cls()
-    return cls(**{f.name: type(getattr(default, f.name))(a[f"hyper_{f.name}"].item())
-                  for f in fields(default)})  # type: ignore[arg-type]
-
-
-def save_arrays(path: Path | str, arrays: dict[str, np.ndarray]) -> None:
-    """Write a model file (.npz, uncompressed and without pickles: the bytes depend only on the arrays)."""
-    with open(path, "wb") as fh:
-        np.savez(fh, **arrays)
-
+__all__ = ["SafeRegion", "Measurement", "ArmCommand", "Forecast", "ReferenceWindow"]
 
 @dataclass(frozen=True, slots=True)
 class Measurement:

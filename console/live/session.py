@@ -31,7 +31,7 @@ import time
 import traceback
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -623,58 +623,58 @@ class Session:
         self._publish_settings()
 
     def _apply(self, cmd: Command) -> None:
-        r = self.runner
-        if isinstance(cmd, Start):
-            if self._state in ("finished", "aborted", "error"):
-                self._load(self.mission)
-                self._notify("info", "Restarted", f"{self.mission.name} from t = 0")
-            self._state = "running"
-        elif isinstance(cmd, Pause):
-            if self._state == "running":
-                self._state = "paused"
-        elif isinstance(cmd, Step):
-            if self._state == "running":
-                self._state = "paused"
-            for _ in range(cmd.ticks):
-                if self._state != "paused" or not self._tick():
-                    break
-            self._publish(force=True)
-        elif isinstance(cmd, Reset):
-            self._load(self.mission)
-        elif isinstance(cmd, SetSpeed):
-            self.speed = cmd.factor
-        elif isinstance(cmd, LoadMission):
-            self._load(cmd.mission)
-            self._notify("info", "Mission loaded", f"{cmd.mission.name}: {cmd.mission.description}"[:300])
-        elif isinstance(cmd, SetTarget):
-            self._set_target(cmd)
-        elif isinstance(cmd, SwitchController):
-            self._switch_controller(cmd.name)
-        elif isinstance(cmd, SwitchPredictor):
-            self._switch_predictor(cmd.name)
-        elif isinstance(cmd, SetPredictorFlag):
-            pred = getattr(r.predictor, "inner", r.predictor)
-            if cmd.name not in _predictor_flags(pred):
-                raise CommandError("predictor flag", cmd.name, f"predictor {r.predictor_name} has no such switch")
-            setattr(pred, cmd.name, bool(cmd.value))
-        elif isinstance(cmd, UpdateMPC):
-            self._update_mpc(dict(cmd.changes))
-        elif isinstance(cmd, SetFan):
-            self._set_fan(cmd)
-        elif isinstance(cmd, SetRotorNoise):
-            self._set_rotor_noise(cmd)
-        elif isinstance(cmd, SetSensorNoise):
-            self._set_sensor_noise(cmd.enabled)
-        elif isinstance(cmd, SetRecording):
-            if cmd.on:
-                self._start_recording()
-            else:
-                self._stop_recording()
-        elif isinstance(cmd, SetGainScale):
-            r.lab.set_gain_scale(cmd.translational, cmd.rotational)
-            self.gain_scale = (cmd.translational, cmd.rotational)
-        else:
+        handler = self._HANDLERS.get(type(cmd))
+        if handler is None:
             raise CommandError("command", type(cmd).__name__, "is not a console command")
+        handler(self, cmd)
+
+    # -- command handlers (one per command type; `_HANDLERS` maps them) --------------------------
+    def _on_start(self, cmd: Start) -> None:
+        if self._state in ("finished", "aborted", "error"):
+            self._load(self.mission)
+            self._notify("info", "Restarted", f"{self.mission.name} from t = 0")
+        if self._state != "running":
+            self._rtf_hist.clear()      # the real-time factor measures flying time, not the pause before
+        self._state = "running"
+
+    def _on_pause(self, cmd: Pause) -> None:
+        if self._state == "running":
+            self._state = "paused"
+
+    def _on_step(self, cmd: Step) -> None:
+        if self._state == "running":
+            self._state = "paused"
+        for _ in range(cmd.ticks):
+            if self._state != "paused" or not self._tick():
+                break
+        self._publish(force=True)
+
+    def _on_reset(self, cmd: Reset) -> None:
+        self._load(self.mission)
+
+    def _on_speed(self, cmd: SetSpeed) -> None:
+        self.speed = cmd.factor
+
+    def _on_load(self, cmd: LoadMission) -> None:
+        self._load(cmd.mission)
+        self._notify("info", "Mission loaded", f"{cmd.mission.name}: {cmd.mission.description}"[:300])
+
+    def _on_predictor_flag(self, cmd: SetPredictorFlag) -> None:
+        r = self.runner
+        pred = getattr(r.predictor, "inner", r.predictor)
+        if cmd.name not in _predictor_flags(pred):
+            raise CommandError("predictor flag", cmd.name, f"predictor {r.predictor_name} has no such switch")
+        setattr(pred, cmd.name, bool(cmd.value))
+
+    def _on_recording(self, cmd: SetRecording) -> None:
+        if cmd.on:
+            self._start_recording()
+        else:
+            self._stop_recording()
+
+    def _on_gain_scale(self, cmd: SetGainScale) -> None:
+        self.runner.lab.set_gain_scale(cmd.translational, cmd.rotational)
+        self.gain_scale = (cmd.translational, cmd.rotational)
 
     def _set_target(self, cmd: SetTarget) -> None:
         if isinstance(self.mission.reference, PegInHoleRef):
@@ -764,7 +764,8 @@ class Session:
         self.layout += 1
         self._publish(force=True)
 
-    def _switch_controller(self, name: str) -> None:
+    def _switch_controller(self, cmd: SwitchController) -> None:
+        name = cmd.name
         if name not in CONTROLLERS:
             raise CommandError("controller", name, f"must be one of {', '.join(CONTROLLERS)}")
         r = self.runner
@@ -775,7 +776,8 @@ class Session:
         self.mission = replace(self.mission, controller=ControllerSpec(name, dict(params)))
         r.mission = self.mission
 
-    def _switch_predictor(self, name: str) -> None:
+    def _switch_predictor(self, cmd: SwitchPredictor) -> None:
+        name = cmd.name
         if name not in PREDICTORS:
             raise CommandError("predictor", name, f"must be one of {', '.join(PREDICTORS)}")
         r = self.runner
@@ -786,7 +788,8 @@ class Session:
         self.mission = replace(self.mission, predictor=PredictorSpec(name, dict(params)))
         r.mission = self.mission
 
-    def _update_mpc(self, changes: dict[str, Any]) -> None:
+    def _update_mpc(self, cmd: UpdateMPC) -> None:
+        changes = dict(cmd.changes)
         names = {f.name for f in fields(MPCConfig)}
         for k in changes:
             if k not in names:
@@ -819,11 +822,21 @@ class Session:
         self.mission = replace(self.mission, rotor_noise=cfg)
         self.runner.mission = self.mission
 
-    def _set_sensor_noise(self, enabled: bool) -> None:
+    def _set_sensor_noise(self, cmd: SetSensorNoise) -> None:
+        enabled = cmd.enabled
         cfg = replace(self.mission.sensors, enabled=bool(enabled))
         self.runner.lab.set_sensors(cfg)
         self.mission = replace(self.mission, sensors=cfg)
         self.runner.mission = self.mission
+
+    _HANDLERS: dict[type, Callable[["Session", Any], None]] = {
+        Start: _on_start, Pause: _on_pause, Step: _on_step, Reset: _on_reset, SetSpeed: _on_speed,
+        LoadMission: _on_load, SetTarget: _set_target, SwitchController: _switch_controller,
+        SwitchPredictor: _switch_predictor, SetPredictorFlag: _on_predictor_flag, UpdateMPC: _update_mpc,
+        SetFan: _set_fan, SetRotorNoise: _set_rotor_noise, SetSensorNoise: _set_sensor_noise,
+        SetRecording: _on_recording, SetGainScale: _on_gain_scale,
+    }
+    """The handler of each command type."""
 
     # -- publication -----------------------------------------------------------------------------
     def _publish_settings(self) -> None:

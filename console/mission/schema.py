@@ -38,7 +38,7 @@ from amc.control.frames import euler_to_mat, world_to_arm_base
 from amc.control.predict.learned import LEARNED_PREDICTORS
 from amc.control.reference.sequencer import PegInHoleRef
 from amc.control.reference.trajectories import REFERENCE_KINDS, CircleRef, EllipseRef, SetpointRef, WaypointsRef
-from amc.control.types import ControlConfigError
+from amc.control.validate import ControlConfigError
 from amc.sim.config import (
     AutopilotGains,
     GainPhase,

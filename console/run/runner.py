@@ -22,7 +22,8 @@ from amc.control.estimation import MeasurementAdapter
 from amc.control.frames import mats_to_euler
 from amc.control.metrics import error_stats, tilt_deg
 from amc.control.predict.base import MAX_HORIZON, Predictor, PredictorContext
-from amc.control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow, SafeRegion
+from amc.control.types import ArmCommand, Forecast, Measurement, ReferenceWindow, SafeRegion
+from amc.control.validate import ControlConfigError
 from amc.sim.lab import Lab
 
 __all__ = ["Runner", "RunResult", "Telemetry", "HORIZON", "json_safe", "write_metrics"]

@@ -18,7 +18,7 @@ import numpy as np
 
 from amc.control.arm.kinematics import ARM
 from amc.control.frames import S_FLIP, arm_base_to_world, euler_to_mat
-from amc.control.types import ControlConfigError
+from amc.control.validate import ControlConfigError
 
 __all__ = [
     "PAPER_AMPLIFICATION_CM",

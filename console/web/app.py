@@ -65,7 +65,7 @@ from amc.console.registry import CONTROLLERS, PREDICTORS
 from amc.control.frames import arm_base_pose, euler_to_mat, mat_to_quat
 from amc.control.mpc.controller import MPCConfig
 from amc.control.mpc.qp import BACKENDS
-from amc.control.types import ControlConfigError
+from amc.control.validate import ControlConfigError
 
 __all__ = ["ConsoleApp", "ConsoleError", "make_server", "serve", "bench_ui", "is_loopback", "check_port_free",
            "RENDER_HZ", "NO_AUTH_WARNING"]

@@ -28,7 +28,8 @@ from typing import Mapping
 
 import numpy as np
 
-from amc.control.types import ControlConfigError, SafeRegion
+from amc.control.types import SafeRegion
+from amc.control.validate import ControlConfigError
 
 __all__ = [
     "D0",

@@ -12,7 +12,6 @@ d/dt DeltaP_e = T2 qdot = -beta T2 T2^T DeltaP_e, with T2 T2^T positive definite
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,14 +20,10 @@ import numpy as np
 from amc.control.arm.kinematics import QDOT_MAX, damped_pinv
 from amc.control.controllers.base import ControlContext
 from amc.control.frames import arm_base_pose
-from amc.control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow
+from amc.control.types import ArmCommand, Forecast, Measurement, ReferenceWindow
+from amc.control.validate import ControlConfigError, check_number
 
 __all__ = ["QDOT_MAX", "Baseline1Config", "Baseline2Config", "BaselineI", "BaselineII", "end_effector_world", "sat"]
-
-
-def _check(field: str, value: float, lo: float, hi: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
-        raise ControlConfigError(field, value, f"must be a number in [{lo:g}, {hi:g}]")
 
 
 @dataclass(frozen=True)
@@ -45,7 +40,7 @@ class Baseline1Config:
     """Error feedback gain beta [rad/(m^2 s)]."""
 
     def __post_init__(self) -> None:
-        _check("baseline1.beta", self.beta, 0.0, 1e4)
+        check_number("baseline1.beta", self.beta, 0.0, 1e4)
 
 
 @dataclass(frozen=True)
@@ -78,11 +73,11 @@ class Baseline2Config:
     """Potential exponent L >= 3 [-]."""
 
     def __post_init__(self) -> None:
-        _check("baseline2.alpha", self.alpha, 0.0, 1e4)
-        _check("baseline2.k", self.k, 0.0, 10.0)
-        _check("baseline2.a", self.a, 1e-3, 1e6)
-        _check("baseline2.kp", self.kp, 0.0, 1e15)
-        _check("baseline2.zeta", self.zeta, 0.0, 1.0)
+        check_number("baseline2.alpha", self.alpha, 0.0, 1e4)
+        check_number("baseline2.k", self.k, 0.0, 10.0)
+        check_number("baseline2.a", self.a, 1e-3, 1e6)
+        check_number("baseline2.kp", self.kp, 0.0, 1e15)
+        check_number("baseline2.zeta", self.zeta, 0.0, 1.0)
         if not isinstance(self.L, int) or isinstance(self.L, bool) or not 3 <= self.L <= 10:
             raise ControlConfigError("baseline2.L", self.L, "must be an integer in [3, 10]")
 

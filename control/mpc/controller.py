@@ -41,7 +41,7 @@ import numpy as np
 
 from amc.control.arm.kinematics import QDOT_MAX, ArmModel, damped_pinv
 from amc.control.controllers.base import ControlContext
-from amc.control.frames import P_DELTA_FLU, R_DELTA_FLU, world_to_arm_base
+from amc.control.frames import world_to_arm_base, world_to_arm_base_along
 from amc.control.mpc.qp import BACKENDS, QPBackend, QPProblem, QPResult, make_backend
 from amc.control.mpc.terms import (
     AccelerationBounds,
@@ -52,21 +52,16 @@ from amc.control.mpc.terms import (
     TrackingCost,
     WorkspaceMargin,
 )
-from amc.control.types import ArmCommand, ControlConfigError, Forecast, Measurement, ReferenceWindow, SafeRegion
+from amc.control.types import ArmCommand, Forecast, Measurement, ReferenceWindow, SafeRegion
+from amc.control.validate import ControlConfigError, check_number
 
 __all__ = ["MPCConfig", "MPCQP", "MPCController", "pitch_task_rate"]
 
 _HISTORY = 100_000
 """Per-solve statistics kept (the most recent ones) [-]."""
 
-_S_DIAG = np.diag(R_DELTA_FLU).copy()
-"""R_Delta^FLU is diagonal (S = diag(1, -1, -1)): R_i R_Delta^FLU scales R_i's columns by this
-(tests/control/test_mpc.py checks `reference` against frames.world_to_arm_base)."""
-
-
 def _check(field: str, value: float, lo: float, hi: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
-        raise ControlConfigError(f"mpc.{field}", value, f"must be a number in [{lo:g}, {hi:g}]")
+    check_number("mpc." + field, value, lo, hi)
 
 
 @dataclass(frozen=True)
@@ -397,13 +392,7 @@ class MPCController:
         else:
             idx = np.minimum(np.arange(N) + lead, len(fpos) - 1)
             fpos, frot = fpos[idx], frot[idx]
-        # per step: (p - o_i) R_Delta,i with o_i = P_b,i + R_i P_Delta and R_Delta,i = R_i S (S flips
-        # the y and z columns), i.e. S R_i^T (p - o_i), stacked as (N, 1, 3) @ (N, 3, 3). (Also when
-        # every row holds one pose, predictor "none": testing that costs more than this.)
-        d = p - (fpos + frot @ P_DELTA_FLU)
-        y = np.matmul(d[:, None, :], frot)[:, 0, :]
-        y *= _S_DIAG
-        return y
+        return world_to_arm_base_along(p, fpos, frot)   # also when every row holds one pose ('none')
 
     def step(self, meas: Measurement, ref: ReferenceWindow, forecast: Forecast | None) -> ArmCommand:
         if self._pending is not None:

@@ -27,7 +27,7 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
-from amc.control.types import ControlConfigError
+from amc.control.validate import ControlConfigError
 
 KERNELS_ENV = "AMC_KERNELS"
 """`pinned` (default): PIQP's AVX2 build on every CPU that has AVX2; `native`: PIQP's own choice."""

@@ -30,7 +30,8 @@ from amc.control.predict.features import (
     quadratic_fit_weights,
     wrap_angle,
 )
-from amc.control.types import ControlConfigError, Forecast, Measurement
+from amc.control.types import Forecast, Measurement
+from amc.control.validate import ControlConfigError
 
 __all__ = ["ARConfig", "ARPredictor", "fit_ar", "ar_regressors", "AR_LAGS", "LinearizedConfig",
            "LinearizedPredictor", "hover_dynamics", "discretise"]

@@ -48,9 +48,11 @@ from scipy.linalg.blas import dger as _dger
 
 from amc.control.predict.base import MAX_HORIZON, PredictorContext
 from amc.control.predict.features import N_FEATURES, StateFeatures, euler_to_mats, heading_rot
-from amc.control.types import ControlConfigError, Forecast, Measurement, hyper_arrays, hyper_from_arrays, save_arrays
-from amc.control.types import check_int as _check_int
-from amc.control.types import check_number as _check
+from amc.control.predict.models import hyper_arrays, hyper_from_arrays, save_arrays
+from amc.control.types import Forecast, Measurement
+from amc.control.validate import ControlConfigError
+from amc.control.validate import check_int as _check_int
+from amc.control.validate import check_number as _check
 
 __all__ = ["ESNHyper", "Reservoir", "ESNModel", "ridge_readout", "RLS", "ESNConfig", "ESNRLSConfig",
            "ESNPredictor", "ESNRLSPredictor", "ModelFileError", "default_model_path", "load_model",

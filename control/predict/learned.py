@@ -62,9 +62,11 @@ import numpy as np
 from amc.control.predict.base import MAX_HORIZON, PredictorContext
 from amc.control.predict.classic import ar_targets
 from amc.control.predict.features import N_FEATURES, StateFeatures, euler_to_mats, heading_rot
-from amc.control.types import ControlConfigError, Forecast, Measurement, hyper_arrays, hyper_from_arrays, save_arrays
-from amc.control.types import check_int as _check_int
-from amc.control.types import check_number as _check
+from amc.control.predict.models import hyper_arrays, hyper_from_arrays, save_arrays
+from amc.control.types import Forecast, Measurement
+from amc.control.validate import ControlConfigError
+from amc.control.validate import check_int as _check_int
+from amc.control.validate import check_number as _check
 
 __all__ = ["LEARNED_PREDICTORS", "LearnedHyper", "LearnedModel", "LearnedConfig", "LearnedPredictor",
            "MissingDependencyError", "sklearn_available", "require_sklearn", "fit_learned", "fit_arrays",

@@ -46,9 +46,10 @@ import numpy as np
 
 from amc.control.arm.kinematics import ARM, ArmModel
 from amc.control.frames import arm_base_pose
-from amc.control.types import ControlConfigError, Measurement
-from amc.control.types import check_int as _int
-from amc.control.types import check_number as _num
+from amc.control.types import Measurement
+from amc.control.validate import ControlConfigError
+from amc.control.validate import check_int as _int
+from amc.control.validate import check_number as _num
 
 __all__ = ["PHASES", "PegInHoleRef", "PegInHoleSequencer", "DEFAULT_TIMEOUTS"]
 

@@ -22,7 +22,7 @@ from typing import Protocol
 import numpy as np
 
 from amc.control.reference.sequencer import PegInHoleRef  # the peg-in-hole mission sequencer (reacts to measurements)
-from amc.control.types import ControlConfigError
+from amc.control.validate import ControlConfigError, check_number, check_vec3
 
 __all__ = [
     "Trajectory",
@@ -40,18 +40,6 @@ GRIPPER_OPEN = 0.03
 """Gripper opening command for 'open' [m] (finger to finger)."""
 GRIPPER_CLOSED = 0.0
 """Gripper opening command for 'close' [m]: the fingers squeeze whatever is between them."""
-
-
-def _check_num(name: str, v: float, lo: float, hi: float) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-        raise ControlConfigError(name, v, f"must be a finite number in [{lo:g}, {hi:g}]")
-
-
-def _check_vec3(name: str, v: tuple[float, ...], lo: float = -20.0, hi: float = 20.0) -> None:
-    if not isinstance(v, (tuple, list)) or len(v) != 3:
-        raise ControlConfigError(name, v, "must be a list of 3 numbers [m]")
-    for i, x in enumerate(v):
-        _check_num(f"{name}[{i}]", x, lo, hi)
 
 
 class Trajectory(Protocol):
@@ -97,7 +85,7 @@ class SetpointRef:
     kind: str = "setpoint"
 
     def __post_init__(self) -> None:
-        _check_vec3("reference.position", self.position)
+        check_vec3("reference.position", self.position)
 
     def build(self) -> Trajectory:
         return _Fixed(np.asarray(self.position, float))
@@ -136,9 +124,9 @@ class EllipseRef:
     kind: str = "ellipse"
 
     def __post_init__(self) -> None:
-        _check_vec3("reference.centre", self.centre)
-        _check_num("reference.radius", self.radius, 0.0, 0.2)
-        _check_num("reference.rate", self.rate, 0.01, 10.0)
+        check_vec3("reference.centre", self.centre)
+        check_number("reference.radius", self.radius, 0.0, 0.2)
+        check_number("reference.rate", self.rate, 0.01, 10.0)
 
     def build(self) -> Trajectory:
         return _Ellipse(np.asarray(self.centre, float), float(self.radius), float(self.rate))
@@ -201,16 +189,16 @@ class CircleRef:
     kind: str = "circle"
 
     def __post_init__(self) -> None:
-        _check_vec3("reference.centre", self.centre)
-        _check_num("reference.radius", self.radius, 0.0, 0.2)
+        check_vec3("reference.centre", self.centre)
+        check_number("reference.radius", self.radius, 0.0, 0.2)
         if self.plane not in _PLANES:
             raise ControlConfigError("reference.plane", self.plane, f"must be one of {', '.join(_PLANES)}")
         if not isinstance(self.rates, (tuple, list)) or not self.rates:
             raise ControlConfigError("reference.rates", self.rates, "must be a non-empty list of rates [rad/s]")
         for i, w in enumerate(self.rates):
-            _check_num(f"reference.rates[{i}]", w, -10.0, 10.0)
-        _check_num("reference.stage_duration", self.stage_duration, 0.01, 1e5)
-        _check_num("reference.start_angle", self.start_angle, -2.0 * math.pi, 2.0 * math.pi)
+            check_number(f"reference.rates[{i}]", w, -10.0, 10.0)
+        check_number("reference.stage_duration", self.stage_duration, 0.01, 1e5)
+        check_number("reference.start_angle", self.start_angle, -2.0 * math.pi, 2.0 * math.pi)
 
     def build(self) -> Trajectory:
         u, v = _PLANES[self.plane]
@@ -233,9 +221,9 @@ class Waypoint:
     """'open', 'close' or '' (no change), applied on arrival."""
 
     def __post_init__(self) -> None:
-        _check_vec3("reference.waypoints.position", self.position)
-        _check_num("reference.waypoints.hold", self.hold, 0.0, 1e4)
-        _check_num("reference.waypoints.speed", self.speed, 1e-3, 1.0)
+        check_vec3("reference.waypoints.position", self.position)
+        check_number("reference.waypoints.hold", self.hold, 0.0, 1e4)
+        check_number("reference.waypoints.speed", self.speed, 1e-3, 1.0)
         if self.gripper not in ("", "open", "close"):
             raise ControlConfigError("reference.waypoints.gripper", self.gripper, "must be 'open', 'close' or ''")
 

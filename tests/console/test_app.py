@@ -147,7 +147,7 @@ def test_invalid_input_is_rejected_with_a_message(server, workspace) -> None:
     app = _app(server, workspace, "setpoint", 'controller.name="mpc"')
     s = app.session
     for bad, expect in (("NaN", "must be a finite number"), ("abc", "must be a number"), ("inf", "finite"),
-                        ("-5", "mpc.track_weight = -5.0: must be a number in")):
+                        ("-5", "mpc.track_weight = -5.0: must be a finite number in")):
         app.mpc_fields["track_weight"].value = bad
         _fire(app.handles["mpc_apply"])
         assert app.messages[-1][0] == "error" and expect in app.messages[-1][2], (bad, app.messages[-1])

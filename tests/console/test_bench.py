@@ -15,7 +15,8 @@ def test_bench_reports_the_qp_backends_the_loop_and_the_predictor(capsys) -> Non
     mpc = b["mpc"]
     assert mpc["problems"] > 0 and mpc["ours"]["backend"] == "piqp"
     for key in ("ours", "qpsolvers_piqp", "daqp"):
-        assert mpc[key]["median_us"] > 0 and mpc[key]["p99_us"] >= mpc[key]["median_us"]
+        assert math.isfinite(mpc[key]["median_us"]) and mpc[key]["median_us"] > 0
+        assert mpc[key]["failures"] == 0, (key, mpc[key])      # every logged problem is solved
     assert mpc["max_abs_diff"] < 1e-5                        # the backends solve the same problems
     assert b["loop"]["realtime_factor"] > 0 and b["loop"]["proposed_realtime_factor"] > 0
     pr = b["predictor"]

@@ -48,7 +48,7 @@ def test_missions_lists_the_shipped_ones(capsys: pytest.CaptureFixture) -> None:
     (["run", "setpoint", "--duration", "-1"], "duration = -1.0"),
     (["run", "setpoint", "--predictor", "crystal-ball"], "predictor.name = 'crystal-ball': must be one of"),
     (["run", "setpoint", "--controller", "baseline1", "--set", "controller.params.beta=-1"],
-     "controller.params.beta = -1: must be a number in [0, 10000]"),
+     "controller.params.beta = -1: must be a finite number in [0, 10000]"),
     (["run", "setpoint", "--controller", "mpc", "--set", "controller.params.horizon_steps=3"],
      "controller.params.horizon_steps = 3: unknown parameter"),
 ])

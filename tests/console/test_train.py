@@ -195,7 +195,7 @@ def test_the_model_comparison_sees_a_changed_readout() -> None:
 
 def test_the_circle_starts_at_its_start_angle() -> None:
     from amc.control.reference.trajectories import CircleRef
-    from amc.control.types import ControlConfigError
+    from amc.control.validate import ControlConfigError
 
     c = (0.33, 0.0, 0.73)
     near = CircleRef(centre=c, plane="vertical-xz", start_angle=np.pi, stage_duration=10.0).build()

@@ -10,7 +10,8 @@ from amc.control.controllers.base import ControlContext
 from amc.control.controllers.baselines import Baseline1Config, Baseline2Config, BaselineI, BaselineII, sat
 from amc.control.controllers.registry import make_controller
 from amc.control.frames import P_DELTA_FLU, arm_base_to_world
-from amc.control.types import ControlConfigError, Measurement, ReferenceWindow
+from amc.control.types import Measurement, ReferenceWindow
+from amc.control.validate import ControlConfigError
 
 DT = 0.002
 HOVER = np.array([0.0, 0.0, 1.0])
@@ -101,7 +102,7 @@ def test_feedback_reduces_a_world_error_with_the_real_arm(name):
 def test_baseline_config_validation_names_field_and_range():
     with pytest.raises(ControlConfigError, match=r"baseline2\.L = 2: must be an integer in \[3, 10\]"):
         Baseline2Config(L=2)
-    with pytest.raises(ControlConfigError, match=r"baseline1\.beta = -1\.0: must be a number in \[0, 10000\]"):
+    with pytest.raises(ControlConfigError, match=r"baseline1\.beta = -1\.0: must be a finite number in \[0, 10000\]"):
         Baseline1Config(beta=-1.0)
 
 

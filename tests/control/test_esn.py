@@ -27,7 +27,8 @@ from amc.control.predict.esn import (
 )
 from amc.control.predict.features import N_FEATURES, StateFeatures, heading_rot
 from amc.control.predict.registry import make_predictor
-from amc.control.types import ControlConfigError, Measurement
+from amc.control.types import Measurement
+from amc.control.validate import ControlConfigError
 
 CTX = PredictorContext(dt=0.002)
 

@@ -18,6 +18,7 @@ from amc.control.frames import (
     paper_to_world,
     quat_to_mat,
     world_to_arm_base,
+    world_to_arm_base_along,
     world_to_paper,
 )
 
@@ -67,3 +68,15 @@ def test_eq10_inverts_eq7(roll: float, pitch: float, yaw: float) -> None:
     p_delta = np.array([[0.24, -0.03, 0.23], [0.1, 0.1, 0.3]])
     np.testing.assert_allclose(world_to_arm_base(arm_base_to_world(p_delta, pos, rot), pos, rot), p_delta,
                                atol=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(angles, angles, st.floats(-3.1, 3.1)), min_size=1, max_size=20))
+def test_eq10_along_a_trajectory_is_eq10_pose_by_pose(poses: list) -> None:
+    """The MPC's batched eq. (10) (one UAV pose per step) against the single-pose function."""
+    rng = np.random.default_rng(len(poses))
+    rot = np.array([euler_to_mat(*a) for a in poses])
+    pos = rng.normal(0.0, 0.5, (len(poses), 3)) + [0.0, 0.0, 1.0]
+    p = rng.normal(0.0, 0.3, (len(poses), 3))
+    expected = np.array([world_to_arm_base(p[i], pos[i], rot[i]) for i in range(len(poses))])
+    np.testing.assert_allclose(world_to_arm_base_along(p, pos, rot), expected, rtol=0, atol=1e-15)

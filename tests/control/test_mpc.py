@@ -12,7 +12,8 @@ from amc.control.frames import arm_base_to_world, euler_to_mat, world_to_arm_bas
 from amc.control.mpc.controller import MPCConfig, MPCController
 from amc.control.mpc.qp import QPProblem, QPResult, make_backend
 from amc.control.mpc.terms import MPCState
-from amc.control.types import ControlConfigError, Forecast, Measurement, ReferenceWindow, SafeRegion
+from amc.control.types import Forecast, Measurement, ReferenceWindow, SafeRegion
+from amc.control.validate import ControlConfigError
 
 DT = 0.002
 HOVER = np.array([0.0, 0.0, 1.0])
@@ -194,7 +195,7 @@ def test_shortcut_rejects_a_point_that_violates_a_bound():
 def test_config_validation_names_field_and_range():
     with pytest.raises(ControlConfigError, match=r"mpc\.horizon = 31: must be an integer in \[1, 30\]"):
         MPCConfig(horizon=31)
-    with pytest.raises(ControlConfigError, match=r"mpc\.d0 = -0\.1: must be a number in \[0, 0\.1\]"):
+    with pytest.raises(ControlConfigError, match=r"mpc\.d0 = -0\.1: must be a finite number in \[0, 0\.1\]"):
         MPCConfig(d0=-0.1)
     with pytest.raises(ControlConfigError, match=r"mpc\.u_max = nan"):
         MPCConfig(u_max=float("nan"))

@@ -23,7 +23,8 @@ from amc.control.predict.classic import (
 )
 from amc.control.predict.features import StateFeatures, euler_to_mats, quadratic_fit_weights
 from amc.control.predict.registry import PREDICTORS, make_predictor, predictor_names
-from amc.control.types import ControlConfigError, Measurement
+from amc.control.types import Measurement
+from amc.control.validate import ControlConfigError
 
 DT = 0.002
 CTX = PredictorContext(dt=DT)

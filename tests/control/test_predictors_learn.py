@@ -28,7 +28,8 @@ from amc.control.predict.learned import (
     sklearn_available,
 )
 from amc.control.predict.registry import PREDICTORS, make_predictor
-from amc.control.types import ControlConfigError, Measurement
+from amc.control.types import Measurement
+from amc.control.validate import ControlConfigError
 
 pytest.importorskip("sklearn")
 # the GP optimiser warns when a hyperparameter reaches a bound (a linear system: an infinite length scale)

@@ -10,7 +10,8 @@ from amc.control.mpc import terms as mpc_terms
 from amc.control.mpc.controller import MPCQP, MPCConfig
 from amc.control.mpc.qp import PIQP_TOLERANCES, PiqpDenseBackend, QPProblem, _blocks, benchmark_backends, make_backend
 from amc.control.mpc.terms import ROOM_TOL, MPCState
-from amc.control.types import ControlConfigError, SafeRegion
+from amc.control.types import SafeRegion
+from amc.control.validate import ControlConfigError
 
 DT = 0.002
 

@@ -14,7 +14,8 @@ from amc.control.frames import arm_base_pose, world_to_arm_base
 from amc.control.mpc.controller import MPCConfig, MPCController, pitch_task_rate
 from amc.control.reference.sequencer import DEFAULT_TIMEOUTS, PHASES, PegInHoleRef, PegInHoleSequencer
 from amc.control.reference.trajectories import GRIPPER_CLOSED, GRIPPER_OPEN, REFERENCE_KINDS
-from amc.control.types import ControlConfigError, Measurement, ReferenceWindow, SafeRegion
+from amc.control.types import Measurement, ReferenceWindow, SafeRegion
+from amc.control.validate import ControlConfigError
 
 tool_rotation = ARM.tool_rotation
 
