@@ -294,7 +294,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
-    from amc.console.web.app import ConsoleError, serve
+    from amc.console.web.app import serve
+    from amc.console.web.server import ConsoleError
 
     try:
         serve(args.mission, host=args.host, port=args.port)
@@ -308,7 +309,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench_ui(args: argparse.Namespace) -> int:
-    from amc.console.web.app import bench_ui
+    from amc.console.web.bench_ui import bench_ui
 
     bench_ui(args.mission, clients=args.clients, seconds=args.seconds, controller=args.controller,
              predictor=args.predictor)

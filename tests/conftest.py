@@ -41,7 +41,7 @@ def chromium() -> Iterator[Any]:
     """Headless Debian Chromium through Playwright's Python package (the system browser, no
     `playwright install`). Without it the test is skipped with the reason, unless CI=true, where a
     missing browser is a failure."""
-    from amc.console.web.app import CHROMIUM, CHROMIUM_ARGS
+    from amc.console.web.bench_ui import CHROMIUM, CHROMIUM_ARGS
 
     if not Path(CHROMIUM).exists():
         _browser_unavailable(f"Chromium not found at {CHROMIUM}")

@@ -21,11 +21,8 @@ real-time factor and the scene update rate the browsers received.
 from __future__ import annotations
 
 import ast
-import errno
 import inspect
-import ipaddress
 import math
-import socket
 import sys
 import textwrap
 import threading
@@ -60,95 +57,19 @@ from amc.console.live.commands import (
 )
 from amc.console.live.session import Session, Settings, targets
 from amc.console.mission.schema import MissionError, load_mission, mission_to_toml, parse_mission, shipped_missions
-from amc.console.record.scene import BodyScene, model_structure
+from amc.console.record.scene import BodyScene
 from amc.console.registry import CONTROLLERS, PREDICTORS
-from amc.control.frames import arm_base_pose, euler_to_mat, mat_to_quat
+from amc.console.web.scene_view import OVERVIEW, SceneView
+from amc.console.web.server import NO_AUTH_WARNING, is_loopback, make_server
 from amc.control.mpc.controller import MPCConfig
 from amc.control.mpc.qp import BACKENDS
 from amc.control.validate import ControlConfigError
 
-__all__ = ["ConsoleApp", "ConsoleError", "make_server", "serve", "bench_ui", "is_loopback", "check_port_free",
-           "RENDER_HZ", "NO_AUTH_WARNING"]
+__all__ = ["ConsoleApp", "serve", "RENDER_HZ"]
 
 RENDER_HZ = 40.0
 """Rate of the render loop [Hz]."""
-OVERVIEW = ((1.25, -1.15, 1.3), (0.2, 0.0, 0.85))
-"""Overview camera: position and look-at point, world frame [m]."""
-NO_AUTH_WARNING = ("WARNING: the console has no authentication: anyone who can reach {url} can watch and fly "
-                   "the simulation. Bind to 127.0.0.1 (the default) unless you trust the network.")
 
-
-class ConsoleError(RuntimeError):
-    """The console cannot start (busy port, bad host)."""
-
-
-# ------------------------------------------------------------------------------ server set-up
-def is_loopback(host: str) -> bool:
-    """True for 'localhost' and loopback addresses (127.0.0.0/8, ::1)."""
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
-def check_port_free(host: str, port: int) -> None:
-    """Raise ConsoleError if (host, port) cannot be bound (busy, or not an address of this host)."""
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    with socket.socket(family, socket.SOCK_STREAM) as s:
-        # the same option asyncio's server sets: a port in TIME_WAIT is free, a listening one is not
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind((host, port))
-        except OSError as exc:
-            if exc.errno == errno.EADDRINUSE:
-                raise ConsoleError(f"port {port} on {host} is already in use (another `amc serve`?); "
-                                   f"stop that program or pick another port with --port") from None
-            raise ConsoleError(f"cannot bind {host}:{port}: {exc.strerror}") from None
-
-
-def _neutralise_share(server: Any) -> None:
-    """Make viser's share-URL requests (message ShareUrlRequest, sent by the share button or by
-    any client that crafts one) do nothing: the public tunnel would expose an unauthenticated
-    console to the internet."""
-    from viser import _messages
-
-    ws = server._websock_server
-    for cls in (_messages.ShareUrlRequest, _messages.ShareUrlDisconnect):
-        if cls in ws._incoming_handlers:
-            ws.unregister_handler(cls)
-
-    def refuse(client_id: int, message: Any) -> None:
-        print(f"amc: refused a share-URL request from client {client_id} (public tunnels are disabled)",
-              file=sys.stderr)
-
-    ws.register_handler(_messages.ShareUrlRequest, refuse)
-
-    def no_share(*args: Any, **kwargs: Any) -> None:
-        return None
-
-    server.request_share_url = no_share   # the instance attribute shadows the method
-
-
-def make_server(host: str = "127.0.0.1", port: int = 8080) -> Any:
-    """A viser server bound to exactly (host, port) (port 0: a free one), share disabled.
-    Raises ConsoleError for a busy port (viser would silently take the next one)."""
-    import viser
-
-    if not isinstance(port, int) or not 0 <= port <= 65535:
-        raise ConsoleError(f"--port = {port!r}: must be an integer in [0, 65535]")
-    if port != 0:
-        check_port_free(host, port)
-    server = viser.ViserServer(host=host, port=port, label="Aerial manipulation console", verbose=False)
-    if port != 0 and server.get_port() != port:   # lost a race for the port: viser moved on
-        got = server.get_port()
-        server.stop()
-        raise ConsoleError(f"port {port} on {host} is already in use (viser would have moved to {got}); "
-                           "pick another port with --port")
-    _neutralise_share(server)
-    server.gui.configure_theme(show_share_button=False, control_width="large", dark_mode=False)
-    return server
 
 
 # ------------------------------------------------------------------------------ small helpers
@@ -167,26 +88,8 @@ def _field_docs(cls: type) -> dict[str, str]:
     return out
 
 
-def _colormap(v: np.ndarray) -> np.ndarray:
-    """Density in [0, 1] -> RGB uint8 (dark blue, teal, yellow), shape (n, 3)."""
-    anchors = np.array([[40, 30, 120], [30, 140, 150], [120, 200, 80], [250, 230, 40]], float)
-    x = np.clip(np.asarray(v, float), 0.0, 1.0) * (len(anchors) - 1)
-    i = np.minimum(x.astype(int), len(anchors) - 2)
-    f = (x - i)[:, None]
-    return (anchors[i] * (1 - f) + anchors[i + 1] * f).astype(np.uint8)
-
-
 def _fmt(v: float, digits: int = 1) -> str:
     return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}f}"
-
-
-def _segments(p: np.ndarray) -> np.ndarray:
-    """A polyline (K, 3) as K-1 segments (K-1, 2, 3); a degenerate segment for K < 2."""
-    p = np.asarray(p, np.float32)
-    if len(p) < 2:
-        q = p[0] if len(p) else np.zeros(3, np.float32)
-        return np.stack([q, q])[None]
-    return np.stack([p[:-1], p[1:]], axis=1)
 
 
 # ------------------------------------------------------------------------------ the app
@@ -229,20 +132,19 @@ class ConsoleApp:
         """GUI handles by name (tests drive the app through these)."""
         self.messages: list[tuple[str, str, str]] = []
         """Every notification sent: (level, title, text)."""
-        self.frames = 0
-        """Scene frames pushed [-]."""
         self._camera_mode: dict[int, str] = {}
         self._dragging: set[int] = set()
         self._shown_version = -1
         self._shown_mission: Any = None
-        self._last_seq = -1
         self._last_status = self._last_plot = self._last_camera = 0.0
         self._fan_handles: list[tuple[Any, Any]] = []
         self._shown_targets: list[Any] | None = None
         self._shown_mpc: Any = None
         self._target_handles: list[tuple[Any, Any]] = []
         with server.atomic():
-            self._build_scene()
+            self.server.initial_camera.position = OVERVIEW[0]
+            self.server.initial_camera.look_at = OVERVIEW[1]
+            self.view = SceneView(server, session, workspace)
             self._build_gui()
         self.sync(force=True)
 
@@ -315,124 +217,19 @@ class ConsoleApp:
         return getattr(event, "client_id", None)
 
     # -- scene -----------------------------------------------------------------------------------
-    def _build_scene(self) -> None:
-        sc = self.server.scene
-        snap = self.session.snapshot
-        model = self.session.runner.lab.model
-        self.server.initial_camera.position = OVERVIEW[0]
-        self.server.initial_camera.look_at = OVERVIEW[1]
-        sc.add_grid("/grid", width=8.0, height=8.0, cell_size=0.25, section_size=1.0, position=(0.0, 0.0, 0.001))
-        self.bodies = BodyScene(sc, model, snap.xpos, snap.xquat, root="/mujoco")
-        self._shown_layout = snap.layout
-        ws = self.workspace
-        self.h_workspace = sc.add_point_cloud("/workspace", points=np.asarray(ws.points, np.float32),
-                                              colors=_colormap(ws.density), point_size=0.004, point_shape="circle",
-                                              visible=False)
-        self._place_workspace()
-        n = max(1, len(snap.forecast_pos))
-        self.h_forecast = sc.add_point_cloud("/uav_forecast/points", points=snap.forecast_pos.astype(np.float32),
-                                             colors=(255, 140, 0), point_size=0.008, point_shape="circle")
-        self.h_forecast_axes = sc.add_batched_axes("/uav_forecast/axes", batched_wxyzs=snap.forecast_axes_quat,
-                                                   batched_positions=snap.forecast_axes_pos, axes_length=0.06,
-                                                   axes_radius=0.002)
-        del n
-        empty = np.zeros((1, 3), np.float32) + snap.ee_pos.astype(np.float32)
-        self.h_plan = sc.add_point_cloud("/mpc/plan", points=empty, colors=(20, 170, 60), point_size=0.004,
-                                         point_shape="circle", visible=False)
-        self.h_reftf = sc.add_point_cloud("/mpc/reference", points=empty, colors=(200, 40, 200), point_size=0.004,
-                                          point_shape="diamond", visible=False)
-        self.h_trace_act = sc.add_line_segments("/ee/trace_actual", points=_segments(empty), colors=(30, 90, 220),
-                                                thickness=2.0, thickness_units="screen")
-        self.h_trace_des = sc.add_line_segments("/ee/trace_desired", points=_segments(empty), colors=(220, 40, 40),
-                                                thickness=2.0, thickness_units="screen")
-        self.h_ee = sc.add_icosphere("/ee/actual", radius=0.006, color=(30, 90, 220), position=tuple(snap.ee_pos))
-        self.h_ee_ref = sc.add_icosphere("/ee/desired", radius=0.006, color=(220, 40, 40), opacity=0.6,
-                                         position=tuple(snap.ee_ref))
-        self.h_fans = None
-        self._build_fans(snap)
-
-    def _place_workspace(self) -> None:
-        m = self.session.settings.mission
-        origin, rot = arm_base_pose(np.asarray(m.hover, float), euler_to_mat(0.0, 0.0, m.yaw))
-        self.h_workspace.position = tuple(float(v) for v in origin)
-        self.h_workspace.wxyz = tuple(float(v) for v in mat_to_quat(rot))
-
-    def _fan_arrows(self, snap: Any) -> tuple[np.ndarray, np.ndarray]:
-        pts, cols = [], []
-        for origin, axis, on, speed in snap.fans:
-            length = 0.15 + 0.06 * speed if on else 0.1
-            pts.append([origin + 0.1 * axis, origin + (0.1 + length) * axis])
-            cols.append((60, 160, 255) if on and speed > 0 else (150, 150, 150))
-        return np.asarray(pts, np.float32), np.asarray(cols, np.uint8)
-
-    def _build_fans(self, snap: Any) -> None:
-        if self.h_fans is not None:
-            self.h_fans.remove()
-            self.h_fans = None
-        if snap.fans:
-            pts, cols = self._fan_arrows(snap)
-            self.h_fans = self.server.scene.add_arrows("/fans/wind", points=pts, colors=cols, shaft_radius=0.015,
-                                                       head_radius=0.04, head_length=0.08)
-        self._fans_shown = len(snap.fans)
-
     def render_once(self) -> bool:
         """Push the latest snapshot to the scene (if new). Returns True if a frame was pushed."""
-        snap = self.session.snapshot
-        if snap.seq == self._last_seq:
-            return False
-        self._last_seq = snap.seq
-        with self.server.atomic():
-            if snap.layout != self._shown_layout and snap.model is not None:
-                self._refresh_world(snap)
-            self.bodies.update(snap.xpos, snap.xquat)
-            self.h_forecast.points = snap.forecast_pos.astype(np.float32)
-            self.h_forecast_axes.batched_positions = snap.forecast_axes_pos.astype(np.float32)
-            self.h_forecast_axes.batched_wxyzs = snap.forecast_axes_quat.astype(np.float32)
-            if snap.plan is not None:
-                self.h_plan.points = snap.plan.astype(np.float32)
-                self.h_reftf.points = snap.reference_tf.astype(np.float32)
-            show_plan = snap.plan is not None and self.handles["show_plan"].value
-            if self.h_plan.visible != show_plan:
-                self.h_plan.visible = show_plan
-                self.h_reftf.visible = show_plan
-            if len(snap.trace_actual) >= 2:
-                self.h_trace_act.points = _segments(snap.trace_actual)
-                self.h_trace_des.points = _segments(snap.trace_desired)
-            self.h_ee.position = tuple(float(v) for v in snap.ee_pos)
-            self.h_ee_ref.position = tuple(float(v) for v in snap.ee_ref)
-            if len(snap.fans) != self._fans_shown:
-                self._build_fans(snap)
-            elif self.h_fans is not None:
-                pts, cols = self._fan_arrows(snap)
-                self.h_fans.points = pts
-                self.h_fans.colors = cols
-        self.frames += 1
-        return True
+        return self.view.render(bool(self.handles["show_plan"].value))
 
-    def _refresh_world(self, snap: Any) -> None:
-        """The static bodies after a layout change (the peg-in-hole objects moved, a new run's
-        model); a model with other bodies (a mission on another scene) gets a new BodyScene."""
-        if model_structure(snap.model) != self.bodies.structure:
-            self.bodies.remove()
-            self.bodies = BodyScene(self.server.scene, snap.model, snap.xpos, snap.xquat, root="/mujoco")
-        else:
-            self.bodies.refresh_static(snap.model, snap.xpos, snap.xquat)
-        self._shown_layout = snap.layout
+    @property
+    def bodies(self) -> BodyScene:
+        """The MuJoCo bodies in the scene."""
+        return self.view.bodies
 
-    def _update_cameras(self, snap: Any) -> None:
-        for cid, mode in list(self._camera_mode.items()):
-            client = self.server.get_clients().get(cid)
-            if client is None:
-                self._camera_mode.pop(cid, None)
-                continue
-            uav = snap.xpos[self.session.runner.lab.idx.uav]
-            if mode == "follow":
-                look, pos = uav, uav + np.array([-1.1, -0.9, 0.6])
-            else:
-                look, pos = snap.ee_pos, snap.ee_pos + np.array([0.25, -0.32, 0.12])
-            with client.atomic():
-                client.camera.look_at = tuple(float(v) for v in look)
-                client.camera.position = tuple(float(v) for v in pos)
+    @property
+    def frames(self) -> int:
+        """Scene frames pushed [-]."""
+        return self.view.frames
 
     # -- GUI -------------------------------------------------------------------------------------
     def _build_gui(self) -> None:
@@ -782,17 +579,17 @@ class ConsoleApp:
         h["cam_overview"].on_click(self._guard(cam("overview")))
         h["cam_follow"].on_click(self._guard(cam("follow")))
         h["cam_ee"].on_click(self._guard(cam("ee")))
-        h["show_workspace"].on_update(lambda ev: setattr(self.h_workspace, "visible", bool(h["show_workspace"].value)))
+        h["show_workspace"].on_update(lambda ev: setattr(self.view.h_workspace, "visible", bool(h["show_workspace"].value)))
 
         def show_forecast(ev: Any) -> None:
             v = bool(h["show_forecast"].value)
-            self.h_forecast.visible = v
-            self.h_forecast_axes.visible = v
+            self.view.h_forecast.visible = v
+            self.view.h_forecast_axes.visible = v
 
         def show_trace(ev: Any) -> None:
             v = bool(h["show_trace"].value)
-            self.h_trace_act.visible = v
-            self.h_trace_des.visible = v
+            self.view.h_trace_act.visible = v
+            self.view.h_trace_des.visible = v
 
         h["show_forecast"].on_update(show_forecast)
         h["show_trace"].on_update(show_trace)
@@ -815,7 +612,7 @@ class ConsoleApp:
                 if new_name or len(m.wind.fans) != len(old.wind.fans):
                     self._build_fan_fields(st)
                 if new_name or m.hover != old.hover or m.yaw != old.yaw:
-                    self._place_workspace()
+                    self.view.place_workspace()
                 if m.name not in h["mission"].options:
                     h["mission"].options = list(h["mission"].options) + [m.name]
                 self._shown_mission = m
@@ -909,7 +706,7 @@ class ConsoleApp:
             self.update_plots()
         if self._camera_mode and now - self._last_camera >= 1.0 / 20.0:
             self._last_camera = now
-            self._update_cameras(self.session.snapshot)
+            self.view.update_cameras(self.session.snapshot, self._camera_mode)
 
     def _render_loop(self) -> None:
         period = 1.0 / RENDER_HZ
@@ -960,109 +757,3 @@ def serve(mission_name: str = "setpoint", host: str = "127.0.0.1", port: int = 8
             app.stop()
             server.stop()
     return server, app
-
-
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", "--no-first-run", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
-"""Headless Chromium flags (no network, software GL)."""
-
-_COUNT_UPDATES_JS = """(name) => {
-  window.__amcUpdates = 0; window.__amcFrames = 0; let last = null;
-  const frame = () => { window.__amcFrames++;
-    const t = window.__viserSceneTree; if (t) { const n = t.getState()[name];
-      const p = n && n.message && n.message.props ? n.message.props.batched_positions : undefined;
-      if (p !== undefined && p !== last) { if (last !== null) window.__amcUpdates++; last = p; } }
-    requestAnimationFrame(frame); };
-  requestAnimationFrame(frame);
-}"""
-"""Counts, in the page, rendered frames and the frames in which the UAV's pose had changed (viser
-applies scene messages once per rendered frame)."""
-
-
-def bench_ui(mission_name: str = "setpoint", clients: int = 3, seconds: float = 60.0, controller: str = "mpc",
-             out: Any = sys.stdout, browser: Any = None, predictor: str | None = "esn-rls") -> dict[str, Any]:
-    """Fly a mission in the console with `clients` headless Chromium browsers connected for
-    `seconds` of wall time. Returns (and prints) the real-time factor, missed ticks, the scene
-    frames the server pushed, and per browser the websocket messages received, the frames
-    rendered and the UAV pose updates applied per second. `browser`: a Playwright browser to
-    open the pages in (default: launch /usr/bin/chromium headless)."""
-    if browser is None:
-        from playwright.sync_api import sync_playwright
-
-        with sync_playwright() as pw:
-            b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
-            try:
-                return bench_ui(mission_name, clients, seconds, controller, out, b, predictor)
-            finally:
-                b.close()
-    from amc.console.mission.schema import resolve_mission
-    from amc.console.mission.workspace import compute_workspace
-
-    overrides = [f'controller.name="{controller}"'] if controller else []
-    if predictor:
-        overrides.append(f'predictor.name="{predictor}"')
-    mission = load_mission(resolve_mission(mission_name), overrides)
-    # long enough that the flight outlives the measurement: the page probes around it wait on
-    # renderer main threads, which a loaded machine can hold for tens of seconds
-    mission = replace(mission, duration=max(mission.duration, seconds + 600.0))
-    server = make_server("127.0.0.1", 0)
-    ws = compute_workspace()
-    session = Session(mission, safe_region=ws.region)
-    app = ConsoleApp(server, session, ws)
-    app.start()
-    url = f"http://127.0.0.1:{server.get_port()}"
-    uav_node = next(n for n in app.bodies.node_names if "/uav" in n)
-    result: dict[str, Any] = {}
-    try:
-        pages, received = [], []
-        for i in range(clients):
-            page = browser.new_page(viewport={"width": 800, "height": 600})
-            counter = {"n": 0}
-            received.append(counter)
-
-            def on_ws(sock: Any, counter: dict = counter) -> None:
-                sock.on("framereceived", lambda _payload: counter.__setitem__("n", counter["n"] + 1))
-
-            page.on("websocket", on_ws)
-            page.goto(url)
-            page.wait_for_function(f"window.__viserSceneTree && window.__viserSceneTree.getState()['{uav_node}']",
-                                   timeout=60000)
-            pages.append(page)
-        for page in pages:
-            page.evaluate(_COUNT_UPDATES_JS, uav_node)
-        session.submit(Start())
-        time.sleep(0.5)
-        probe = "[window.__amcUpdates, window.__amcFrames, performance.now()]"
-        p0 = [page.evaluate(probe) for page in pages]     # page-side counts use the page's clock
-        t0, s0, f0, m0 = time.perf_counter(), session.runner.lab.t, app.frames, session.missed_ticks
-        r0 = [c["n"] for c in received]
-        deadline = t0 + seconds
-        while time.perf_counter() < deadline:      # keep Playwright's event loop serving the pages
-            pages[0].wait_for_timeout(max(1.0, min(500.0, 1000.0 * (deadline - time.perf_counter()))))
-        t1, s1, f1, m1 = time.perf_counter(), session.runner.lab.t, app.frames, session.missed_ticks
-        st = session.status      # the state at the end of the window, not after the probes below
-        r1 = [c["n"] for c in received]
-        p1 = [page.evaluate(probe) for page in pages]
-        wall = t1 - t0
-        page_s = [(b[2] - a[2]) / 1000.0 for a, b in zip(p0, p1)]
-        result = {
-            "clients": clients, "wall_s": wall, "sim_s": s1 - s0, "realtime_factor": (s1 - s0) / wall,
-            "missed_ticks": m1 - m0, "server_frames_per_s": (f1 - f0) / wall,
-            "ws_messages_per_s": [(b - a) / wall for a, b in zip(r0, r1)],
-            "pose_updates_applied_per_s": [(b[0] - a[0]) / w for a, b, w in zip(p0, p1, page_s)],
-            "rendered_fps": [(b[1] - a[1]) / w for a, b, w in zip(p0, p1, page_s)],
-            "controller": st.controller, "predictor": st.predictor, "state": st.state,
-        }
-        for page in pages:
-            page.close()
-    finally:
-        app.stop()
-        server.stop()
-    print(f"bench-ui: {clients} browser(s), {result['wall_s']:.1f} s wall, {result['sim_s']:.1f} s sim "
-          f"({result['controller']} + {result['predictor']}): real-time factor {result['realtime_factor']:.3f}, missed ticks "
-          f"{result['missed_ticks']}; scene frames pushed {result['server_frames_per_s']:.1f}/s; per browser: "
-          f"websocket messages received {', '.join(f'{v:.1f}' for v in result['ws_messages_per_s'])}/s, "
-          f"rendered {', '.join(f'{v:.1f}' for v in result['rendered_fps'])} fps, UAV pose updates applied "
-          f"{', '.join(f'{v:.1f}' for v in result['pose_updates_applied_per_s'])}/s", file=out)
-    return result

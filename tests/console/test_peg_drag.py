@@ -180,7 +180,7 @@ def test_a_set_override_that_overlaps_is_an_invalid_mission(workspace, tmp_path,
 # ------------------------------------------------------------------------------ the web scene
 @pytest.fixture
 def server():
-    from amc.console.web.app import make_server
+    from amc.console.web.server import make_server
 
     srv = make_server("127.0.0.1", 0)
     yield srv

@@ -30,7 +30,8 @@ def console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     from amc.console.live.session import Session
     from amc.console.mission.schema import load_mission, resolve_mission
     from amc.console.mission.workspace import compute_workspace
-    from amc.console.web.app import ConsoleApp, make_server
+    from amc.console.web.app import ConsoleApp
+    from amc.console.web.server import make_server
 
     with pytest.MonkeyPatch.context() as mp:
         if "AMC_CACHE_DIR" not in os.environ:

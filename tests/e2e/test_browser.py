@@ -157,7 +157,7 @@ def test_three_browsers_for_a_minute_of_flight(browser: Any) -> None:
     tightly here: this machine is shared (AMC_BENCH_UI_SECONDS sets the length, default 20 s)."""
     import os
 
-    from amc.console.web.app import bench_ui
+    from amc.console.web.bench_ui import bench_ui
 
     seconds = float(os.environ.get("AMC_BENCH_UI_SECONDS", "20"))
     r = bench_ui("setpoint", clients=3, seconds=seconds, browser=browser)
