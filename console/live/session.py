@@ -29,7 +29,7 @@ import queue
 import threading
 import time
 import traceback
-from dataclasses import dataclass, fields, replace
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -55,292 +55,41 @@ from amc.console.live.commands import (
     SwitchPredictor,
     UpdateMPC,
 )
+from amc.console.live.handover import ControllerHandover, PredictorHandover, mpc_params, predictor_flags
+from amc.console.live.targets import PEG_TARGETS, target_is_safe, targets, with_target
+from amc.console.live.views import (
+    Notice,
+    PlotData,
+    Settings,
+    Snapshot,
+    Status,
+    make_plots,
+    make_snapshot,
+    make_status,
+    realtime_factor,
+)
 from amc.console.mission.schema import ControllerSpec, Mission, PredictorSpec, with_overrides
 from amc.console.record.recorder import SessionRecorder, default_session_folder
 from amc.console.registry import CONTROLLERS, PREDICTORS, make_controller, make_predictor
-from amc.console.run.runner import PREDICTION_HORIZONS, Runner
-from amc.control.frames import arm_base_to_world, euler_to_mat, mat_to_quat, quat_to_mat, world_to_arm_base
-from amc.control.metrics import error_stats
+from amc.console.run.runner import Runner
 from amc.control.mpc.controller import MPCConfig
 from amc.control.predict.base import PredictorContext
 from amc.control.reference.sequencer import PegInHoleRef
-from amc.control.reference.trajectories import CircleRef, EllipseRef, SetpointRef, WaypointsRef
+from amc.control.reference.trajectories import SetpointRef
 from amc.control.types import SafeRegion
 from amc.sim.config import RotorNoiseConfig, SimConfigError
 from amc.sim.peg_scene import has_task_objects, place_task_objects
 
-__all__ = [
-    "Session",
-    "Snapshot",
-    "Status",
-    "PlotData",
-    "Settings",
-    "Notice",
-    "targets",
-    "with_target",
-    "target_is_safe",
-    "MAX_LAG",
-    "PLOT_WINDOW",
-    "TIMING_FIELDS",
-    "comparable_metrics",
-]
+__all__ = ["Session", "MAX_LAG"]
 
 MAX_LAG = 0.1
 """Largest backlog of simulated time the pacing catches up on [s]; beyond it ticks are dropped."""
-PLOT_WINDOW = 15.0
-"""Time span of the live plots [s]."""
-TRACE_WINDOW = 3.0
-"""Time span of the end-effector trace in the scene [s]."""
 SNAPSHOT_PERIOD = 1.0 / 90.0
 """Wall time between two published snapshots [s] (the render loop reads at 30-60 Hz)."""
 STATUS_PERIOD = 0.25
 """Wall time between two published status objects [s]."""
 PLOT_PERIOD = 0.5
 """Wall time between two published plot data sets [s]."""
-PLOT_POINTS = 300
-"""Points per plotted series (decimated)."""
-TIMING_FIELDS = ("wall_time_s", "realtime_factor", "timing_us")
-"""metrics.json fields that depend on the machine's speed, not on the simulation."""
-
-
-def comparable_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
-    """metrics without wall-clock timing fields (those differ between two identical runs)."""
-    out = {k: v for k, v in metrics.items() if k not in TIMING_FIELDS}
-    if "qp" in out:
-        out["qp"] = {k: v for k, v in out["qp"].items() if not k.startswith("solve_us")}
-    return out
-
-
-# ------------------------------------------------------------------------------ published state
-@dataclass(frozen=True)
-class Snapshot:
-    """What the scene draws, copied at one instant. World frame [m], quaternions (w, x, y, z)."""
-
-    seq: int
-    """Increases with every published snapshot (the render loop skips repeats)."""
-    t: float
-    """Simulated time [s]."""
-    xpos: np.ndarray
-    """Body positions, shape (nbody, 3)."""
-    xquat: np.ndarray
-    """Body orientations, shape (nbody, 4)."""
-    ee_pos: np.ndarray
-    """End-effector, shape (3,)."""
-    ee_ref: np.ndarray
-    """Desired end-effector position now, shape (3,)."""
-    forecast_pos: np.ndarray
-    """Predicted UAV positions over the horizon, shape (N, 3)."""
-    forecast_axes_pos: np.ndarray
-    """Positions of a few forecast steps drawn as axes, shape (K, 3)."""
-    forecast_axes_quat: np.ndarray
-    """Their orientations, shape (K, 4)."""
-    plan: np.ndarray | None
-    """The MPC's planned end-effector path y_1..y_N mapped to the world with the forecast poses,
-    shape (N, 3); None for controllers without a plan."""
-    reference_tf: np.ndarray | None
-    """The eq.-10 transformed reference y_ref(t+i) placed in the arm-base frame as it is now
-    (where the arm must go, relative to its moving base), shape (N, 3); None without a plan."""
-    trace_actual: np.ndarray
-    """Recent end-effector positions, shape (K, 3)."""
-    trace_desired: np.ndarray
-    """Recent desired end-effector positions, shape (K, 3)."""
-    fans: tuple[tuple[np.ndarray, np.ndarray, bool, float], ...]
-    """Per fan: (origin, unit jet axis, enabled, speed at the target [m/s])."""
-    layout: int = 0
-    """Increases whenever bodies welded to the world move or change shape (the peg-in-hole
-    objects placed, a new run's model): the scene then redraws them."""
-    model: Any = None
-    """The compiled model the poses belong to (read only: the scene takes its geometry)."""
-
-
-@dataclass(frozen=True)
-class Status:
-    """Numbers for the status panel."""
-
-    t: float
-    """Simulated time [s]."""
-    duration: float
-    """Mission duration [s]."""
-    state: str
-    """'paused', 'running', 'finished', 'aborted' or 'error'."""
-    phase: str
-    """Mission phase in words."""
-    rtf: float
-    """Real-time factor over the last seconds (simulated / wall) [-]; NaN when paused."""
-    missed_ticks: int
-    """Ticks dropped because the simulation could not keep up (since the last reset)."""
-    ee_err_mm: float
-    """End-effector error now [mm]."""
-    uav_err_mm: float
-    """UAV distance from its hover setpoint now [mm]."""
-    ee_stats: dict[str, float]
-    """kappa, mu, sigma of the end-effector error over the metrics window so far [mm]."""
-    uav_stats: dict[str, float]
-    """kappa, mu, sigma of the UAV error over the metrics window so far [mm]."""
-    qp_status: str
-    """The MPC's last status ('ok', 'refined', 'fallback'), '-' for other controllers."""
-    solve_us: float
-    """The MPC's solve time in the last tick [us] (NaN for other controllers)."""
-    pred_err_mm: float
-    """Mean error of the 20-step forecasts over the last second [mm]."""
-    controller: str
-    predictor: str
-    reason: str = ""
-    """Why the run ended, if it was aborted."""
-
-
-@dataclass(frozen=True)
-class PlotData:
-    """The live plots' series over the last PLOT_WINDOW seconds."""
-
-    t: np.ndarray
-    """[s], shape (K,)."""
-    ee_err_mm: np.ndarray
-    uav_err_mm: np.ndarray
-    solve_us: np.ndarray
-    """Controller wall time per tick [us] (the MPC's: all QP solves of the tick)."""
-
-
-@dataclass(frozen=True)
-class Settings:
-    """The session's settings as the panels show them (every client the same)."""
-
-    version: int
-    """Increases whenever a setting changes."""
-    mission: Mission
-    """The current mission, with edited targets, controller, MPC weights and disturbances."""
-    controller: str
-    predictor: str
-    mpc: MPCConfig
-    """The MPC configuration (used by the 'mpc' controller, now or when switched to)."""
-    speed: float
-    running: bool
-    gain_scale: tuple[float, float]
-    """Translational and rotational autopilot gain scales [-]."""
-    predictor_flags: dict[str, bool]
-    """Boolean switches the running predictor exposes (e.g. {'rls_enabled': True})."""
-    recording: bool = False
-    """A session recording is being written."""
-
-
-@dataclass(frozen=True)
-class Notice:
-    """A message for the operator: level 'info', 'warning' or 'error'; client None: everyone."""
-
-    level: str
-    title: str
-    text: str
-    client: int | None = None
-
-
-# ------------------------------------------------------------------------------ targets
-PEG_TARGETS = ("pick", "hole")
-"""The peg-in-hole reference's editable points, in `targets()` order: the pen's grasp point and
-the rim centre (each moves its physical object too)."""
-
-
-def targets(mission: Mission) -> list[tuple[float, float, float]]:
-    """The reference's editable points, world frame [m]: the setpoint, the ellipse or circle
-    centre, every waypoint, or the peg-in-hole task's pick (the pen's grasp point) and hole (the
-    rim centre)."""
-    ref = mission.reference
-    if isinstance(ref, SetpointRef):
-        return [tuple(ref.position)]
-    if isinstance(ref, (EllipseRef, CircleRef)):
-        return [tuple(ref.centre)]
-    if isinstance(ref, WaypointsRef):
-        return [tuple(w.position) for w in ref.waypoints]
-    if isinstance(ref, PegInHoleRef):
-        return [tuple(getattr(ref, name)) for name in PEG_TARGETS]
-    return []
-
-
-def with_target(mission: Mission, index: int, p: tuple[float, float, float]) -> Mission:
-    """The mission with target `index` moved to p [m] (not validated). Raises CommandError."""
-    ref = mission.reference
-    n = len(targets(mission))
-    if not 0 <= index < n:
-        raise CommandError("target index", index, f"must be in [0, {n - 1}] for a {ref.kind} reference")
-    p = tuple(float(v) for v in p)
-    if isinstance(ref, SetpointRef):
-        new = replace(ref, position=p)
-    elif isinstance(ref, (EllipseRef, CircleRef)):
-        new = replace(ref, centre=p)
-    elif isinstance(ref, PegInHoleRef):
-        new = replace(ref, **{PEG_TARGETS[index]: p})   # validated by PegInHoleRef (ControlConfigError)
-    else:
-        wps = list(ref.waypoints)
-        wps[index] = replace(wps[index], position=p)
-        new = replace(ref, waypoints=tuple(wps))
-    return replace(mission, reference=new)
-
-
-def target_is_safe(mission: Mission, region: SafeRegion) -> bool:
-    """True if every key point of the reference lies in the safe region at nominal hover
-    (control.frames.world_to_arm_base with the mission's hover pose)."""
-    rot = euler_to_mat(0.0, 0.0, mission.yaw)
-    pts = mission.reference.build().key_points()
-    p_delta = world_to_arm_base(pts, np.asarray(mission.hover), rot)
-    return bool(np.all(region.distances(p_delta) >= 0.0))
-
-
-# ------------------------------------------------------------------------------ handovers
-class _ControllerHandover:
-    """A controller switched in flight: its first step resets it with that tick's measurement
-    and reference (Controller.reset: no jump in the command), then it runs on its own."""
-
-    def __init__(self, inner: Any) -> None:
-        self.inner = inner
-        self.name = inner.name
-
-    def reset(self, meas: Any, ref: Any) -> None:
-        self.inner.reset(meas, ref)
-
-    def step(self, meas: Any, ref: Any, forecast: Any) -> Any:
-        self.inner.reset(meas, ref)
-        return self.inner.step(meas, ref, forecast)
-
-    def stats(self) -> dict[str, Any]:
-        return self.inner.stats()
-
-
-class _PredictorHandover:
-    """A predictor switched in flight: reset from the first measurement it is given."""
-
-    def __init__(self, inner: Any) -> None:
-        self.inner = inner
-        self.name = inner.name
-        self.causal = getattr(inner, "causal", True)
-
-    def reset(self, meas: Any) -> None:
-        self.inner.reset(meas)
-
-    def update(self, meas: Any) -> None:
-        self.inner.reset(meas)
-        self.inner.update(meas)
-
-    def forecast(self, n: int) -> Any:
-        return self.inner.forecast(n)
-
-    def stats(self) -> dict[str, Any]:
-        return self.inner.stats()
-
-
-PREDICTOR_FLAGS = ("rls_enabled",)
-"""Boolean predictor attributes the console offers as switches, when a predictor has them."""
-
-
-def _predictor_flags(pred: Any) -> dict[str, bool]:
-    return {k: bool(getattr(pred, k)) for k in PREDICTOR_FLAGS if isinstance(getattr(pred, k, None), bool)}
-
-
-def _mpc_params(cfg: MPCConfig) -> dict[str, Any]:
-    """The fields of cfg that differ from the defaults (what a mission file needs)."""
-    default = MPCConfig()
-    return {f.name: getattr(cfg, f.name) for f in fields(MPCConfig) if getattr(cfg, f.name) != getattr(default, f.name)}
-
-
-# ------------------------------------------------------------------------------ the session
 class Session:
     """A live, operable run of one mission.
 
@@ -584,9 +333,9 @@ class Session:
             return False
         self._tick_wall += time.perf_counter() - w0
         self.ticks_total += 1
-        if isinstance(r.controller, _ControllerHandover):
+        if isinstance(r.controller, ControllerHandover):
             r.controller = r.controller.inner
-        if isinstance(r.predictor, _PredictorHandover):
+        if isinstance(r.predictor, PredictorHandover):
             r.predictor = r.predictor.inner
         k = r.telemetry.k
         if 0 < k <= len(self._solve_us):
@@ -662,7 +411,7 @@ class Session:
     def _on_predictor_flag(self, cmd: SetPredictorFlag) -> None:
         r = self.runner
         pred = getattr(r.predictor, "inner", r.predictor)
-        if cmd.name not in _predictor_flags(pred):
+        if cmd.name not in predictor_flags(pred):
             raise CommandError("predictor flag", cmd.name, f"predictor {r.predictor_name} has no such switch")
         setattr(pred, cmd.name, bool(cmd.value))
 
@@ -769,9 +518,9 @@ class Session:
         if name not in CONTROLLERS:
             raise CommandError("controller", name, f"must be one of {', '.join(CONTROLLERS)}")
         r = self.runner
-        params = _mpc_params(self.mpc_config) if name == "mpc" else self._params.get(name, {})
+        params = mpc_params(self.mpc_config) if name == "mpc" else self._params.get(name, {})
         ctrl = make_controller(name, params, r.context)
-        r.controller = ctrl if r.telemetry.k == 0 else _ControllerHandover(ctrl)
+        r.controller = ctrl if r.telemetry.k == 0 else ControllerHandover(ctrl)
         r.controller_name = name
         self.mission = replace(self.mission, controller=ControllerSpec(name, dict(params)))
         r.mission = self.mission
@@ -783,7 +532,7 @@ class Session:
         r = self.runner
         params = self.mission.predictor.params if name == self.mission.predictor.name else {}
         pred = make_predictor(name, params, PredictorContext(dt=r.dt))
-        r.predictor = pred if r.telemetry.k == 0 else _PredictorHandover(pred)
+        r.predictor = pred if r.telemetry.k == 0 else PredictorHandover(pred)
         r.predictor_name = name
         self.mission = replace(self.mission, predictor=PredictorSpec(name, dict(params)))
         r.mission = self.mission
@@ -800,7 +549,7 @@ class Session:
         if hasattr(ctrl, "update_config") and self.runner.controller_name == "mpc":
             ctrl.update_config(cfg)
         if self.mission.controller.name == "mpc":
-            self.mission = replace(self.mission, controller=ControllerSpec("mpc", _mpc_params(cfg)))
+            self.mission = replace(self.mission, controller=ControllerSpec("mpc", mpc_params(cfg)))
             self.runner.mission = self.mission
 
     def _set_fan(self, cmd: SetFan) -> None:
@@ -846,7 +595,7 @@ class Session:
         self._settings = Settings(
             version=self._version, mission=self.mission, controller=r.controller_name, predictor=r.predictor_name,
             mpc=self.mpc_config, speed=self.speed, running=self._state == "running", gain_scale=self.gain_scale,
-            predictor_flags=_predictor_flags(pred), recording=getattr(self, "recorder", None) is not None,
+            predictor_flags=predictor_flags(pred), recording=getattr(self, "recorder", None) is not None,
         )
 
     def _publish(self, force: bool = False) -> None:
@@ -863,128 +612,12 @@ class Session:
             self._plots = self._make_plots()
 
     def _make_snapshot(self) -> Snapshot:
-        r = self.runner
-        lab = r.lab
-        d = lab.data
         self._seq += 1
-        k = r.telemetry.k
-        a = r.telemetry.arrays
-        uav_pos = np.array(lab.uav_pos)
-        uav_rot = quat_to_mat(np.array(lab.uav_quat))
-        fc = getattr(r, "last_forecast", None)
-        if fc is not None and k > 0:
-            fpos = np.array(fc.pos)
-            sel = np.unique(np.linspace(0, len(fpos) - 1, 5).astype(int))
-            fax_pos = fpos[sel]
-            fax_quat = np.array([mat_to_quat(fc.rot[i]) for i in sel])
-        else:
-            fpos = uav_pos[None, :].copy()
-            fax_pos, fax_quat = fpos.copy(), np.array([[1.0, 0.0, 0.0, 0.0]])
-        plan = ref_tf = None
-        ctrl = getattr(r.controller, "inner", r.controller)
-        if k > 0 and fc is not None and hasattr(ctrl, "last_prediction") and hasattr(ctrl, "reference"):
-            try:
-                y = np.asarray(ctrl.last_prediction)
-                n = min(len(y), len(fc.pos))
-                plan = np.array([arm_base_to_world(y[i], fc.pos[i], fc.rot[i]) for i in range(n)])
-                ref = r.reference_window(float(a["t"][k - 1]))
-                ref_tf = arm_base_to_world(ctrl.reference(None, ref, fc), uav_pos, uav_rot)
-            except Exception:  # a diagnostic only: never let it disturb the run
-                plan = ref_tf = None
-        n_tr = int(TRACE_WINDOW / r.dt)
-        lo = max(0, k - n_tr)
-        step = max(1, (k - lo) // 150)
-        tr_a = np.array(a["ee_pos"][lo:k:step])
-        tr_d = np.array(a["ee_ref"][lo:k:step])
-        ee_ref = np.array(a["ee_ref"][k - 1]) if k > 0 else np.asarray(r.trajectory.sample(np.zeros(1))[0][0])
-        fans = tuple((f.origin.copy(), f.axis.copy(), bool(f.enabled), float(f.speed)) for f in lab.wind.fans)
-        return Snapshot(seq=self._seq, t=float(lab.t), xpos=d.xpos.copy(), xquat=d.xquat.copy(),
-                        ee_pos=np.array(lab.ee_pos), ee_ref=ee_ref, forecast_pos=fpos, forecast_axes_pos=fax_pos,
-                        forecast_axes_quat=fax_quat, plan=plan, reference_tf=ref_tf, trace_actual=tr_a,
-                        trace_desired=tr_d, fans=fans, layout=self.layout, model=lab.model)
-
-    def _phase(self) -> str:
-        m, r = self.mission, self.runner
-        if self._state == "finished":
-            return "finished"
-        if self._state in ("aborted", "error"):
-            return f"{self._state}: {self._reason}"
-        t = r.lab.t
-        parts = []
-        end = m.metrics.end if m.metrics.end is not None else m.duration
-        if t < m.metrics.start:
-            parts.append(f"settling (metrics from {m.metrics.start:g} s)")
-        elif t <= end:
-            parts.append("metrics window")
-        else:
-            parts.append("after the metrics window")
-        if m.gain_schedule and r.lab.gain_phase >= 0:
-            ph = m.gain_schedule[r.lab.gain_phase]
-            parts.append(f"gains {ph.label or r.lab.gain_phase} (x{ph.translational:g}/x{ph.rotational:g})")
-        if isinstance(m.reference, WaypointsRef):
-            traj = r.trajectory
-            i = int(np.clip(np.searchsorted(traj.end_hold, t, side="right"), 0, len(traj.points) - 1))
-            parts.append(f"waypoint {i + 1}/{len(traj.points)}")
-        task_phase = getattr(r.trajectory, "phase", None)     # the peg-in-hole sequencer
-        if isinstance(task_phase, str):
-            failure = getattr(r.trajectory, "failure", None)
-            parts.append(f"task: {task_phase}" + (f" (failed: {failure})" if failure else ""))
-        return ", ".join(parts)
+        return make_snapshot(self.runner, self._seq, self.layout)
 
     def _make_status(self, now: float) -> Status:
-        r = self.runner
-        m = self.mission
-        k = r.telemetry.k
-        a = r.telemetry.arrays
-        hover = np.asarray(m.hover)
-        if k > 0:
-            ee_err = float(np.linalg.norm(a["ee_ref"][k - 1] - a["ee_pos"][k - 1]) * 1000.0)
-            uav_err = float(np.linalg.norm(a["uav_pos"][k - 1] - hover) * 1000.0)
-            t = a["t"][:k]
-            end = m.metrics.end if m.metrics.end is not None else m.duration
-            win = (t >= m.metrics.start) & (t <= end + 1e-9)
-            ee_stats = error_stats(a["ee_ref"][:k][win], a["ee_pos"][:k][win])
-            uav_stats = error_stats(np.broadcast_to(hover, (int(win.sum()), 3)), a["uav_pos"][:k][win])
-            h = PREDICTION_HORIZONS[-1]
-            lo = max(0, k - 1 - int(1.0 / r.dt) - h)
-            src = np.arange(lo, k - h)
-            j = len(PREDICTION_HORIZONS) - 1
-            if len(src):
-                d = a["forecast_pos"][src, 3 * j: 3 * j + 3] - a["uav_pos"][src + h]
-                pred_err = float(np.mean(np.linalg.norm(d, axis=1)) * 1000.0)
-            else:
-                pred_err = math.nan
-        else:
-            ee_err = uav_err = pred_err = math.nan
-            ee_stats = uav_stats = error_stats(np.zeros((0, 3)), np.zeros((0, 3)))
-        rtf = math.nan
-        if self._state == "running" and len(self._rtf_hist) >= 2:
-            w0, s0 = self._rtf_hist[max(0, len(self._rtf_hist) - 9)]
-            w1, s1 = self._rtf_hist[-1]
-            if w1 > w0 and s1 >= s0:
-                rtf = (s1 - s0) / (w1 - w0)
-        ctrl = getattr(r.controller, "inner", r.controller)
-        return Status(
-            t=float(r.lab.t), duration=m.duration, state=self._state, phase=self._phase(), rtf=rtf,
-            missed_ticks=self.missed_ticks, ee_err_mm=ee_err, uav_err_mm=uav_err, ee_stats=ee_stats,
-            uav_stats=uav_stats, qp_status=str(getattr(ctrl, "last_status", "-")),
-            solve_us=float(getattr(ctrl, "last_solve_us", math.nan)), pred_err_mm=pred_err,
-            controller=r.controller_name, predictor=r.predictor_name, reason=self._reason,
-        )
+        rtf = realtime_factor(self._rtf_hist) if self._state == "running" else math.nan
+        return make_status(self.runner, self.mission, self._state, self._reason, rtf, self.missed_ticks)
 
     def _make_plots(self) -> PlotData:
-        r = self.runner
-        k = r.telemetry.k
-        a = r.telemetry.arrays
-        lo = max(0, k - int(PLOT_WINDOW / r.dt))
-        step = max(1, (k - lo) // PLOT_POINTS)
-        sl = slice(lo, k, step)
-        hover = np.asarray(self.mission.hover)
-        solve = self._solve_us[sl]
-        ctrl_us = a["controller_us"][sl]
-        return PlotData(
-            t=np.array(a["t"][sl]),
-            ee_err_mm=np.linalg.norm(a["ee_ref"][sl] - a["ee_pos"][sl], axis=1) * 1000.0,
-            uav_err_mm=np.linalg.norm(a["uav_pos"][sl] - hover, axis=1) * 1000.0,
-            solve_us=np.where(np.isfinite(solve), solve, ctrl_us),
-        )
+        return make_plots(self.runner, self.mission, self._solve_us)

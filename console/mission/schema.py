@@ -136,6 +136,15 @@ class Mission:
     scene: str = "lab.xml"
     """MJCF scene the sim loads: a file name in assets/ (e.g. lab_peg.xml for the peg-in-hole task)."""
 
+    @property
+    def metrics_end(self) -> float:
+        """End of the metrics window [s] (the run's end unless the mission sets one)."""
+        return self.metrics.end if self.metrics.end is not None else self.duration
+
+    def in_metrics_window(self, t: np.ndarray) -> np.ndarray:
+        """Which of the times t [s] lie in the metrics window, both ends included (boolean mask)."""
+        return (t >= self.metrics.start) & (t <= self.metrics_end + 1e-9)
+
     def lab_config(self, q0: np.ndarray) -> LabConfig:
         """The sim's configuration for this mission with the arm starting at q0 [rad]."""
         return LabConfig(

@@ -86,8 +86,7 @@ def mission_phase(runner: Runner) -> str:
     m, t = runner.mission, runner.lab.t
     if runner.status != "ok":
         return f"aborted: {runner.reason}"
-    end = m.metrics.end if m.metrics.end is not None else m.duration
-    parts = ["settling" if t < m.metrics.start else "metrics window" if t <= end else "after the metrics window"]
+    parts = ["settling" if t < m.metrics.start else "metrics window" if t <= m.metrics_end else "after the metrics window"]
     k = getattr(runner.lab, "gain_phase", -1)
     if m.gain_schedule and 0 <= k < len(m.gain_schedule):
         ph = m.gain_schedule[k]

@@ -192,8 +192,8 @@ def write_report(session: Path | str, out: Path | str | None = None) -> Path:
             mission = None
     hover = np.asarray(mission.hover, float) if mission is not None else np.asarray(d["uav_pos"][0], float)
     start = mission.metrics.start if mission is not None else float(t[0])
-    end = (mission.metrics.end if mission is not None and mission.metrics.end is not None else float(t[-1]))
-    win = (t >= start) & (t <= end + 1e-9)
+    end = min(mission.metrics_end, float(t[-1])) if mission is not None else float(t[-1])
+    win = mission.in_metrics_window(t) if mission is not None else np.ones_like(t, bool)
     if not win.any():
         win = np.ones_like(t, bool)
     ee_err = np.linalg.norm(d["ee_ref"] - d["ee_pos"], axis=1) * 1000.0

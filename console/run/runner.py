@@ -315,8 +315,8 @@ class Runner:
         m = self.mission
         a = self.telemetry.trimmed()
         t = a["t"]
-        end = m.metrics.end if m.metrics.end is not None else m.duration
-        win = (t >= m.metrics.start) & (t <= end + 1e-9)
+        end = m.metrics_end
+        win = m.in_metrics_window(t)
         hover = np.broadcast_to(np.asarray(m.hover), (int(win.sum()), 3))
         tilt = tilt_deg(a["uav_quat"][win]) if win.any() else np.zeros(0)
         sim_time = float(self.lab.t)

@@ -606,7 +606,7 @@ def _keep_telemetry(runner: Any) -> dict[str, np.ndarray]:
     m = runner.mission
     out = {k: a[k].copy() for k in keep}
     out["hover"] = np.asarray(m.hover, float)
-    out["window"] = np.array([m.metrics.start, m.metrics.end if m.metrics.end is not None else m.duration])
+    out["window"] = np.array([m.metrics.start, m.metrics_end])
     return out
 
 

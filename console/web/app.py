@@ -55,7 +55,9 @@ from amc.console.live.commands import (
     UpdateMPC,
     finite,
 )
-from amc.console.live.session import Session, Settings, targets
+from amc.console.live.session import Session
+from amc.console.live.targets import targets
+from amc.console.live.views import Settings
 from amc.console.mission.schema import MissionError, load_mission, mission_to_toml, parse_mission, shipped_missions
 from amc.console.record.scene import BodyScene
 from amc.console.registry import CONTROLLERS, PREDICTORS

@@ -14,7 +14,8 @@ import pytest
 
 import amc.console.web.app as app_mod
 from amc.console.live.commands import Start, SwitchController
-from amc.console.live.session import Session, targets
+from amc.console.live.session import Session
+from amc.console.live.targets import targets
 from amc.console.mission.schema import load_mission, parse_mission, resolve_mission
 from amc.console.web.app import ConsoleApp
 from amc.console.web.server import ConsoleError, check_port_free, is_loopback, make_server

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from amc.console.live.commands import Reset, SetTarget, Start
-from amc.console.live.session import Session, targets
+from amc.console.live.session import Session
+from amc.console.live.targets import targets
 from amc.console.mission.schema import MissionError, load_mission, resolve_mission
 from amc.console.run.runner import Runner
 

@@ -22,7 +22,7 @@ import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
 from amc.console.cli import main
-from amc.console.live.session import with_target
+from amc.console.live.targets import with_target
 from amc.console.mission.schema import load_mission
 from amc.console.record.mcap_io import TOPICS, McapWriter, encode_json, read_mcap
 from amc.console.record.recorder import SessionRecorder, read_changes, read_telemetry

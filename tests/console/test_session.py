@@ -27,7 +27,9 @@ from amc.console.live.commands import (
     SwitchPredictor,
     UpdateMPC,
 )
-from amc.console.live.session import Session, comparable_metrics, target_is_safe, targets
+from amc.console.live.session import Session
+from amc.console.live.targets import target_is_safe, targets
+from amc.console.live.views import comparable_metrics
 from amc.console.mission.schema import load_mission, mission_to_toml, parse_mission, resolve_mission
 from amc.console.run.runner import Runner
 

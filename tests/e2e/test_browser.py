@@ -11,7 +11,7 @@ from typing import Any, Callable
 import numpy as np
 import pytest
 
-from amc.console.live.session import targets
+from amc.console.live.targets import targets
 from tests.e2e.conftest import click, open_console
 
 pytestmark = pytest.mark.slow

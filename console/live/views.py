@@ -1,0 +1,293 @@
+"""What the live session publishes for the web app to read: immutable snapshots of the scene, the
+status line, the plots and the settings, swapped by reference (the session's module says how).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from amc.console.mission.schema import Mission
+from amc.console.run.runner import PREDICTION_HORIZONS
+from amc.control.frames import arm_base_to_world, mat_to_quat, quat_to_mat
+from amc.control.metrics import error_stats
+from amc.control.mpc.controller import MPCConfig
+from amc.control.reference.trajectories import WaypointsRef
+
+__all__ = ["Snapshot", "Status", "PlotData", "Settings", "Notice", "comparable_metrics", "make_snapshot", "make_status",
+           "make_plots", "phase_text", "realtime_factor", "PLOT_WINDOW",
+           "TRACE_WINDOW", "PLOT_POINTS", "TIMING_FIELDS"]
+
+PLOT_WINDOW = 15.0
+"""Time span of the live plots [s]."""
+TRACE_WINDOW = 3.0
+"""Time span of the end-effector trace in the scene [s]."""
+PLOT_POINTS = 300
+"""Points per plotted series (decimated)."""
+TIMING_FIELDS = ("wall_time_s", "realtime_factor", "timing_us")
+"""metrics.json fields that depend on the machine's speed, not on the simulation."""
+
+
+def comparable_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
+    """metrics without wall-clock timing fields (those differ between two identical runs)."""
+    out = {k: v for k, v in metrics.items() if k not in TIMING_FIELDS}
+    if "qp" in out:
+        out["qp"] = {k: v for k, v in out["qp"].items() if not k.startswith("solve_us")}
+    return out
+
+
+# ------------------------------------------------------------------------------ published state
+@dataclass(frozen=True)
+class Snapshot:
+    """What the scene draws, copied at one instant. World frame [m], quaternions (w, x, y, z)."""
+
+    seq: int
+    """Increases with every published snapshot (the render loop skips repeats)."""
+    t: float
+    """Simulated time [s]."""
+    xpos: np.ndarray
+    """Body positions, shape (nbody, 3)."""
+    xquat: np.ndarray
+    """Body orientations, shape (nbody, 4)."""
+    ee_pos: np.ndarray
+    """End-effector, shape (3,)."""
+    ee_ref: np.ndarray
+    """Desired end-effector position now, shape (3,)."""
+    forecast_pos: np.ndarray
+    """Predicted UAV positions over the horizon, shape (N, 3)."""
+    forecast_axes_pos: np.ndarray
+    """Positions of a few forecast steps drawn as axes, shape (K, 3)."""
+    forecast_axes_quat: np.ndarray
+    """Their orientations, shape (K, 4)."""
+    plan: np.ndarray | None
+    """The MPC's planned end-effector path y_1..y_N mapped to the world with the forecast poses,
+    shape (N, 3); None for controllers without a plan."""
+    reference_tf: np.ndarray | None
+    """The eq.-10 transformed reference y_ref(t+i) placed in the arm-base frame as it is now
+    (where the arm must go, relative to its moving base), shape (N, 3); None without a plan."""
+    trace_actual: np.ndarray
+    """Recent end-effector positions, shape (K, 3)."""
+    trace_desired: np.ndarray
+    """Recent desired end-effector positions, shape (K, 3)."""
+    fans: tuple[tuple[np.ndarray, np.ndarray, bool, float], ...]
+    """Per fan: (origin, unit jet axis, enabled, speed at the target [m/s])."""
+    layout: int = 0
+    """Increases whenever bodies welded to the world move or change shape (the peg-in-hole
+    objects placed, a new run's model): the scene then redraws them."""
+    model: Any = None
+    """The compiled model the poses belong to (read only: the scene takes its geometry)."""
+
+
+@dataclass(frozen=True)
+class Status:
+    """Numbers for the status panel."""
+
+    t: float
+    """Simulated time [s]."""
+    duration: float
+    """Mission duration [s]."""
+    state: str
+    """'paused', 'running', 'finished', 'aborted' or 'error'."""
+    phase: str
+    """Mission phase in words."""
+    rtf: float
+    """Real-time factor over the last seconds (simulated / wall) [-]; NaN when paused."""
+    missed_ticks: int
+    """Ticks dropped because the simulation could not keep up (since the last reset)."""
+    ee_err_mm: float
+    """End-effector error now [mm]."""
+    uav_err_mm: float
+    """UAV distance from its hover setpoint now [mm]."""
+    ee_stats: dict[str, float]
+    """kappa, mu, sigma of the end-effector error over the metrics window so far [mm]."""
+    uav_stats: dict[str, float]
+    """kappa, mu, sigma of the UAV error over the metrics window so far [mm]."""
+    qp_status: str
+    """The MPC's last status ('ok', 'refined', 'fallback'), '-' for other controllers."""
+    solve_us: float
+    """The MPC's solve time in the last tick [us] (NaN for other controllers)."""
+    pred_err_mm: float
+    """Mean error of the 20-step forecasts over the last second [mm]."""
+    controller: str
+    predictor: str
+    reason: str = ""
+    """Why the run ended, if it was aborted."""
+
+
+@dataclass(frozen=True)
+class PlotData:
+    """The live plots' series over the last PLOT_WINDOW seconds."""
+
+    t: np.ndarray
+    """[s], shape (K,)."""
+    ee_err_mm: np.ndarray
+    uav_err_mm: np.ndarray
+    solve_us: np.ndarray
+    """Controller wall time per tick [us] (the MPC's: all QP solves of the tick)."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The session's settings as the panels show them (every client the same)."""
+
+    version: int
+    """Increases whenever a setting changes."""
+    mission: Mission
+    """The current mission, with edited targets, controller, MPC weights and disturbances."""
+    controller: str
+    predictor: str
+    mpc: MPCConfig
+    """The MPC configuration (used by the 'mpc' controller, now or when switched to)."""
+    speed: float
+    running: bool
+    gain_scale: tuple[float, float]
+    """Translational and rotational autopilot gain scales [-]."""
+    predictor_flags: dict[str, bool]
+    """Boolean switches the running predictor exposes (e.g. {'rls_enabled': True})."""
+    recording: bool = False
+    """A session recording is being written."""
+
+
+@dataclass(frozen=True)
+class Notice:
+    """A message for the operator: level 'info', 'warning' or 'error'; client None: everyone."""
+
+    level: str
+    title: str
+    text: str
+    client: int | None = None
+
+
+# ------------------------------------------------------------------------------ targets
+
+
+# ------------------------------------------------------------------------------ builders
+def make_snapshot(r: Any, seq: int, layout: int) -> Snapshot:
+    """What the scene draws of runner `r` now; `seq` numbers it, `layout` counts scene changes."""
+    lab = r.lab
+    d = lab.data
+    k = r.telemetry.k
+    a = r.telemetry.arrays
+    uav_pos = np.array(lab.uav_pos)
+    uav_rot = quat_to_mat(np.array(lab.uav_quat))
+    fc = getattr(r, "last_forecast", None)
+    if fc is not None and k > 0:
+        fpos = np.array(fc.pos)
+        sel = np.unique(np.linspace(0, len(fpos) - 1, 5).astype(int))
+        fax_pos = fpos[sel]
+        fax_quat = np.array([mat_to_quat(fc.rot[i]) for i in sel])
+    else:
+        fpos = uav_pos[None, :].copy()
+        fax_pos, fax_quat = fpos.copy(), np.array([[1.0, 0.0, 0.0, 0.0]])
+    plan = ref_tf = None
+    ctrl = getattr(r.controller, "inner", r.controller)
+    if k > 0 and fc is not None and hasattr(ctrl, "last_prediction") and hasattr(ctrl, "reference"):
+        try:
+            y = np.asarray(ctrl.last_prediction)
+            n = min(len(y), len(fc.pos))
+            plan = np.array([arm_base_to_world(y[i], fc.pos[i], fc.rot[i]) for i in range(n)])
+            ref = r.reference_window(float(a["t"][k - 1]))
+            ref_tf = arm_base_to_world(ctrl.reference(None, ref, fc), uav_pos, uav_rot)
+        except Exception:  # a diagnostic only: never let it disturb the run
+            plan = ref_tf = None
+    n_tr = int(TRACE_WINDOW / r.dt)
+    lo = max(0, k - n_tr)
+    step = max(1, (k - lo) // 150)
+    tr_a = np.array(a["ee_pos"][lo:k:step])
+    tr_d = np.array(a["ee_ref"][lo:k:step])
+    ee_ref = np.array(a["ee_ref"][k - 1]) if k > 0 else np.asarray(r.trajectory.sample(np.zeros(1))[0][0])
+    fans = tuple((f.origin.copy(), f.axis.copy(), bool(f.enabled), float(f.speed)) for f in lab.wind.fans)
+    return Snapshot(seq=seq, t=float(lab.t), xpos=d.xpos.copy(), xquat=d.xquat.copy(),
+                    ee_pos=np.array(lab.ee_pos), ee_ref=ee_ref, forecast_pos=fpos, forecast_axes_pos=fax_pos,
+                    forecast_axes_quat=fax_quat, plan=plan, reference_tf=ref_tf, trace_actual=tr_a,
+                    trace_desired=tr_d, fans=fans, layout=layout, model=lab.model)
+
+def phase_text(m: Mission, r: Any, state: str, reason: str) -> str:
+    """The mission's phase in words for the status line (state: the session's run state)."""
+    if state == "finished":
+        return "finished"
+    if state in ("aborted", "error"):
+        return f"{state}: {reason}"
+    t = r.lab.t
+    parts = []
+    if t < m.metrics.start:
+        parts.append(f"settling (metrics from {m.metrics.start:g} s)")
+    elif t <= m.metrics_end:
+        parts.append("metrics window")
+    else:
+        parts.append("after the metrics window")
+    if m.gain_schedule and r.lab.gain_phase >= 0:
+        ph = m.gain_schedule[r.lab.gain_phase]
+        parts.append(f"gains {ph.label or r.lab.gain_phase} (x{ph.translational:g}/x{ph.rotational:g})")
+    if isinstance(m.reference, WaypointsRef):
+        traj = r.trajectory
+        i = int(np.clip(np.searchsorted(traj.end_hold, t, side="right"), 0, len(traj.points) - 1))
+        parts.append(f"waypoint {i + 1}/{len(traj.points)}")
+    task_phase = getattr(r.trajectory, "phase", None)     # the peg-in-hole sequencer
+    if isinstance(task_phase, str):
+        failure = getattr(r.trajectory, "failure", None)
+        parts.append(f"task: {task_phase}" + (f" (failed: {failure})" if failure else ""))
+    return ", ".join(parts)
+
+
+def realtime_factor(hist: Any) -> float:
+    """Simulated over wall time across the last 9 (wall, sim) samples [-]; NaN without two."""
+    if len(hist) < 2:
+        return math.nan
+    w0, s0 = hist[max(0, len(hist) - 9)]
+    w1, s1 = hist[-1]
+    return (s1 - s0) / (w1 - w0) if w1 > w0 and s1 >= s0 else math.nan
+
+
+def make_status(r: Any, m: Mission, state: str, reason: str, rtf: float, missed_ticks: int) -> Status:
+    """The status line of runner `r` flying mission `m`."""
+    k = r.telemetry.k
+    a = r.telemetry.arrays
+    hover = np.asarray(m.hover)
+    if k > 0:
+        ee_err = float(np.linalg.norm(a["ee_ref"][k - 1] - a["ee_pos"][k - 1]) * 1000.0)
+        uav_err = float(np.linalg.norm(a["uav_pos"][k - 1] - hover) * 1000.0)
+        t = a["t"][:k]
+        win = m.in_metrics_window(t)
+        ee_stats = error_stats(a["ee_ref"][:k][win], a["ee_pos"][:k][win])
+        uav_stats = error_stats(np.broadcast_to(hover, (int(win.sum()), 3)), a["uav_pos"][:k][win])
+        h = PREDICTION_HORIZONS[-1]
+        lo = max(0, k - 1 - int(1.0 / r.dt) - h)
+        src = np.arange(lo, k - h)
+        j = len(PREDICTION_HORIZONS) - 1
+        if len(src):
+            d = a["forecast_pos"][src, 3 * j: 3 * j + 3] - a["uav_pos"][src + h]
+            pred_err = float(np.mean(np.linalg.norm(d, axis=1)) * 1000.0)
+        else:
+            pred_err = math.nan
+    else:
+        ee_err = uav_err = pred_err = math.nan
+        ee_stats = uav_stats = error_stats(np.zeros((0, 3)), np.zeros((0, 3)))
+    ctrl = getattr(r.controller, "inner", r.controller)
+    return Status(
+        t=float(r.lab.t), duration=m.duration, state=state, phase=phase_text(m, r, state, reason), rtf=rtf,
+        missed_ticks=missed_ticks, ee_err_mm=ee_err, uav_err_mm=uav_err, ee_stats=ee_stats,
+        uav_stats=uav_stats, qp_status=str(getattr(ctrl, "last_status", "-")),
+        solve_us=float(getattr(ctrl, "last_solve_us", math.nan)), pred_err_mm=pred_err,
+        controller=r.controller_name, predictor=r.predictor_name, reason=reason,
+    )
+
+def make_plots(r: Any, mission: Mission, solve_us: np.ndarray) -> PlotData:
+    """The live plots' data over the last PLOT_WINDOW seconds (`solve_us`: the QP times per tick)."""
+    k = r.telemetry.k
+    a = r.telemetry.arrays
+    lo = max(0, k - int(PLOT_WINDOW / r.dt))
+    step = max(1, (k - lo) // PLOT_POINTS)
+    sl = slice(lo, k, step)
+    hover = np.asarray(mission.hover)
+    solve = solve_us[sl]
+    ctrl_us = a["controller_us"][sl]
+    return PlotData(
+        t=np.array(a["t"][sl]),
+        ee_err_mm=np.linalg.norm(a["ee_ref"][sl] - a["ee_pos"][sl], axis=1) * 1000.0,
+        uav_err_mm=np.linalg.norm(a["uav_pos"][sl] - hover, axis=1) * 1000.0,
+        solve_us=np.where(np.isfinite(solve), solve, ctrl_us),
+    )
