@@ -10,22 +10,16 @@ import numpy as np
 import pytest
 
 from amc.console.cli import main
-from amc.console.studies.experiments import (
-    PAPER_TABLE3,
-    TABLES,
-    _improvement,
-    main_experiments,
-    paired_mae_difference,
-    run_experiments,
-    smoke_config,
-)
+from amc.console.studies.experiments import main_experiments, run_experiments, smoke_config
+from amc.console.studies.paper import PAPER_TABLE3, TABLES, improvement
 from amc.console.studies.plots import nice_ticks
+from amc.console.studies.prediction_tables import paired_mae_difference
 
 
 def test_improvement_as_the_paper_prints_it() -> None:
     # Table VI, Experiment I setpoint, Baseline I kappa: 5.33 cm -> 2.08 cm is "61 %"
-    assert round(_improvement(5.33, 2.08)) == 61
-    assert math.isnan(_improvement(0.0, 1.0))
+    assert round(improvement(5.33, 2.08)) == 61
+    assert math.isnan(improvement(0.0, 1.0))
 
 
 def test_the_paired_difference_and_its_interval() -> None:
@@ -116,7 +110,7 @@ def test_table6_runs_do_not_depend_on_the_worker_count() -> None:
     """Two worker processes fly the same seeded runs as one process, collected in the table's order."""
     from dataclasses import replace
 
-    from amc.console.studies.experiments import table6_runs
+    from amc.console.studies.flight_tables import table6_runs
 
     cfg = replace(smoke_config(), missions=("setpoint",), seeds=(0, 1), run_duration=2.0, metrics_start=1.0)
     one = table6_runs(replace(cfg, workers=1), lambda msg: None)
