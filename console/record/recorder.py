@@ -29,11 +29,9 @@ Threads: `on_tick` runs on the simulation thread (a `Runner.on_tick` hook); `sta
 
 from __future__ import annotations
 
-import io
 import math
 import threading
 import time
-import zipfile
 from datetime import datetime
 from pathlib import Path
 from typing import Any, Callable
@@ -41,8 +39,10 @@ from typing import Any, Callable
 import numpy as np
 
 from amc.console.mission.schema import Mission, mission_to_dict, mission_to_toml
-from amc.console.record.mcap_io import TOPICS, InlineSink, ProcessSink, read_mcap
 from amc.console.record.scene_file import SCENE_HZ
+from amc.console.record.session_files import zip_folder
+from amc.console.record.sinks import InlineSink, ProcessSink
+from amc.console.record.topics import TOPICS
 from amc.console.run.runner import PREDICTION_HORIZONS, Runner, Telemetry, json_safe, write_metrics
 
 __all__ = [
@@ -51,11 +51,8 @@ __all__ = [
     "TOPICS",
     "SCENE_HZ",
     "FLUSH_PERIOD",
-    "read_telemetry",
-    "read_changes",
     "default_session_folder",
     "mission_phase",
-    "benchmark",
 ]
 
 FLUSH_PERIOD = 0.5
@@ -497,136 +494,3 @@ class SessionRecorder:
 
             self.workspace = compute_workspace()
         return self.workspace
-
-
-def zip_folder(folder: Path) -> bytes:
-    """A folder's files as one zip (deflated; the folder name as the top directory)."""
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as z:
-        for p in sorted(folder.rglob("*")):
-            if p.is_file():
-                z.write(p, arcname=f"{folder.name}/{p.relative_to(folder)}")
-    return buf.getvalue()
-
-
-# ------------------------------------------------------------------------------ reading back
-_TELEMETRY_FIELDS = {
-    # Telemetry-like name: (topic, field, width)
-    "t": ("/uav/state", "t"), "uav_pos": ("/uav/state", "true.position"), "uav_quat": ("/uav/state", "true.orientation"),
-    "uav_vel": ("/uav/state", "true.linear_velocity"), "uav_omega": ("/uav/state", "true.angular_velocity"),
-    "uav_pos_meas": ("/uav/state", "measured.position"), "uav_rpy_meas": ("/uav/state", "measured.rpy"),
-    "uav_vel_meas": ("/uav/state", "measured.linear_velocity"), "gyro": ("/uav/state", "measured.angular_velocity"),
-    "imu_rp": ("/uav/state", "measured.imu_roll_pitch"), "rotor_cmd": ("/uav/state", "rotor_thrust_cmd"),
-    "wind": ("/uav/state", "wind"), "drag": ("/uav/state", "drag"),
-    "q": ("/arm/joints", "position"), "qd": ("/arm/joints", "velocity"), "q_meas": ("/arm/joints", "measured"),
-    "q_cmd": ("/arm/joints", "command"), "servo_target": ("/arm/joints", "servo_target"),
-    "gripper": ("/arm/joints", "gripper"), "gripper_cmd": ("/arm/joints", "gripper_command"),
-    "ee_ref": ("/ee", "desired"), "ee_pos": ("/ee", "actual"), "ee_err_mm": ("/ee", "error_mm"),
-    "solve_us": ("/controller", "solve_us"), "refinements": ("/controller", "refinements"),
-    "controller_us": ("/controller", "controller_us"), "tick_us": ("/controller", "tick_us"),
-    "qp_status": ("/controller", "status"), "controller": ("/controller", "name"),
-    "forecast_pos": ("/predictor", "position"), "forecast_rpy": ("/predictor", "rpy"),
-    "predictor_us": ("/predictor", "predictor_us"), "predictor": ("/predictor", "name"),
-}
-
-
-def read_telemetry(path: Path | str) -> dict[str, Any]:
-    """telemetry.mcap (complete or cut short) as numpy arrays named like `Telemetry`'s signals
-    (plus uav_omega, uav_vel_meas, gyro, ee_err_mm, solve_us, qp_status, controller, ...), one row
-    per recorded tick, rows shared by every control-rate topic (the shortest wins when a file was
-    cut inside a flush). forecast_pos / forecast_rpy have shape (n, 4, 3). Also: 'events' (list of
-    dicts), 'phases' (list of (t, phase)), 'truncated' (bool), 'metadata'."""
-    d = read_mcap(path, keep_messages=("/events", "/mission/phase"))
-    n = min((d.counts.get(tp, 0) for tp in ("/uav/state", "/arm/joints", "/ee", "/controller", "/predictor")),
-            default=0)
-    out: dict[str, Any] = {}
-    for name, (topic, fld) in _TELEMETRY_FIELDS.items():
-        col = d.topics.get(topic, {}).get(fld)
-        if col is None:
-            out[name] = np.zeros((0,))
-            continue
-        out[name] = col[:n] if isinstance(col, np.ndarray) else np.asarray(col[:n], float)
-    plan = d.topics.get("/controller", {}).get("plan")
-    out["plan"] = plan[:n] if plan is not None else []
-    out["events"] = d.messages.get("/events", [])
-    out["phases"] = [(m["t"], m["phase"]) for m in d.messages.get("/mission/phase", [])]
-    out["truncated"] = d.truncated
-    out["metadata"] = d.metadata
-    return out
-
-
-def read_changes(folder: Path | str) -> list[dict[str, Any]]:
-    """changes.toml of a session folder (empty if none)."""
-    import tomllib
-
-    p = Path(folder) / "changes.toml"
-    if not p.is_file():
-        return []
-    return list(tomllib.loads(p.read_text()).get("changes", []))
-
-
-# ------------------------------------------------------------------------------ benchmark
-def benchmark(mission: str = "setpoint", controller: str = "mpc", seconds: float = 60.0, repeats: int = 1,
-              background: bool = True, out: Any = None) -> dict[str, Any]:
-    """Fly the same mission unpaced without and with recording (`repeats` pairs, the best of
-    each kept) and print the control loop's time both ways: wall time and the loop thread's CPU
-    time (the writer process runs on another core), the recorder's share, the stop time and the
-    files' sizes."""
-    import sys
-    import tempfile
-
-    from amc.console.mission.schema import load_mission, resolve_mission
-    from amc.console.mission.workspace import compute_workspace
-
-    out = out or sys.stdout
-    ws = compute_workspace()
-    m = load_mission(resolve_mission(mission), [f'controller.name="{controller}"', f"duration={seconds}",
-                                                f"metrics.start={min(10.0, 0.25 * seconds)}"])
-    runs: dict[str, list[tuple[float, float]]] = {"base": [], "rec": []}
-    stop_s, info, timing, sizes = [], {}, {}, {}
-    for _ in range(repeats):
-        for mode in ("base", "rec"):
-            r = Runner(m, safe_region=ws.region)
-            rec = None
-            with tempfile.TemporaryDirectory() as tmp:
-                if mode == "rec":
-                    rec = SessionRecorder(workspace=ws, background=background)
-                    if not rec.start(Path(tmp) / "s", r):
-                        raise RuntimeError(rec.error)
-                w0, c0 = time.perf_counter(), time.thread_time()
-                r.run()
-                runs[mode].append((time.perf_counter() - w0, time.thread_time() - c0))
-                if rec is not None:
-                    s0 = time.perf_counter()
-                    folder = rec.stop()
-                    stop_s.append(time.perf_counter() - s0)
-                    if rec.error:
-                        raise RuntimeError(rec.error)
-                    info, timing = dict(rec.info), dict(rec.timing)
-                    sizes = {p.name: p.stat().st_size for p in sorted(folder.iterdir())}
-    bw, bc = min(w for w, _ in runs["base"]), min(c for _, c in runs["base"])
-    rw, rc = min(w for w, _ in runs["rec"]), min(c for _, c in runs["rec"])
-    res = {"mission": mission, "controller": controller, "seconds": seconds, "ticks": r.telemetry.k,
-           "loop_wall_s": bw, "loop_wall_recording_s": rw, "loop_cpu_s": bc, "loop_cpu_recording_s": rc,
-           "wall_overhead": rw / bw - 1.0, "cpu_overhead": rc / bc - 1.0,
-           "recorder_in_loop_s": timing.get("tick_s", math.nan), "stop_s": min(stop_s), "info": info,
-           "sizes": sizes}
-    print(f"{mission} [{controller}] {seconds:g} s simulated, {res['ticks']} ticks, unpaced, best of {repeats}:\n"
-          f"  control loop wall time {bw:.2f} s -> {rw:.2f} s recording ({100 * res['wall_overhead']:+.1f} %)\n"
-          f"  control loop thread CPU {bc:.2f} s -> {rc:.2f} s recording ({100 * res['cpu_overhead']:+.1f} %); "
-          f"the recorder's hook itself: {res['recorder_in_loop_s']:.2f} s "
-          f"({100 * res['recorder_in_loop_s'] / bw:.1f} % of the loop)\n"
-          f"  writer process CPU: {info.get('writer_cpu_s', math.nan):.2f} s for the telemetry "
-          f"({100 * info.get('writer_cpu_s', math.nan) / bc:.1f} % of the loop's CPU), "
-          f"{info.get('writer_cpu_total_s', math.nan):.2f} s with scene.viser\n"
-          f"  stop (summary + scene.viser in the writer process): {res['stop_s']:.2f} s\n"
-          "  files: " + ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in sizes.items()), file=out)
-    return res
-
-
-if __name__ == "__main__":   # python -m console.recording [seconds] [controller] [repeats]
-    import sys
-
-    benchmark(seconds=float(sys.argv[1]) if len(sys.argv) > 1 else 60.0,
-              controller=sys.argv[2] if len(sys.argv) > 2 else "mpc",
-              repeats=int(sys.argv[3]) if len(sys.argv) > 3 else 1)

@@ -168,7 +168,7 @@ def _stats_line(s: dict[str, float]) -> str:
 def write_report(session: Path | str, out: Path | str | None = None) -> Path:
     """Write the plots and summary.md of a session folder; returns summary.md's path.
     Raises FileNotFoundError without telemetry.mcap, ValueError if it holds no ticks."""
-    from amc.console.record.recorder import read_telemetry
+    from amc.console.record.session_files import read_telemetry
 
     folder = Path(session)
     mcap = folder / "telemetry.mcap"

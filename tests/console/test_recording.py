@@ -24,8 +24,10 @@ from mcap.reader import NonSeekingReader, make_reader
 from amc.console.cli import main
 from amc.console.live.targets import with_target
 from amc.console.mission.schema import load_mission
-from amc.console.record.mcap_io import TOPICS, McapWriter, encode_json, read_mcap
-from amc.console.record.recorder import SessionRecorder, read_changes, read_telemetry
+from amc.console.record.mcap_io import McapWriter, encode_json, read_mcap
+from amc.console.record.recorder import SessionRecorder
+from amc.console.record.session_files import read_changes, read_telemetry
+from amc.console.record.topics import TOPICS
 from amc.console.run.runner import Runner
 from tests.conftest import mission as shipped
 
