@@ -12,8 +12,9 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from amc.control.types import Forecast, Measurement
+from amc.control.validate import ControlConfigError
 
-__all__ = ["Predictor", "PredictorContext", "PredictorInfo", "HoldConfig", "HoldPose", "MAX_HORIZON"]
+__all__ = ["Predictor", "PredictorContext", "PredictorInfo", "HoldConfig", "HoldPose", "MAX_HORIZON", "forecast_origin"]
 
 MAX_HORIZON = 20
 """Longest forecast any predictor must support [steps]."""
@@ -90,3 +91,13 @@ class PredictorInfo:
     build: Callable[[Any, PredictorContext], Predictor]
     """Called as build(config, context)."""
     causal: bool = True
+
+
+def forecast_origin(meas: Measurement | None, n: int, horizon: int, limit: str = " (the model's horizon)") -> Measurement:
+    """The measurement a forecast of n steps starts from: RuntimeError before the first update,
+    ControlConfigError unless 1 <= n <= horizon (`limit` says why the horizon is what it is)."""
+    if meas is None:
+        raise RuntimeError("forecast before the first update")
+    if not 1 <= n <= horizon:
+        raise ControlConfigError("forecast n", n, f"must be in [1, {horizon}]{limit}")
+    return meas

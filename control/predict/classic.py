@@ -21,10 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from amc.control.predict.base import MAX_HORIZON, PredictorContext
+from amc.control.predict.base import MAX_HORIZON, PredictorContext, forecast_origin
 from amc.control.predict.features import (
     StateFeatures,
     euler_to_mats,
+    forecast_from_increments,
     heading_rot,
     pose_vector,
     quadratic_fit_weights,
@@ -161,15 +162,9 @@ class ARPredictor:
         self._meas = meas
 
     def forecast(self, n: int) -> Forecast:
-        m = self._meas
-        if m is None:
-            raise RuntimeError("forecast before the first update")
-        if not 1 <= n <= self.horizon:
-            raise ControlConfigError("forecast n", n, f"must be in [1, {self.horizon}] (the model's horizon)")
-        inc = np.einsum("cp,cph->hc", self._reg, self.coef[:, :, :n])
-        pos = m.uav_pos + inc[:, 0:3] @ self._ref_rot.T
-        rot = euler_to_mats(m.uav_rpy + inc[:, 3:6])
-        return Forecast(t0=m.t, dt=self.dt, pos=pos, rot=rot)
+        m = forecast_origin(self._meas, n, self.horizon)
+        return forecast_from_increments(m, np.einsum("cp,cph->hc", self._reg, self.coef[:, :, :n]), self._ref_rot,
+                                        self.dt)
 
     def stats(self) -> dict[str, Any]:
         return {}
@@ -315,11 +310,7 @@ class LinearizedPredictor:
         self._meas = meas
 
     def forecast(self, n: int) -> Forecast:
-        m = self._meas
-        if m is None:
-            raise RuntimeError("forecast before the first update")
-        if not 1 <= n <= MAX_HORIZON:
-            raise ControlConfigError("forecast n", n, f"must be in [1, {MAX_HORIZON}]")
+        m = forecast_origin(self._meas, n, MAX_HORIZON, "")
         xs = self.powers[:n] @ self._x  # (n, 12)
         pos = self.setpoint + xs[:, 0:3] @ self._rot.T
         rpy = np.empty((n, 3))

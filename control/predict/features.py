@@ -32,9 +32,9 @@ import math
 
 import numpy as np
 
-from amc.control.types import Measurement
+from amc.control.types import Forecast, Measurement
 
-__all__ = ["FEATURE_NAMES", "N_FEATURES", "POSE_NAMES", "StateFeatures", "pose_vector", "wrap_angle",
+__all__ = ["forecast_from_increments", "FEATURE_NAMES", "N_FEATURES", "POSE_NAMES", "StateFeatures", "pose_vector", "wrap_angle",
            "heading_rot", "euler_to_mats", "quadratic_fit_weights"]
 
 FEATURE_NAMES = (
@@ -170,3 +170,13 @@ class StateFeatures:
         np.subtract(est[0], self.pose[0:3], out=x[24:27])
         x[27:30] = est[2]
         return x
+
+
+def forecast_from_increments(meas: Measurement, inc: np.ndarray, heading_rot: np.ndarray, dt: float,
+                             rpy_out: np.ndarray | None = None) -> Forecast:
+    """The forecast of the learned predictors from their pose increments `inc` (n, 6): position
+    increments in the heading frame (rotated to the world by `heading_rot`) and roll / pitch / yaw
+    increments [m, rad] added to the measured pose. `rpy_out` (n, 3): a buffer for the angles."""
+    pos = meas.uav_pos + inc[:, 0:3] @ heading_rot.T
+    rpy = np.add(meas.uav_rpy, inc[:, 3:6], out=rpy_out)
+    return Forecast(t0=meas.t, dt=dt, pos=pos, rot=euler_to_mats(rpy))

@@ -59,9 +59,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from amc.control.predict.base import MAX_HORIZON, PredictorContext
+from amc.control.predict.base import MAX_HORIZON, PredictorContext, forecast_origin
 from amc.control.predict.classic import ar_targets
-from amc.control.predict.features import N_FEATURES, StateFeatures, euler_to_mats, heading_rot
+from amc.control.predict.features import N_FEATURES, StateFeatures, forecast_from_increments, heading_rot
 from amc.control.predict.models import hyper_arrays, hyper_from_arrays, save_arrays
 from amc.control.types import Forecast, Measurement
 from amc.control.validate import ControlConfigError
@@ -493,16 +493,8 @@ class LearnedPredictor:
         return self._inc[: 6 * n].reshape(n, 6)
 
     def forecast(self, n: int) -> Forecast:
-        m = self._meas
-        if m is None:
-            raise RuntimeError("forecast before the first update")
-        if not 1 <= n <= self.horizon:
-            raise ControlConfigError("forecast n", n, f"must be in [1, {self.horizon}] (the model's horizon)")
-        inc = self.increments(n)
-        pos = m.uav_pos + inc[:, 0:3] @ self._ref_rot.T
-        rpy = self._rpy_buf[:n]
-        np.add(m.uav_rpy, inc[:, 3:6], out=rpy)
-        return Forecast(t0=m.t, dt=self.dt, pos=pos, rot=euler_to_mats(rpy))
+        m = forecast_origin(self._meas, n, self.horizon)
+        return forecast_from_increments(m, self.increments(n), self._ref_rot, self.dt, self._rpy_buf[:n])
 
     def stats(self) -> dict[str, Any]:
         return {}
