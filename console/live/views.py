@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from amc.console.mission.schema import Mission
-from amc.console.run.runner import PREDICTION_HORIZONS
+from amc.console.run.telemetry import PREDICTION_HORIZONS
 from amc.control.frames import arm_base_to_world, mat_to_quat, quat_to_mat
 from amc.control.metrics import error_stats
 from amc.control.mpc.controller import MPCConfig

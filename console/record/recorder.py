@@ -43,7 +43,8 @@ from amc.console.record.scene_file import SCENE_HZ
 from amc.console.record.session_files import zip_folder
 from amc.console.record.sinks import InlineSink, ProcessSink
 from amc.console.record.topics import TOPICS
-from amc.console.run.runner import PREDICTION_HORIZONS, Runner, Telemetry, json_safe, write_metrics
+from amc.console.run.runner import Runner, json_safe, write_metrics
+from amc.console.run.telemetry import PREDICTION_HORIZONS, Telemetry
 
 __all__ = [
     "SessionRecorder",

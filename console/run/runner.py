@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -17,6 +17,7 @@ from amc.assets import asset_path
 from amc.console.kernels import limit_blas_threads
 from amc.console.mission.schema import Mission, initial_joints
 from amc.console.registry import make_controller, make_predictor
+from amc.console.run.telemetry import PREDICTION_HORIZONS, Telemetry, TelemetryRow
 from amc.control.controllers.base import ControlContext, Controller
 from amc.control.estimation import MeasurementAdapter
 from amc.control.frames import mats_to_euler
@@ -26,71 +27,10 @@ from amc.control.types import ArmCommand, Forecast, Measurement, ReferenceWindow
 from amc.control.validate import ControlConfigError
 from amc.sim.lab import Lab
 
-__all__ = ["Runner", "RunResult", "Telemetry", "HORIZON", "json_safe", "write_metrics"]
+__all__ = ["Runner", "RunResult", "HORIZON", "json_safe", "write_metrics"]
 
 HORIZON = MAX_HORIZON
 """Reference window and forecast length handed to controllers (steps ahead); they use up to this."""
-
-PREDICTION_HORIZONS = (5, 10, 15, 20)
-"""Forecast steps whose errors metrics.json reports."""
-
-@dataclass
-class Telemetry:
-    """Time series of one run, one row per control tick, in one pre-allocated buffer; `arrays`
-    holds a view per signal (shape (n,) or (n, width))."""
-
-    n: int
-    arrays: dict[str, np.ndarray] = field(default_factory=dict)
-    k: int = 0
-
-    SPEC = {
-        "t": 1, "uav_pos": 3, "uav_quat": 4, "uav_vel": 3, "uav_pos_meas": 3, "uav_rpy_meas": 3,
-        "imu_rp": 2, "ee_pos": 3, "ee_ref": 3, "q": 4, "qd": 4, "q_meas": 4, "q_cmd": 4, "servo_target": 4,
-        "gripper": 1, "gripper_cmd": 1, "rotor_cmd": 4, "wind": 3, "drag": 3,
-        "forecast_pos": 3 * len(PREDICTION_HORIZONS), "forecast_rot": 9 * len(PREDICTION_HORIZONS),
-        "predictor_us": 1, "controller_us": 1, "tick_us": 1,
-    }
-    UNITS = {
-        "t": "s", "uav_pos": "m world", "uav_quat": "wxyz world-from-body", "uav_vel": "m/s world",
-        "uav_pos_meas": "m world (mocap)", "uav_rpy_meas": "rad (mocap attitude as the companion computer sees it)", "imu_rp": "rad roll, pitch from the autopilot's complementary filter",
-        "ee_pos": "m world, true position of the controlled point (the end-effector, or the tool point the reference names: the held pen's tip)",
-        "ee_ref": "m world, reference of that point", "q": "rad (true)", "qd": "rad/s (true)", "q_meas": "rad (encoders)",
-        "q_cmd": "rad (controller command)", "servo_target": "rad (after bus latency and profile)",
-        "gripper": "m opening", "gripper_cmd": "m opening", "rotor_cmd": "N (autopilot, before noise)",
-        "wind": "m/s world at the vehicle", "drag": "N world",
-        "forecast_pos": "m world, predicted P_b at steps 5, 10, 15, 20 ahead (x, y, z each)",
-        "forecast_rot": "predicted R_FLU^W (row-major 3x3) at steps 5, 10, 15, 20 ahead",
-        "predictor_us": "us wall time of predictor update + forecast", "controller_us": "us wall time of the controller",
-        "tick_us": "us wall time of the whole tick",
-    }
-
-    def __post_init__(self) -> None:
-        width = sum(self.SPEC.values())
-        self.buffer = np.full((self.n, width), np.nan)
-        c = 0
-        for name, w in self.SPEC.items():
-            self.arrays[name] = self.buffer[:, c] if w == 1 else self.buffer[:, c: c + w]
-            c += w
-        self._tick_col = c - 1
-
-    def append(self, parts: tuple[Any, ...]) -> None:
-        """Record one row from the signals in SPEC order but the last (tick_us), each an array
-        or a 1-element array."""
-        np.concatenate(parts, out=self.buffer[self.k, : self._tick_col])
-        self.k += 1
-
-    def set_tick_time(self, us: float) -> None:
-        """Fill tick_us of the last recorded row [us]."""
-        self.buffer[self.k - 1, self._tick_col] = us
-
-    def trimmed(self) -> dict[str, np.ndarray]:
-        """The rows recorded so far."""
-        return {k: v[: self.k] for k, v in self.arrays.items()}
-
-    def save(self, path: Path) -> None:
-        """Write the recorded rows to an .npz file."""
-        np.savez_compressed(path, **self.trimmed())
-
 
 @dataclass
 class RunResult:
@@ -247,13 +187,14 @@ class Runner:
                 pred_us: float, ctrl_us: float) -> None:
         lab = self.lab
         rows = self._fc_rows
-        self.telemetry.append((
-            (lab.t,), lab.uav_pos, lab.uav_quat, lab.uav_vel, meas.uav_pos, meas.uav_rpy,
-            (lab.readings.roll, lab.readings.pitch), lab.ee_pos if ref.tool is None else lab.tool_point(ref.tool),
-            ref.pos[0],
-            lab.q, lab.qd, meas.q, cmd.q, lab.servo_target, (lab.gripper_opening,), (cmd.gripper,),
-            lab.rotor_thrust_cmd, lab.wind.last_wind, lab.drag_force, forecast.pos[rows].ravel(),
-            forecast.rot[rows].ravel(), (pred_us,), (ctrl_us,),
+        self.telemetry.append(TelemetryRow(
+            t=(lab.t,), uav_pos=lab.uav_pos, uav_quat=lab.uav_quat, uav_vel=lab.uav_vel, uav_pos_meas=meas.uav_pos,
+            uav_rpy_meas=meas.uav_rpy, imu_rp=(lab.readings.roll, lab.readings.pitch),
+            ee_pos=lab.ee_pos if ref.tool is None else lab.tool_point(ref.tool), ee_ref=ref.pos[0],
+            q=lab.q, qd=lab.qd, q_meas=meas.q, q_cmd=cmd.q, servo_target=lab.servo_target,
+            gripper=(lab.gripper_opening,), gripper_cmd=(cmd.gripper,), rotor_cmd=lab.rotor_thrust_cmd,
+            wind=lab.wind.last_wind, drag=lab.drag_force, forecast_pos=forecast.pos[rows].ravel(),
+            forecast_rot=forecast.rot[rows].ravel(), predictor_us=(pred_us,), controller_us=(ctrl_us,),
         ))
 
     def prediction_errors(self, window: np.ndarray) -> dict[str, Any]:
