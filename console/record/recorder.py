@@ -57,7 +57,7 @@ __all__ = [
 ]
 
 FLUSH_PERIOD = 0.5
-"""Wall time between two flushes of the telemetry file [s] (the issue asks for <= 1 s)."""
+"""Wall time between two flushes of the telemetry file [s]: what a killed run can lose at most."""
 
 _STATUS_FALLBACK = "fallback"
 

@@ -294,7 +294,7 @@ def table5(study: dict[str, Any]) -> tuple[str, list[str], list[list[Any]], dict
                 md_rows.append([f"N = {h}"] + [f"{p:.2f} · **{o:.3f}**" for p, o in zip(paper, ours)])
     esn_rows = [[f"N = {h}"] + [f"{v:.3f}" for v in data["esn"][str(h)]] for h in HORIZONS] if "esn" in data else []
     diff_rows = []
-    if "esn" in data and "esn-rls" in data:       # on both fast test stages (the target)
+    if "esn" in data and "esn-rls" in data:       # on both fast test stages
         for rate in DIFF_STAGES:
             sel = rep["esn-rls"]["stage"] == STAGES.index(rate)
             diff = paired_mae_difference(rep["esn-rls"]["d_pos"][sel], rep["esn"]["d_pos"][sel], block=BOOTSTRAP_BLOCK)

@@ -5,10 +5,9 @@ One tick:
      UAV poses when a Forecast is given, else the measured pose held over the horizon.
   2. State h = [p0; v0] in F_Delta: p0 = FK(q_nom), the position of the kinematic joint
      trajectory the MPC commands, and v0 = the MPC's own integrated velocity (continuous,
-     Remark 3). p0 = FK(measured encoders) was tried and rejected: it closes the MPC loop through
-     the servos' ~7 Hz position bandwidth and one tick of bus latency, and with a 30 ms horizon the
-     plan then oscillates and diverges (servo model test: errors of 0.1-0.2 m). The measured joints
-     enter through Delta q instead.
+     Remark 3). Not FK(measured encoders): that would close the MPC loop through the servos' ~7 Hz
+     position bandwidth and one tick of bus latency, which a 30 ms horizon cannot stabilise. The
+     measured joints enter through Delta q instead.
   3. Build the QP from the terms of control/mpc/terms.py and solve it; if a predicted y_i leaves
      the safe region, multiply lambda3 by `refine_factor` and solve again (Remark 4).
      The common tick skips all of it: the unconstrained optimum (one precomputed matrix times the
@@ -110,8 +109,8 @@ class MPCConfig:
     drifts as the arm moves (about 0.13 rad rms with the tool down in hover); with the task, eq. 28's
     joint rate J_v^+ v gets n k (pitch* - pitch) / (g^T n), n = (I - J_v^+ J_v) g, g = [0, 1, 1, 1],
     which does not move the end-effector (n is in J_v's null space) and is dropped while it would
-    push a joint past its margin. (Also cancelling the pitch rate of J_v^+ v, full task priority,
-    was tried: the joint motions it asks for destabilise the coupled arm and UAV.)"""
+    push a joint past its margin. It does not cancel the pitch rate of J_v^+ v (full task
+    priority): the joint motions that asks for destabilise the coupled arm and UAV."""
     tool_pitch_gain: float = 5.0
     """Rate k of the tool-pitch task [1/s]."""
     lead_steps: int = 0
@@ -426,7 +425,7 @@ class MPCController:
         # the rates scaled down together (same direction) past QDOT_MAX, the nominal joints stopped
         # at their limits, and the nominal velocity then the one the joints really take, so that
         # nothing winds up near a singularity or against a blocked arm (a pen wedged in the bore
-        # once drove the commands to -60 rad and the fingers into a propeller guard)
+        # would otherwise integrate the command without bound)
         peak = float(np.abs(qdot).max())
         if peak > QDOT_MAX:
             qdot *= QDOT_MAX / peak

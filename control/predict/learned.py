@@ -24,10 +24,8 @@ dropped is the motion-capture noise of the measured increments).
   features; prior mean 0 on the standardised components). Exact GPR costs O(n^3) to fit and O(n) per
   forecast, so it is trained on a seeded subsample: the hyperparameters maximise the log marginal
   likelihood on `hyper_points` (500) ticks, then the GP is conditioned, hyperparameters fixed, on
-  `points` (3000) ticks (the first 500 included). On the quick collection flights that takes 3 s
-  in all (one core); optimising on 1000 ticks took 26 s on the busy machine (1 s per likelihood
-  evaluation in scikit-learn, 26 evaluations) for the same kernel within 7 % (length scale 25 vs 23.4, noise 0.50
-  vs 0.51), optimising on all 2000 of an earlier trial 100 s, and neither forecast better at i = 20.
+  `points` (3000) ticks (the first 500 included): optimising the likelihood costs one O(n^3) fit
+  per evaluation, and a larger optimisation subsample gives the same kernel within a few per cent.
 - `svr-linear`: 18 LIBSVM epsilon-SVRs (C = 0.1, epsilon = 0.1) with the linear kernel on `points`
   ticks. A linear kernel's decision function is exactly w.x + b, so the forecast is one (120, 30)
   matrix-vector product (the paper attributes its SVRs' 80 ms per second of data to several
