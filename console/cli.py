@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -148,15 +150,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     task = attach_task(runner)      # the peg-in-hole referee, when the scene has the task objects
     progress = None if args.quiet else _progress_printer(sys.stderr)
+    t0 = time.perf_counter()
     try:
         result = runner.run(progress)
-    except KeyboardInterrupt:
-        runner.abort("interrupted by the user")
+    except KeyboardInterrupt as exc:    # Ctrl-C, or SIGTERM / SIGHUP (Stopped): keep what was flown
+        runner.abort(_stop_reason(exc))
         result = None
     if result is None:
         from amc.console.run.runner import RunResult
 
-        result = RunResult(runner.metrics(float("nan")), runner.telemetry)
+        result = RunResult(runner.metrics(time.perf_counter() - t0), runner.telemetry)
     if task is not None:
         result.metrics["task"] = task.task()
     if recorder is not None:
@@ -411,8 +414,26 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Stopped(KeyboardInterrupt):
+    """A stop signal other than Ctrl-C (SIGTERM: kill, systemd, docker stop; SIGHUP: a closed
+    terminal), raised where the program is, so that it ends as Ctrl-C does: nothing lost."""
+
+    def __init__(self, signame: str) -> None:
+        super().__init__(signame)
+        self.signame = signame
+
+
+def _stop_reason(exc: BaseException) -> str:
+    return f"stopped by {exc.signame}" if isinstance(exc, Stopped) else "interrupted by the user"
+
+
+def _raise_stopped(signum: int, frame: Any) -> None:
+    raise Stopped(signal.Signals(signum).name)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the `amc` console script."""
+    """Entry point of the `amc` console script. SIGTERM and SIGHUP stop a command as Ctrl-C does
+    (a run writes metrics.json with status aborted and the reason, a recording is finished)."""
     args = build_parser().parse_args(argv)
     try:
         check_kernels_env()
@@ -420,7 +441,16 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return 2
-    return int(args.func(args))
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = {s: signal.signal(s, _raise_stopped) for s in (signal.SIGTERM, signal.SIGHUP)} if main_thread else {}
+    try:
+        return int(args.func(args))
+    except KeyboardInterrupt as exc:    # a command without its own handling: say why it ended
+        print(f"amc: {_stop_reason(exc)}", file=sys.stderr)
+        return EXIT_ABORTED
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
 
 
 if __name__ == "__main__":

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
+from typing import IO, Iterator
 
-__all__ = ["OutputPathError", "prepare_output"]
+__all__ = ["OutputPathError", "prepare_output", "atomic_file"]
 
 
 class OutputPathError(ValueError):
@@ -48,3 +50,21 @@ def prepare_output(path: str | os.PathLike[str], option: str = "--out", kind: st
     if kind == "file" and p.exists() and not os.access(p, os.W_OK):
         raise OutputPathError(f"{option} = {shown!r}: the file exists and is not writable")
     return p
+
+
+@contextmanager
+def atomic_file(path: str | os.PathLike[str]) -> Iterator[IO[bytes]]:
+    """A binary file that exists complete or not at all: written to a temporary file beside it and
+    renamed over `path` when the block ends without an error (a full disk, a signal or a crash
+    mid-write leaves the previous file, or none, never a truncated one)."""
+    target = Path(path)
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise

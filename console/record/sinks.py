@@ -5,11 +5,18 @@ or the disk."""
 from __future__ import annotations
 
 import queue
+import signal
 import threading
 from pathlib import Path
 from typing import Any
 
 from amc.console.record.topics import TelemetryEncoder
+
+__all__ = ["STOP_SIGNALS", "SinkError", "InlineSink", "ProcessSink"]
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""The signals that stop a run (Ctrl-C, kill / systemd / docker stop, a closed terminal): the
+recording process handles them and finishes the file; its writer process ignores them."""
 
 
 # ---------------------------------------------------------------------------- sinks
@@ -45,7 +52,8 @@ def _writer_main(conn: Any, path: str, meta: dict[str, Any]) -> None:
     import signal
     import time
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the recording process's to handle
+    for sig in STOP_SIGNALS:   # Ctrl-C, kill, a closed terminal: the recording process's to handle
+        signal.signal(sig, signal.SIG_IGN)
     try:
         enc = TelemetryEncoder(path, meta)
         conn.send(("ready", None))
@@ -96,12 +104,12 @@ class ProcessSink:
         self.proc = ctx.Process(target=_writer_main, args=(child, str(path), meta), name="amc-recorder",
                                 daemon=True)
         main = threading.current_thread() is threading.main_thread()
-        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-        try:   # the child starts with SIGINT ignored (Python then installs no KeyboardInterrupt handler)
-            self.proc.start()
+        old = {sig: signal.signal(sig, signal.SIG_IGN) for sig in STOP_SIGNALS} if main else {}
+        try:   # the child starts with the stop signals ignored: a process group's SIGINT / SIGTERM is
+            self.proc.start()   # the recording process's to handle; if that dies, the pipe's EOF finishes the file
         finally:
-            if main:
-                signal.signal(signal.SIGINT, old)
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
         child.close()
         self.error: str | None = None
         self._done: dict[str, Any] | None = None

@@ -16,6 +16,7 @@ import numpy as np
 from amc.assets import asset_path
 from amc.console.kernels import limit_blas_threads
 from amc.console.mission.schema import Mission, initial_joints
+from amc.console.paths import atomic_file
 from amc.console.registry import make_controller, make_predictor
 from amc.console.run.telemetry import PREDICTION_HORIZONS, Telemetry, TelemetryRow
 from amc.control.controllers.base import ControlContext, Controller
@@ -67,10 +68,12 @@ def json_safe(obj: Any) -> Any:
 
 
 def write_metrics(metrics: dict[str, Any], path: Path) -> None:
-    """Write metrics.json (strict JSON: NaN becomes null)."""
+    """Write metrics.json (strict JSON: NaN becomes null), complete or not at all."""
     import json
 
-    path.write_text(json.dumps(json_safe(metrics), indent=2, allow_nan=False) + "\n")
+    text = json.dumps(json_safe(metrics), indent=2, allow_nan=False) + "\n"
+    with atomic_file(path) as f:
+        f.write(text.encode())
 
 
 def _percentiles(x: np.ndarray) -> dict[str, float]:

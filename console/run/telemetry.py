@@ -10,6 +10,8 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from amc.console.paths import atomic_file
+
 __all__ = ["PREDICTION_HORIZONS", "Telemetry", "TelemetryRow"]
 
 PREDICTION_HORIZONS = (5, 10, 15, 20)
@@ -68,8 +70,9 @@ class Telemetry:
         return {k: v[: self.k] for k, v in self.arrays.items()}
 
     def save(self, path: Path) -> None:
-        """Write the recorded rows to an .npz file."""
-        np.savez_compressed(path, **self.trimmed())
+        """Write the recorded rows to an .npz file, complete or not at all."""
+        with atomic_file(path) as f:
+            np.savez_compressed(f, **self.trimmed())
 
 
 class TelemetryRow(NamedTuple):
