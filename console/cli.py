@@ -32,6 +32,7 @@ from amc.console.paths import OutputPathError, prepare_output
 pin_kernels()   # before numpy loads (console.kernels says why); AMC_KERNELS=native opts out
 
 from amc.console.mission.schema import MissionError, load_mission, resolve_mission, shipped_missions  # noqa: E402
+from amc.control.predict.esn import ModelFileError  # noqa: E402
 from amc.control.validate import ControlConfigError  # noqa: E402
 
 __all__ = ["main"]
@@ -134,7 +135,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except MissionError as exc:
         print(f"amc: invalid mission: {exc}", file=sys.stderr)
         return EXIT_INVALID
-    except ControlConfigError as exc:  # a controller's or predictor's own parameter check
+    except (ControlConfigError, ModelFileError) as exc:  # a controller's or predictor's own check, a model file
         print(f"amc: invalid mission: {exc}", file=sys.stderr)
         return EXIT_INVALID
     out = Path(args.out) if args.out else Path("runs") / f"{mission.name}-{runner.controller_name}-seed{mission.seed}"
@@ -252,6 +253,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
+    if not 1 <= args.samples <= 1_000_000:
+        print(f"amc: error: --samples = {args.samples}: must be an integer in [1, 1000000]", file=sys.stderr)
+        return EXIT_INVALID
     if args.what == "servo":
         from amc.sim.servo_id import measure_bandwidth
 
@@ -314,8 +318,18 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 def _cmd_bench_ui(args: argparse.Namespace) -> int:
     from amc.console.web.bench_ui import bench_ui
 
-    bench_ui(args.mission, clients=args.clients, seconds=args.seconds, controller=args.controller,
-             predictor=args.predictor)
+    if not 1 <= args.clients <= 16:
+        print(f"amc: error: --clients = {args.clients}: must be an integer in [1, 16]", file=sys.stderr)
+        return EXIT_INVALID
+    if not (math.isfinite(args.seconds) and 1.0 <= args.seconds <= 3600.0):
+        print(f"amc: error: --seconds = {args.seconds!r}: must be a number in [1, 3600] s", file=sys.stderr)
+        return EXIT_INVALID
+    try:
+        bench_ui(args.mission, clients=args.clients, seconds=args.seconds, controller=args.controller,
+                 predictor=args.predictor)
+    except (MissionError, ControlConfigError) as exc:
+        print(f"amc: invalid mission: {exc}", file=sys.stderr)
+        return EXIT_INVALID
     return EXIT_OK
 
 

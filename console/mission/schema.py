@@ -346,26 +346,49 @@ def mission_from_dict(data: dict[str, Any], source: str = "") -> Mission:
     return mission
 
 
-def parse_mission(text: str, source: str = "<mission>") -> Mission:
-    """Parse and validate mission TOML text. Raises MissionError."""
+MAX_NESTING = 16
+"""Deepest nesting of tables and arrays a mission file may have (the schema needs 4)."""
+
+
+def _depth(node: Any, limit: int) -> int:
+    """Nesting depth of tables and arrays, counted up to `limit + 1` (no deeper recursion)."""
+    if limit < 0 or not isinstance(node, (dict, list)):
+        return 0
+    children = node.values() if isinstance(node, dict) else node
+    return 1 + max((_depth(c, limit - 1) for c in children), default=0)
+
+
+def _parse_toml(text: str, source: str) -> dict[str, Any]:
+    """The TOML table of a mission file; MissionError for invalid TOML or too deep a nesting."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise MissionError("toml", source, f"is not valid TOML: {exc}", source) from exc
-    return mission_from_dict(data, source)
+    except RecursionError:
+        raise MissionError("toml", source, f"nests tables or arrays too deeply (at most {MAX_NESTING})",
+                           source) from None
+    if _depth(data, MAX_NESTING) > MAX_NESTING:
+        raise MissionError("toml", source, f"nests tables or arrays too deeply (at most {MAX_NESTING})", source)
+    return data
+
+
+def parse_mission(text: str, source: str = "<mission>") -> Mission:
+    """Parse and validate mission TOML text. Raises MissionError."""
+    return mission_from_dict(_parse_toml(text, source), source)
 
 
 def load_mission(path: Path | str, overrides: list[str] | None = None) -> Mission:
     """Load a mission file, apply `--set`-style overrides, validate. Raises MissionError."""
     path = Path(path)
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except OSError as exc:
         raise MissionError("mission", str(path), f"cannot be read ({exc.strerror})") from exc
     try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise MissionError("toml", str(path), f"is not valid TOML: {exc}", str(path)) from exc
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MissionError("mission", str(path), f"is not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+    data = _parse_toml(text, str(path))
     if overrides:
         data = apply_overrides(data, overrides)
     return mission_from_dict(data, str(path))

@@ -310,8 +310,8 @@ def load_model(path: Path | str | None) -> dict[str, np.ndarray]:
     p = default_model_path() if path is None else Path(path)
     if not p.is_file():
         which = "the shipped predictor model" if path is None else "predictor model file"
-        raise ModelFileError(f"{which} {str(p)!r} does not exist; create it with `{TRAIN_COMMAND}`"
-                             + ("" if path is None else f" --out {p}"))
+        raise ModelFileError(f"{which} {str(p)!r} does not exist; create it with `{TRAIN_COMMAND}"
+                             + ("" if path is None else f" --out {p}") + "`")
     try:
         with np.load(p, allow_pickle=False) as z:
             a = {k: z[k] for k in z.files}

@@ -119,3 +119,30 @@ def test_naming_the_missions_own_controller_keeps_its_parameters(tmp_path) -> No
                  "--out", str(tmp_path / "b")]) == 0
     m = json.loads((tmp_path / "b" / "metrics.json").read_text())
     assert m["controller"] == "baseline2" and m["controller_params"] == {}
+
+
+@pytest.mark.parametrize("content, expected", [
+    (b'name = "x\xff"\n', "is not UTF-8 text"),
+    (("a = " + "[" * 500 + "]" * 500 + "\n").encode(), "nests tables or arrays too deeply"),
+    (("[" + ".".join(["a"] * 2000) + "]\n").encode(), "nests tables or arrays too deeply"),
+])
+def test_a_malformed_mission_file_exits_2_with_one_message(tmp_path: Path, capsys, content: bytes,
+                                                            expected: str) -> None:
+    path = tmp_path / "m.toml"
+    path.write_bytes(content)
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["run", "setpoint", "--duration", "1", "--set", "predictor.params.model_path=missing.npz"],
+     "create it with `amc train --out missing.npz`"),
+    (["analyze", "workspace", "--samples", "-5"], "--samples = -5: must be an integer in [1, 1000000]"),
+    (["bench-ui", "--clients", "0"], "--clients = 0: must be an integer in [1, 16]"),
+])
+def test_bad_options_exit_2_naming_the_field(tmp_path: Path, capsys, argv: list[str], expected: str) -> None:
+    if argv[0] == "run":
+        argv = argv + ["--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    assert expected in capsys.readouterr().err

@@ -7,7 +7,7 @@ import math
 import tomllib
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from amc.console.mission.schema import (
@@ -124,3 +124,23 @@ def test_a_learned_predictor_without_scikit_learn_names_the_missing_package(monk
         monkeypatch.delitem(registry.PREDICTORS, name, raising=False)
     with pytest.raises(MissionError, match=r"predictor.name = 'gpr': needs scikit-learn.*pip install"):
         load_mission(resolve_mission("setpoint"), ['predictor.name="gpr"'])
+
+
+_SHIPPED_TEXT = resolve_mission("setpoint").read_bytes()
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.integers(0, len(_SHIPPED_TEXT)), st.integers(0, 40), st.binary(max_size=12)),
+                min_size=1, max_size=4))
+def test_a_mutated_mission_file_loads_or_is_refused_with_a_mission_error(tmp_path_factory, edits) -> None:
+    """Byte-level mutations of a shipped mission (cuts, insertions, odd bytes): load_mission gives a
+    mission or a MissionError naming the field, never another exception."""
+    data = bytearray(_SHIPPED_TEXT)
+    for at, cut, insert in edits:
+        data[at: at + cut] = insert
+    path = tmp_path_factory.mktemp("fuzz") / "m.toml"
+    path.write_bytes(bytes(data))
+    try:
+        load_mission(path)
+    except MissionError as exc:
+        assert str(exc) and exc.field
