@@ -245,10 +245,10 @@ def test_the_wheel_installs_beside_pypis_control_and_console(tmp_path) -> None:
     run(*pip, "install", str(wheel))
     site = Path(run(str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])").stdout.strip())
     ours = sorted(p.relative_to(site) for p in (site / "amc").rglob("*") if p.is_file() and "__pycache__" not in p.parts)
-    top = {p.name for p in site.iterdir()} - {p.name for p in site.glob("*.dist-info")} - {"__pycache__"}
-    from_deps = {ln.split("/")[0] for d in site.glob("*.dist-info") if not d.name.startswith("aerial")
-                 for ln in (d / "RECORD").read_text().splitlines()}
-    assert top - from_deps == {"amc"}, f"installed at the top level besides amc: {sorted(top - from_deps - {'amc'})}"
+    record = next(site.glob("aerial_manipulation_console-*.dist-info")) / "RECORD"
+    tops = {ln.split(",")[0].split("/")[0] for ln in record.read_text().splitlines() if ln}
+    tops = {t for t in tops if not t.endswith(".dist-info") and not t.startswith("..")}   # ../../bin/amc
+    assert tops == {"amc"}, f"our wheel installs at the top level: {sorted(tops)}"
     run(*pip, "install", "--no-deps", "control", "console")
     probe = ("import importlib, pkgutil, amc.console, amc.control, amc.sim, amc.assets\n"
              "for pkg in (amc.console, amc.control, amc.sim):\n"
