@@ -27,9 +27,8 @@ from typing import Any
 import numpy as np
 
 from amc.control.frames import quat_to_mat
-from amc.control.predict.base import MAX_HORIZON, PredictorContext, PredictorInfo
+from amc.control.predict.base import MAX_HORIZON, PredictorContext, PredictorInfo, forecast_origin
 from amc.control.types import Forecast, Measurement
-from amc.control.validate import ControlConfigError
 from amc.sim.lab import Lab
 
 __all__ = ["ORACLE", "OracleConfig", "OraclePredictor", "attach_oracle"]
@@ -66,14 +65,10 @@ class OraclePredictor:
         self._meas = meas
 
     def forecast(self, n: int) -> Forecast:
-        m = self._meas
-        if m is None:
-            raise RuntimeError("forecast before the first update")
+        m = forecast_origin(self._meas, n, MAX_HORIZON, "")
         if self.runner is None:
             raise RuntimeError("the 'oracle' predictor is not attached to a runner: call "
                                "amc.console.oracle.attach_oracle(runner) after building the Runner")
-        if not 1 <= n <= MAX_HORIZON:
-            raise ControlConfigError("forecast n", n, f"must be in [1, {MAX_HORIZON}]")
         runner = self.runner
         lab = runner.lab
         last = getattr(runner, "last_command", None)
