@@ -150,9 +150,10 @@ class ReplayServer:
             self._thread.join(5.0)
 
 
-def serve_replay(session: Path | str, port: int = 0, block: bool = True, out: Any = sys.stdout) -> ReplayServer:
+def serve_replay(session: Path | str, port: int = 0, block: bool = True, out: Any = None) -> ReplayServer:
     """Serve a session folder's scene (or a .viser file) on loopback and print the URL; with
     block=True until Ctrl-C."""
+    out = sys.stdout if out is None else out   # the stream of the call, not of the import
     import time
 
     p = Path(session)

@@ -728,9 +728,10 @@ class ConsoleApp:
 
 # ------------------------------------------------------------------------------ entry points
 def serve(mission_name: str = "setpoint", host: str = "127.0.0.1", port: int = 8080, block: bool = True,
-          out: Any = sys.stdout) -> tuple[Any, ConsoleApp]:
+          out: Any = None) -> tuple[Any, ConsoleApp]:
     """Start the console: load the mission, bind the server, start the threads, print the URL.
     With block=True, run until Ctrl-C. Raises MissionError or ConsoleError."""
+    out = sys.stdout if out is None else out   # the stream of the call, not of the import
     from amc.console.mission.schema import resolve_mission
     from amc.console.mission.workspace import compute_workspace
 

@@ -35,12 +35,13 @@ applies scene messages once per rendered frame)."""
 
 
 def bench_ui(mission_name: str = "setpoint", clients: int = 3, seconds: float = 60.0, controller: str = "mpc",
-             out: Any = sys.stdout, browser: Any = None, predictor: str | None = "esn-rls") -> dict[str, Any]:
+             out: Any = None, browser: Any = None, predictor: str | None = "esn-rls") -> dict[str, Any]:
     """Fly a mission in the console with `clients` headless Chromium browsers connected for
     `seconds` of wall time. Returns (and prints) the real-time factor, missed ticks, the scene
     frames the server pushed, and per browser the websocket messages received, the frames
     rendered and the UAV pose updates applied per second. `browser`: a Playwright browser to
     open the pages in (default: launch /usr/bin/chromium headless)."""
+    out = sys.stdout if out is None else out   # the stream of the call, not of the import
     if browser is None:
         from playwright.sync_api import sync_playwright
 
