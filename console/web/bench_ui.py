@@ -14,7 +14,11 @@ from amc.console.mission.schema import load_mission
 from amc.console.web.app import ConsoleApp
 from amc.console.web.server import make_server
 
-__all__ = ["CHROMIUM", "CHROMIUM_ARGS", "bench_ui"]
+__all__ = ["CHROMIUM", "CHROMIUM_ARGS", "PAGE_LOAD_TIMEOUT_S", "bench_ui"]
+
+PAGE_LOAD_TIMEOUT_S = 180.0
+"""How long a page may take to show the robot [s]: software-GL pages loading one after another
+beside the others' rendering took over 60 s on this project's 2-core AVX2 machines."""
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
@@ -82,7 +86,7 @@ def bench_ui(mission_name: str = "setpoint", clients: int = 3, seconds: float = 
             page.on("websocket", on_ws)
             page.goto(url)
             page.wait_for_function(f"window.__viserSceneTree && window.__viserSceneTree.getState()['{uav_node}']",
-                                   timeout=60000)
+                                   timeout=1000.0 * PAGE_LOAD_TIMEOUT_S)
             pages.append(page)
         for page in pages:
             page.evaluate(_COUNT_UPDATES_JS, uav_node)
