@@ -99,7 +99,7 @@ class SensorSuite:
         filter's state (no jump in roll and pitch when noise is switched in flight)."""
         new = SensorSuite(cfg, self.rng, self.dt)
         new.roll, new.pitch = self.roll, self.pitch
-        new._initialised = self._initialised or new._initialised
+        new._initialised = self._initialised
         return new
 
     def _noise(self) -> np.ndarray:

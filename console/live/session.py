@@ -606,7 +606,7 @@ class Session:
         if force or now - self._last_status >= STATUS_PERIOD:
             self._last_status = now
             self._rtf_hist.append((now, self.runner.lab.t))
-            self._status = self._make_status(now)
+            self._status = self._make_status()
         if force or now - self._last_plot >= PLOT_PERIOD:
             self._last_plot = now
             self._plots = self._make_plots()
@@ -615,7 +615,7 @@ class Session:
         self._seq += 1
         return make_snapshot(self.runner, self._seq, self.layout)
 
-    def _make_status(self, now: float) -> Status:
+    def _make_status(self) -> Status:
         rtf = realtime_factor(self._rtf_hist) if self._state == "running" else math.nan
         return make_status(self.runner, self.mission, self._state, self._reason, rtf, self.missed_ticks)
 
