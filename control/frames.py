@@ -36,6 +36,7 @@ __all__ = [
     "euler_to_mat",
     "mat_to_euler",
     "mats_to_euler",
+    "quats_to_euler",
     "quat_to_euler",
     "euler_to_quat",
     "world_to_paper",
@@ -106,6 +107,15 @@ def mats_to_euler(r: np.ndarray) -> np.ndarray:
     roll = np.arctan2(r[..., 2, 1], r[..., 2, 2])
     yaw = np.arctan2(r[..., 1, 0], r[..., 0, 0])
     return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def quats_to_euler(q: np.ndarray) -> np.ndarray:
+    """(roll, pitch, yaw) [rad] of quaternions (K, 4) (w, x, y, z), shape (K, 3)."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.stack([roll, pitch, yaw], axis=1)
 
 
 def mat_to_euler(r: np.ndarray) -> tuple[float, float, float]:

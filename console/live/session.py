@@ -216,7 +216,7 @@ class Session:
     def _load(self, mission: Mission) -> None:
         """(Re)build the runner for `mission`, paused at t = 0. A recording in progress is closed
         and a new one started for the new run (one recording covers one run)."""
-        runner = Runner(mission, safe_region=self.region)
+        runner = Runner(mission, safe_region=self.region, telemetry="recent")
         recording = getattr(self, "recorder", None) is not None
         if recording:
             self._stop_recording()

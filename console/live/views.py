@@ -169,8 +169,8 @@ def make_snapshot(r: Any, seq: int, layout: int) -> Snapshot:
     """What the scene draws of runner `r` now; `seq` numbers it, `layout` counts scene changes."""
     lab = r.lab
     d = lab.data
-    k = r.telemetry.k
-    a = r.telemetry.arrays
+    tel = r.telemetry
+    k = tel.k
     uav_pos = np.array(lab.uav_pos)
     uav_rot = quat_to_mat(np.array(lab.uav_quat))
     fc = getattr(r, "last_forecast", None)
@@ -189,16 +189,16 @@ def make_snapshot(r: Any, seq: int, layout: int) -> Snapshot:
             y = np.asarray(ctrl.last_prediction)
             n = min(len(y), len(fc.pos))
             plan = np.array([arm_base_to_world(y[i], fc.pos[i], fc.rot[i]) for i in range(n)])
-            ref = r.reference_window(float(a["t"][k - 1]))
+            ref = r.reference_window(float(tel.last("t")))
             ref_tf = arm_base_to_world(ctrl.reference(None, ref, fc), uav_pos, uav_rot)
         except Exception:  # a diagnostic only: never let it disturb the run
             plan = ref_tf = None
     n_tr = int(TRACE_WINDOW / r.dt)
-    lo = max(0, k - n_tr)
+    lo = max(tel.first_in_memory, k - n_tr)
     step = max(1, (k - lo) // 150)
-    tr_a = np.array(a["ee_pos"][lo:k:step])
-    tr_d = np.array(a["ee_ref"][lo:k:step])
-    ee_ref = np.array(a["ee_ref"][k - 1]) if k > 0 else np.asarray(r.trajectory.sample(np.zeros(1))[0][0])
+    tr_a = tel.column("ee_pos", lo, k, step)
+    tr_d = tel.column("ee_ref", lo, k, step)
+    ee_ref = tel.last("ee_ref") if k > 0 else np.asarray(r.trajectory.sample(np.zeros(1))[0][0])
     fans = tuple((f.origin.copy(), f.axis.copy(), bool(f.enabled), float(f.speed)) for f in lab.wind.fans)
     return Snapshot(seq=seq, t=float(lab.t), xpos=d.xpos.copy(), xquat=d.xquat.copy(),
                     ee_pos=np.array(lab.ee_pos), ee_ref=ee_ref, forecast_pos=fpos, forecast_axes_pos=fax_pos,
@@ -244,22 +244,18 @@ def realtime_factor(hist: Any) -> float:
 
 def make_status(r: Any, m: Mission, state: str, reason: str, rtf: float, missed_ticks: int) -> Status:
     """The status line of runner `r` flying mission `m`."""
-    k = r.telemetry.k
-    a = r.telemetry.arrays
+    tel = r.telemetry
+    k = tel.k
     hover = np.asarray(m.hover)
     if k > 0:
-        ee_err = float(np.linalg.norm(a["ee_ref"][k - 1] - a["ee_pos"][k - 1]) * 1000.0)
-        uav_err = float(np.linalg.norm(a["uav_pos"][k - 1] - hover) * 1000.0)
-        t = a["t"][:k]
-        win = m.in_metrics_window(t)
-        ee_stats = error_stats(a["ee_ref"][:k][win], a["ee_pos"][:k][win])
-        uav_stats = error_stats(np.broadcast_to(hover, (int(win.sum()), 3)), a["uav_pos"][:k][win])
+        ee_err = float(np.linalg.norm(tel.last("ee_ref") - tel.last("ee_pos")) * 1000.0)
+        uav_err = float(np.linalg.norm(tel.last("uav_pos") - hover) * 1000.0)
+        ee_stats, uav_stats = r.stats.errors_with_pending(*tel.pending)
         h = PREDICTION_HORIZONS[-1]
-        lo = max(0, k - 1 - int(1.0 / r.dt) - h)
-        src = np.arange(lo, k - h)
+        lo = max(tel.first_in_memory, k - 1 - int(1.0 / r.dt) - h)
         j = len(PREDICTION_HORIZONS) - 1
-        if len(src):
-            d = a["forecast_pos"][src, 3 * j: 3 * j + 3] - a["uav_pos"][src + h]
+        if k - h > lo:
+            d = tel.column("forecast_pos", lo, k - h)[:, 3 * j: 3 * j + 3] - tel.column("uav_pos", lo + h, k)
             pred_err = float(np.mean(np.linalg.norm(d, axis=1)) * 1000.0)
         else:
             pred_err = math.nan
@@ -277,17 +273,16 @@ def make_status(r: Any, m: Mission, state: str, reason: str, rtf: float, missed_
 
 def make_plots(r: Any, mission: Mission, solve_us: np.ndarray) -> PlotData:
     """The live plots' data over the last PLOT_WINDOW seconds (`solve_us`: the QP times per tick)."""
-    k = r.telemetry.k
-    a = r.telemetry.arrays
-    lo = max(0, k - int(PLOT_WINDOW / r.dt))
+    tel = r.telemetry
+    k = tel.k
+    lo = max(tel.first_in_memory, k - int(PLOT_WINDOW / r.dt))
     step = max(1, (k - lo) // PLOT_POINTS)
-    sl = slice(lo, k, step)
     hover = np.asarray(mission.hover)
-    solve = solve_us[sl]
-    ctrl_us = a["controller_us"][sl]
+    solve = solve_us[slice(lo, k, step)]
+    ctrl_us = tel.column("controller_us", lo, k, step)
     return PlotData(
-        t=np.array(a["t"][sl]),
-        ee_err_mm=np.linalg.norm(a["ee_ref"][sl] - a["ee_pos"][sl], axis=1) * 1000.0,
-        uav_err_mm=np.linalg.norm(a["uav_pos"][sl] - hover, axis=1) * 1000.0,
+        t=tel.column("t", lo, k, step),
+        ee_err_mm=np.linalg.norm(tel.column("ee_ref", lo, k, step) - tel.column("ee_pos", lo, k, step), axis=1) * 1000.0,
+        uav_err_mm=np.linalg.norm(tel.column("uav_pos", lo, k, step) - hover, axis=1) * 1000.0,
         solve_us=np.where(np.isfinite(solve), solve, ctrl_us),
     )

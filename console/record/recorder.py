@@ -385,7 +385,7 @@ class SessionRecorder:
         fr["xpos"].append(lab.data.xpos.copy())
         fr["xquat"].append(lab.data.xquat.copy())
         fr["ee"].append(np.array(lab.ee_pos))
-        fr["ee_ref"].append(np.array(runner.telemetry.arrays["ee_ref"][k - 1]) if k > 0 else np.array(lab.ee_pos))
+        fr["ee_ref"].append(runner.telemetry.last("ee_ref") if k > 0 else np.array(lab.ee_pos))
         fc = getattr(runner, "last_forecast", None)
         fpos = np.array(fc.pos) if fc is not None else np.array(lab.uav_pos)[None, :]
         fr["forecast"].append(fpos)
@@ -449,7 +449,7 @@ class SessionRecorder:
             frames["xquat"] = np.array(fr["xquat"])
             frames["ee"] = np.array(fr["ee"])
             frames["ee_ref"] = np.array(fr["ee_ref"])
-        block = {"tel": r.telemetry.buffer[k0:k0 + n].copy(), "x": self._x[:n].copy(), "plans": plans,
+        block = {"tel": r.telemetry.rows(k0, k0 + n), "x": self._x[:n].copy(), "plans": plans,
                  "status": [o[1] for o in objs], "ctrl": [o[2] for o in objs], "pred": [o[3] for o in objs],
                  "events": self._events, "phases": self._phases, "refs": self._refs, "frames": frames}
         self._events, self._phases, self._refs = [], [], []

@@ -18,11 +18,10 @@ from amc.console.kernels import limit_blas_threads
 from amc.console.mission.schema import Mission, initial_joints
 from amc.console.paths import atomic_file
 from amc.console.registry import make_controller, make_predictor
+from amc.console.run.flight_stats import FlightStats
 from amc.console.run.telemetry import PREDICTION_HORIZONS, Telemetry, TelemetryRow
 from amc.control.controllers.base import ControlContext, Controller
 from amc.control.estimation import MeasurementAdapter
-from amc.control.frames import mats_to_euler
-from amc.control.metrics import error_stats, tilt_deg
 from amc.control.predict.base import MAX_HORIZON, Predictor, PredictorContext
 from amc.control.types import ArmCommand, Forecast, Measurement, ReferenceWindow, SafeRegion
 from amc.control.validate import ControlConfigError
@@ -43,15 +42,6 @@ class RunResult:
     @property
     def ok(self) -> bool:
         return self.metrics["status"] == "ok"
-
-
-def quats_to_euler(q: np.ndarray) -> np.ndarray:
-    """(roll, pitch, yaw) [rad] of quaternions (K, 4) (w, x, y, z), shape (K, 3)."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=1)
 
 
 def json_safe(obj: Any) -> Any:
@@ -76,13 +66,6 @@ def write_metrics(metrics: dict[str, Any], path: Path) -> None:
         f.write(text.encode())
 
 
-def _percentiles(x: np.ndarray) -> dict[str, float]:
-    x = x[np.isfinite(x)]
-    if len(x) == 0:
-        return {"median": math.nan, "p99": math.nan}
-    return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99))}
-
-
 class Runner:
     """Runs one mission headless.
 
@@ -90,10 +73,13 @@ class Runner:
         mission: the validated mission.
         controller: override of the mission's controller name.
         model_path: override of the MJCF scene (tests).
+        telemetry: "all" (every row kept: old ones spill to disk, in `spill_dir`) or "recent"
+            (the newest rows only: the console); memory stays bounded either way.
     """
 
     def __init__(self, mission: Mission, controller: str | None = None, model_path: Path | str | None = None,
-                 predictor: str | None = None, safe_region: SafeRegion | None = None) -> None:
+                 predictor: str | None = None, safe_region: SafeRegion | None = None,
+                 telemetry: str = "all", spill_dir: Path | str | None = None) -> None:
         limit_blas_threads()
         self.mission = mission
         self.q0 = initial_joints(mission)
@@ -137,11 +123,26 @@ class Runner:
         """Called after every recorded tick (recorders, live views); must be quick."""
         self.adapter = MeasurementAdapter(self.dt)
         self.n_ticks = int(round(mission.duration / self.dt))
-        self.telemetry = Telemetry(self.n_ticks)
+        self.telemetry = Telemetry(self.n_ticks, keep=telemetry, spill_dir=spill_dir)
+        self.stats = FlightStats(mission)
+        """The metrics' streaming statistics, fed every full telemetry block."""
+        self.telemetry.on_block.append(self.stats.fold)
         self._offsets = np.arange(HORIZON + 1) * self.dt
         self.status = "ok"
         self.reason = ""
         self._started = False
+
+    @property
+    def mission(self) -> Mission:
+        """The mission flown (the console may change it mid-run: fans, controller)."""
+        return self._mission
+
+    @mission.setter
+    def mission(self, mission: Mission) -> None:
+        self._mission = mission
+        stats = getattr(self, "stats", None)
+        if stats is not None:       # blocks from now on are scored against its window and hover
+            stats.mission = mission
 
     def reference_window(self, t: float) -> ReferenceWindow:
         """The world-frame reference over the horizon from time t [s]."""
@@ -200,34 +201,6 @@ class Runner:
             forecast_rot=forecast.rot[rows].ravel(), predictor_us=(pred_us,), controller_us=(ctrl_us,),
         ))
 
-    def prediction_errors(self, window: np.ndarray) -> dict[str, Any]:
-        """Mean forecast errors over the window against the true future pose: `prediction_mm`
-        (Euclidean, per horizon), `prediction_axis_mm` ([x, y, z] absolute), `prediction_deg`
-        ([roll, pitch, yaw] absolute)."""
-        a = self.telemetry.trimmed()
-        k = len(a["t"])
-        true_rpy = None
-        pos_e: dict[str, float] = {}
-        axis_e: dict[str, list[float]] = {}
-        deg_e: dict[str, list[float]] = {}
-        idx = np.nonzero(window)[0]
-        for j, h in enumerate(PREDICTION_HORIZONS):
-            src = idx[idx + h < k]
-            key = str(h)
-            if len(src) == 0:
-                pos_e[key], axis_e[key], deg_e[key] = math.nan, [math.nan] * 3, [math.nan] * 3
-                continue
-            if true_rpy is None:
-                true_rpy = quats_to_euler(a["uav_quat"])
-            d = a["forecast_pos"][src, 3 * j: 3 * j + 3] - a["uav_pos"][src + h]
-            pos_e[key] = float(np.mean(np.linalg.norm(d, axis=1)) * 1000.0)
-            axis_e[key] = (np.mean(np.abs(d), axis=0) * 1000.0).tolist()
-            fc_rpy = mats_to_euler(a["forecast_rot"][src, 9 * j: 9 * j + 9].reshape(-1, 3, 3))
-            dr = fc_rpy - true_rpy[src + h]
-            dr = (dr + math.pi) % (2 * math.pi) - math.pi
-            deg_e[key] = np.degrees(np.mean(np.abs(dr), axis=0)).tolist()
-        return {"prediction_mm": pos_e, "prediction_axis_mm": axis_e, "prediction_deg": deg_e}
-
     def set_trajectory(self, trajectory: Any) -> None:
         """Fly another reference from the next tick on (one that observes measurements, like the
         peg-in-hole sequencer, is fed them from then on)."""
@@ -257,12 +230,6 @@ class Runner:
     def metrics(self, wall_time: float) -> dict[str, Any]:
         """metrics.json for the ticks recorded so far."""
         m = self.mission
-        a = self.telemetry.trimmed()
-        t = a["t"]
-        end = m.metrics_end
-        win = m.in_metrics_window(t)
-        hover = np.broadcast_to(np.asarray(m.hover), (int(win.sum()), 3))
-        tilt = tilt_deg(a["uav_quat"][win]) if win.any() else np.zeros(0)
         sim_time = float(self.lab.t)
         out: dict[str, Any] = {
             "mission": m.name,
@@ -276,17 +243,9 @@ class Runner:
             "sim_time_s": sim_time,
             "wall_time_s": wall_time,
             "realtime_factor": sim_time / wall_time if wall_time > 0 else math.nan,
-            "metrics_window_s": [m.metrics.start, end],
-            "ee_mm": error_stats(a["ee_ref"][win], a["ee_pos"][win]),
-            "uav_mm": error_stats(hover, a["uav_pos"][win]),
-            "uav_tilt_deg": {
-                "max": float(tilt.max()) if len(tilt) else math.nan,
-                "rms": float(np.sqrt(np.mean(tilt**2))) if len(tilt) else math.nan,
-            },
-            "timing_us": {"tick": _percentiles(a["tick_us"]), "controller": _percentiles(a["controller_us"]),
-                          "predictor": _percentiles(a["predictor_us"])},
+            "metrics_window_s": [m.metrics.start, m.metrics_end],
         }
-        out.update(self.prediction_errors(win))
+        out.update(self.stats.with_pending(*self.telemetry.pending).summary())
         if self.status != "ok":
             out["reason"] = self.reason
         out.update(self.controller.stats())

@@ -1,30 +1,48 @@
-"""The run's telemetry: one row per control tick in one pre-allocated buffer, each signal a named
-view with its unit (`Telemetry.UNITS`). A row is written as a `TelemetryRow`, whose fields are the
-columns by name, in order."""
+"""The run's telemetry: one row per control tick, each signal a named column group with its unit
+(`Telemetry.UNITS`). A row is written as a `TelemetryRow`, whose fields are the columns by name,
+in order.
+
+Memory does not grow with the run's duration. Rows live in blocks of `BLOCK_ROWS`; at most
+`memory_rows` of the newest rows stay in memory. Older blocks are handed to the `on_block`
+listeners (the run's streaming statistics, `FlightStats`) and then either dropped
+(`keep="recent"`: the console, which never saves the rows) or spilled, one temporary file per
+signal, to disk (`keep="all"`: `save` and `trimmed` read them back). Runs shorter than
+`memory_rows` ticks never touch the disk.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import tempfile
+import zipfile
 from pathlib import Path
-from typing import NamedTuple, Sequence
+from typing import IO, Callable, Iterator, NamedTuple, Sequence
 
 import numpy as np
 
 from amc.console.paths import atomic_file
 
-__all__ = ["PREDICTION_HORIZONS", "Telemetry", "TelemetryRow"]
+__all__ = ["BLOCK_ROWS", "MEMORY_ROWS", "PREDICTION_HORIZONS", "Telemetry", "TelemetryRow"]
 
 PREDICTION_HORIZONS = (5, 10, 15, 20)
 """Forecast steps whose errors metrics.json reports."""
+BLOCK_ROWS = 4096
+"""Rows per telemetry block (8.2 s at 500 Hz, 3.5 MB)."""
+MEMORY_ROWS = 16 * BLOCK_ROWS
+"""Default number of newest rows kept in memory (131 s at 500 Hz, 57 MB)."""
 
-@dataclass
+
 class Telemetry:
-    """Time series of one run, one row per control tick, in one pre-allocated buffer; `arrays`
-    holds a view per signal (shape (n,) or (n, width))."""
+    """Time series of one run, one row per control tick, in blocks (see the module docstring).
 
-    n: int
-    arrays: dict[str, np.ndarray] = field(default_factory=dict)
-    k: int = 0
+    Args:
+        n: the most rows the run can record.
+        keep: "all" (old blocks spill to disk, so `trimmed` and `save` return every row) or
+            "recent" (old blocks are dropped after the `on_block` listeners saw them).
+        memory_rows: newest rows kept in memory; at least two blocks.
+        spill_dir: folder for the spill files (default: the system's temporary folder); they are
+            unnamed temporary files, freed when the run's process ends however it ends.
+        block_rows: rows per block.
+    """
 
     SPEC = {
         "t": 1, "uav_pos": 3, "uav_quat": 4, "uav_vel": 3, "uav_pos_meas": 3, "uav_rpy_meas": 3,
@@ -46,33 +64,178 @@ class Telemetry:
         "predictor_us": "us wall time of predictor update + forecast", "controller_us": "us wall time of the controller",
         "tick_us": "us wall time of the whole tick",
     }
+    WIDTH = sum(SPEC.values())
+    """Floats per row."""
+    COLUMNS: dict[str, tuple[int, int]] = {}
+    """Each signal's first column in a row and its width (filled below the class)."""
 
-    def __post_init__(self) -> None:
-        width = sum(self.SPEC.values())
-        self.buffer = np.full((self.n, width), np.nan)
-        c = 0
-        for name, w in self.SPEC.items():
-            self.arrays[name] = self.buffer[:, c] if w == 1 else self.buffer[:, c: c + w]
-            c += w
-        self._tick_col = c - 1
+    def __init__(self, n: int, keep: str = "all", memory_rows: int = MEMORY_ROWS,
+                 spill_dir: str | Path | None = None, block_rows: int = BLOCK_ROWS) -> None:
+        if keep not in ("all", "recent"):
+            raise ValueError(f"telemetry keep = {keep!r}: must be 'all' or 'recent'")
+        if block_rows < 1 or memory_rows < 2 * block_rows:
+            raise ValueError(f"telemetry memory_rows = {memory_rows}: must be at least two blocks "
+                             f"({2 * block_rows} rows)")
+        self.n = int(n)
+        self.k = 0
+        """Rows recorded so far."""
+        self.keep = keep
+        self.block_rows = block_rows
+        self.memory_blocks = memory_rows // block_rows
+        self.spill_dir = spill_dir
+        self.on_block: list[Callable[[int, dict[str, np.ndarray]], None]] = []
+        """Called with (first row, the block's signals) when a block is full, before it may leave memory."""
+        self._blocks: list[np.ndarray] = []     # in memory, oldest first; the last is being filled
+        self._first = 0                         # row index of self._blocks[0][0]
+        self._fill = block_rows                 # rows in the last block (full: a new one is needed)
+        self._spill: dict[str, IO[bytes]] = {}  # one file per signal, rows [0, self._spilled)
+        self._spilled = 0
+        self._tick_col = self.WIDTH - 1
 
+    # ------------------------------------------------------------------ writing
     def append(self, row: "TelemetryRow") -> None:
         """Record one tick's signals (tick_us follows with `set_tick_time`)."""
-        np.concatenate(row, out=self.buffer[self.k, : self._tick_col])
+        if self.k >= self.n:
+            raise IndexError(f"telemetry is full ({self.n} rows)")
+        if self._fill == self.block_rows:
+            self._new_block()
+        np.concatenate(row, out=self._blocks[-1][self._fill, : self._tick_col])
+        self._fill += 1
         self.k += 1
 
     def set_tick_time(self, us: float) -> None:
         """Fill tick_us of the last recorded row [us]."""
-        self.buffer[self.k - 1, self._tick_col] = us
+        self._blocks[-1][self._fill - 1, self._tick_col] = us
+
+    def _new_block(self) -> None:
+        if self._blocks:
+            start = self.k - self.block_rows
+            for fn in self.on_block:
+                fn(start, self._signals(self._blocks[-1]))
+        if len(self._blocks) >= self.memory_blocks:
+            old = self._blocks.pop(0)
+            if self.keep == "all":
+                self._spill_block(old)
+            self._first += self.block_rows
+        self._blocks.append(np.full((self.block_rows, self.WIDTH), np.nan))
+        self._fill = 0
+
+    def _spill_block(self, block: np.ndarray) -> None:
+        if not self._spill:
+            self._spill = {name: tempfile.TemporaryFile(prefix=f"amc-telemetry-{name}-", dir=self.spill_dir)
+                           for name in self.SPEC}
+        for name, (c, w) in self.COLUMNS.items():
+            np.ascontiguousarray(block[:, c: c + w]).tofile(self._spill[name])
+        self._spilled += len(block)
+
+    def close(self) -> None:
+        """Free the spill files (the rows on disk are lost)."""
+        for f in self._spill.values():
+            f.close()
+        self._spill = {}
+
+    # ------------------------------------------------------------------ reading
+    @property
+    def first_in_memory(self) -> int:
+        """Index of the oldest row still in memory."""
+        return self._first
+
+    @property
+    def pending(self) -> tuple[int, dict[str, np.ndarray]]:
+        """(first row, signals) of the block being filled: the rows the listeners have not seen."""
+        if not self._blocks:
+            return 0, self._signals(np.zeros((0, self.WIDTH)))
+        return self.k - self._fill, self._signals(self._blocks[-1][: self._fill])
+
+    def _signals(self, block: np.ndarray) -> dict[str, np.ndarray]:
+        return {name: block[:, c] if w == 1 else block[:, c: c + w] for name, (c, w) in self.COLUMNS.items()}
+
+    def rows(self, lo: int, hi: int) -> np.ndarray:
+        """A copy of rows [lo, hi), shape (hi - lo, WIDTH); they must still be in memory."""
+        hi = min(hi, self.k)
+        if lo < self._first:
+            raise ValueError(f"telemetry rows from {lo} are no longer in memory (the oldest is {self._first})")
+        if hi <= lo:
+            return np.zeros((0, self.WIDTH))
+        b0 = (lo - self._first) // self.block_rows
+        b1 = (hi - 1 - self._first) // self.block_rows
+        whole = np.concatenate(self._blocks[b0: b1 + 1]) if b1 > b0 else self._blocks[b0]
+        off = lo - self._first - b0 * self.block_rows
+        return whole[off: off + hi - lo].copy()
+
+    def column(self, name: str, lo: int = 0, hi: int | None = None, step: int = 1) -> np.ndarray:
+        """A copy of one signal over rows lo, lo + step, ... < hi (default: to the last row), in
+        memory; shape (m,) or (m, width)."""
+        c, w = self.COLUMNS[name]
+        hi = self.k if hi is None else min(hi, self.k)
+        idx = np.arange(lo, hi, step)
+        if len(idx) and idx[0] < self._first:
+            raise ValueError(f"telemetry rows from {lo} are no longer in memory (the oldest is {self._first})")
+        out = np.empty((len(idx), w))
+        b = (idx - self._first) // self.block_rows
+        local = (idx - self._first) % self.block_rows
+        for bi in np.unique(b):
+            sel = b == bi
+            out[sel] = self._blocks[bi][local[sel], c: c + w]
+        return out[:, 0] if w == 1 else out
+
+    def last(self, name: str) -> np.ndarray | None:
+        """A copy of one signal in the last recorded row (None before the first)."""
+        if self.k == 0:
+            return None
+        c, w = self.COLUMNS[name]
+        row = self._blocks[-1][self._fill - 1]
+        return row[c].copy() if w == 1 else row[c: c + w].copy()
+
+    def _check_complete(self) -> None:
+        if self._first > self._spilled:
+            raise ValueError(f"telemetry keeps only recent rows: rows before {self._first} were dropped")
+
+    def _stored(self, name: str) -> Iterator[np.ndarray]:
+        """One signal's rows in order, in pieces of at most a block: the spilled ones, then memory."""
+        c, w = self.COLUMNS[name]
+        if self._spilled:
+            f = self._spill[name]
+            f.seek(0)
+            left = self._spilled
+            while left:
+                m = min(left, self.block_rows)
+                left -= m
+                piece = np.fromfile(f, dtype=np.float64, count=m * w)
+                yield piece if w == 1 else piece.reshape(m, w)
+            f.seek(0, 2)
+        for i, block in enumerate(self._blocks):
+            m = self._fill if i == len(self._blocks) - 1 else self.block_rows
+            yield block[:m, c] if w == 1 else block[:m, c: c + w]
 
     def trimmed(self) -> dict[str, np.ndarray]:
-        """The rows recorded so far."""
-        return {k: v[: self.k] for k, v in self.arrays.items()}
+        """Every row recorded so far, each signal one array (keep="all" only)."""
+        self._check_complete()
+        out = {}
+        for name, (_, w) in self.COLUMNS.items():
+            pieces = list(self._stored(name))
+            out[name] = np.concatenate(pieces) if pieces else np.zeros((0,) if w == 1 else (0, w))
+        return out
 
     def save(self, path: Path) -> None:
-        """Write the recorded rows to an .npz file, complete or not at all."""
-        with atomic_file(path) as f:
-            np.savez_compressed(f, **self.trimmed())
+        """Write the recorded rows to an .npz file (numpy's format: `np.load` reads it), complete or
+        not at all; streamed from the blocks, so it needs no more memory than a block."""
+        self._check_complete()
+        with atomic_file(path) as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+            for name, (_, w) in self.COLUMNS.items():
+                header = {"descr": np.lib.format.dtype_to_descr(np.dtype(np.float64)), "fortran_order": False,
+                          "shape": (self.k,) if w == 1 else (self.k, w)}
+                with zf.open(name + ".npy", "w", force_zip64=True) as entry:
+                    np.lib.format.write_array_header_1_0(entry, header)
+                    for piece in self._stored(name):
+                        entry.write(np.ascontiguousarray(piece).tobytes())
+
+
+_c = 0
+for _name, _w in Telemetry.SPEC.items():
+    Telemetry.COLUMNS[_name] = (_c, _w)
+    _c += _w
+del _c, _name, _w
 
 
 class TelemetryRow(NamedTuple):

@@ -95,8 +95,7 @@ def replay(flights: list[Any], builders: dict[str, Callable[[], Any]], log: Log)
     """Every predictor through every pass, forecasting on every usable tick; errors against the
     true pose h ticks later. Returns {predictor: {"stage": (K,), "d_pos": (K, 4, 3) [m],
     "d_rpy": (K, 4, 3) [rad]}} (forecast - truth, yaw wrapped)."""
-    from amc.console.run.runner import quats_to_euler
-    from amc.control.frames import mats_to_euler
+    from amc.control.frames import mats_to_euler, quats_to_euler
 
     hmax = max(HORIZONS)
     rows = np.array(HORIZONS) - 1

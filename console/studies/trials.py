@@ -116,7 +116,7 @@ def run_trial(mission: Mission, out: Path | None = None, controller: str | None 
               predictor: str | None = None, stop_when_decided: bool = True,
               telemetry: bool = False) -> dict[str, Any]:
     """Fly one trial; returns its metrics (with `task`), written to out/metrics.json if given."""
-    runner = Runner(mission, controller=controller, predictor=predictor)
+    runner = Runner(mission, controller=controller, predictor=predictor, telemetry="all" if telemetry else "recent")
     watch = attach_task(runner)
     if watch is None:
         raise ValueError(f"mission {mission.name!r}: scene {mission.scene!r} has no peg-in-hole task objects")

@@ -304,11 +304,11 @@ def test_recording_a_live_console_session_from_another_thread(tmp_path: Path, re
         s.stop()
     assert rec.error is None, rec.error
     d = read_telemetry(folder / "telemetry.mcap")
-    a = s.runner.telemetry.arrays
+    tel = s.runner.telemetry
     k0 = int(round(d["t"][0] / s.runner.dt))
     assert abs(k0 - k_start) <= 2 and len(d["t"]) > 100
     np.testing.assert_allclose(np.diff(d["t"]), s.runner.dt, atol=1e-9)      # no tick lost or doubled
-    np.testing.assert_allclose(d["ee_pos"], a["ee_pos"][k0:k0 + len(d["t"])], atol=6e-8)
+    np.testing.assert_allclose(d["ee_pos"], tel.column("ee_pos", k0, k0 + len(d["t"])), atol=6e-8)
     kinds = [e["kind"] for e in d["events"]]
     assert "mission_change" in kinds and "controller_switch" in kinds
     assert set(d["controller"]) == {"mpc", "baseline1"}
