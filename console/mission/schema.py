@@ -21,6 +21,7 @@ Layout of a mission file (every table and key optional unless marked):
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 import types
 import typing
@@ -265,9 +266,18 @@ def initial_joints(mission: Mission) -> np.ndarray:
     return arm.ik(world_to_arm_base(p0, np.asarray(mission.hover), rot), q_init=np.zeros(4), tool_pitch=pitch)
 
 
+MAX_NAME = 64
+"""Longest mission name [characters]: run and recording folders are named after it."""
+NAME_RE = re.compile(r"[\w .+()-]+")
+"""Characters a mission name may hold: none that a file system reads as a path or a control."""
+
+
 def _validate(m: Mission, check_reach: bool = True) -> None:
     if not m.name or not isinstance(m.name, str):
         raise MissionError("name", m.name, "must be a non-empty string")
+    if len(m.name) > MAX_NAME or not NAME_RE.fullmatch(m.name):
+        raise MissionError("name", m.name, f"must be 1 to {MAX_NAME} characters: letters, digits, space, "
+                           "and . _ - + ( ) (it names the run's folders)")
     if not 0.1 <= m.duration <= 36000.0:
         raise MissionError("duration", m.duration, "must be a duration in [0.1, 36000] s")
     if not 0 <= m.seed < 2**32:

@@ -3,6 +3,7 @@ field, the value and what is allowed, and `--set` goes through the same validati
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 
@@ -144,3 +145,14 @@ def test_a_mutated_mission_file_loads_or_is_refused_with_a_mission_error(tmp_pat
         load_mission(path)
     except MissionError as exc:
         assert str(exc) and exc.field
+
+
+@pytest.mark.parametrize("name", ["x" * 65, "runs/../etc", "a\\b", "tab\there", "nul\x00"])
+def test_a_mission_name_that_cannot_name_a_folder_is_refused(name):
+    with pytest.raises(MissionError, match="name .*must be 1 to 64 characters"):
+        load_mission(resolve_mission("setpoint"), [f"name={json.dumps(name)}"])
+
+
+def test_names_with_spaces_unicode_and_brackets_are_fine():
+    m = load_mission(resolve_mission("setpoint"), ['name="Pick (wind) ü-2.5+x"'])
+    assert m.name == "Pick (wind) ü-2.5+x"
