@@ -1,14 +1,20 @@
 """Switching a controller or a predictor in flight: the wrappers that hand over without a jump,
-and the settings the panels show of the ones flying."""
+the switches and the MPC retune applied to a runner, and the settings the panels show of the ones
+flying."""
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, replace
 from typing import Any
 
+from amc.console.live.commands import CommandError
+from amc.console.mission.schema import ControllerSpec, Mission, PredictorSpec
+from amc.console.registry import CONTROLLERS, PREDICTORS, make_controller, make_predictor
 from amc.control.mpc.controller import MPCConfig
+from amc.control.predict.base import PredictorContext
 
-__all__ = ["ControllerHandover", "PredictorHandover", "PREDICTOR_FLAGS", "predictor_flags", "mpc_params"]
+__all__ = ["ControllerHandover", "PredictorHandover", "PREDICTOR_FLAGS", "predictor_flags", "mpc_params",
+           "switch_controller", "switch_predictor", "mpc_config_with", "apply_mpc_config"]
 
 class ControllerHandover:
     """A controller switched in flight: its first step resets it with that tick's measurement
@@ -65,4 +71,47 @@ def mpc_params(cfg: MPCConfig) -> dict[str, Any]:
     return {f.name: getattr(cfg, f.name) for f in fields(MPCConfig) if getattr(cfg, f.name) != getattr(default, f.name)}
 
 
-# ------------------------------------------------------------------------------ the session
+
+def switch_controller(runner: Any, mission: Mission, name: str, params: dict[str, Any]) -> Mission:
+    """Fly `runner` on with controller `name` built from `params` (handed over from the current
+    measurement once the run has started). Returns the mission that names it. Raises CommandError."""
+    if name not in CONTROLLERS:
+        raise CommandError("controller", name, f"must be one of {', '.join(CONTROLLERS)}")
+    ctrl = make_controller(name, params, runner.context)
+    runner.controller = ctrl if runner.telemetry.k == 0 else ControllerHandover(ctrl)
+    runner.controller_name = name
+    return replace(mission, controller=ControllerSpec(name, dict(params)))
+
+
+def switch_predictor(runner: Any, mission: Mission, name: str) -> Mission:
+    """Predict with `name` (the mission's parameters if it is the mission's predictor, else its
+    defaults), handed over once the run has started. Returns the mission that names it. Raises
+    CommandError."""
+    if name not in PREDICTORS:
+        raise CommandError("predictor", name, f"must be one of {', '.join(PREDICTORS)}")
+    params = mission.predictor.params if name == mission.predictor.name else {}
+    pred = make_predictor(name, params, PredictorContext(dt=runner.dt))
+    runner.predictor = pred if runner.telemetry.k == 0 else PredictorHandover(pred)
+    runner.predictor_name = name
+    return replace(mission, predictor=PredictorSpec(name, dict(params)))
+
+
+def mpc_config_with(cfg: MPCConfig, changes: dict[str, Any]) -> MPCConfig:
+    """`cfg` with `changes` (MPCConfig field names and values). Raises CommandError for an unknown
+    field, ControlConfigError naming mpc.<field> for a value out of range."""
+    names = {f.name for f in fields(MPCConfig)}
+    for k in changes:
+        if k not in names:
+            raise CommandError(f"mpc.{k}", changes[k], f"unknown MPC field; allowed: {', '.join(sorted(names))}")
+    return replace(cfg, **changes)   # validates: ControlConfigError names mpc.<field>
+
+
+def apply_mpc_config(runner: Any, mission: Mission, cfg: MPCConfig) -> Mission:
+    """Give `cfg` to the flying MPC (used from its next tick). Returns the mission, whose controller
+    spec carries `cfg` when the mission's controller is the MPC."""
+    ctrl = getattr(runner.controller, "inner", runner.controller)
+    if hasattr(ctrl, "update_config") and runner.controller_name == "mpc":
+        ctrl.update_config(cfg)
+    if mission.controller.name == "mpc":
+        mission = replace(mission, controller=ControllerSpec("mpc", mpc_params(cfg)))
+    return mission

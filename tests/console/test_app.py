@@ -329,8 +329,7 @@ def test_record_toggle_and_download_give_a_complete_session(server, workspace, t
     app.handles["record"].value = False
     _fire(app.handles["record"])
     s.advance(1)
-    for t in s._finishing:
-        t.join(30)
+    s.recording.join(30)
     assert not s.settings.recording and s.last_recording is not None
     _fire(app.handles["download"])
     name, data = app.last_download

@@ -239,4 +239,4 @@ def test_paced_thread_keeps_real_time(region) -> None:
         s.stop()
     assert 1.4 < t < 2.2, t                 # 2x real time for about one second
     assert st.state == "running" and math.isfinite(st.rtf) and st.rtf > 1.0, st.rtf   # measured, not NaN
-    assert s._thread is None
+    assert not s.alive

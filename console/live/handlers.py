@@ -1,0 +1,172 @@
+"""The handler of each console command (`HANDLERS`, by command type).
+
+A handler runs on the simulation thread between two control ticks, when the session drains its
+queue (console/live/session.py); it changes the session through the session's simulation-thread
+methods (`load`, `tick`, `publish`, `notify`, `set_mission`, the recording's start and stop) and
+leaves what a command changes in the run to the module that owns it: targets.py (targets, the
+peg-in-hole task's objects), handover.py (controller and predictor switches, the MPC retune) and
+disturbances.py (fans, noise). A handler raises a ValueError naming the field, the value and the
+allowed range for input it refuses; the session reports it to whoever sent the command.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from amc.console.live.commands import (
+    CommandError,
+    LoadMission,
+    Pause,
+    Reset,
+    SetFan,
+    SetGainScale,
+    SetPredictorFlag,
+    SetRecording,
+    SetRotorNoise,
+    SetSensorNoise,
+    SetSpeed,
+    SetTarget,
+    Start,
+    Step,
+    SwitchController,
+    SwitchPredictor,
+    UpdateMPC,
+)
+from amc.console.live.disturbances import set_fan, set_rotor_noise, set_sensor_noise
+from amc.console.live.handover import (
+    apply_mpc_config,
+    mpc_config_with,
+    mpc_params,
+    predictor_flags,
+    switch_controller,
+    switch_predictor,
+)
+from amc.console.live.targets import move_task_object, place_target, targets
+from amc.control.reference.sequencer import PegInHoleRef
+from amc.control.reference.trajectories import SetpointRef
+
+__all__ = ["ENDED", "HANDLERS"]
+
+ENDED = ("finished", "aborted", "error")
+"""Session states in which the run is over (Start begins it again)."""
+
+
+def _start(s: Any, cmd: Start) -> None:
+    if s.state in ENDED:
+        s.load(s.mission)
+        s.notify("info", "Restarted", f"{s.mission.name} from t = 0")
+    if s.state != "running":
+        s.pacer.rtf_samples.clear()      # the real-time factor measures flying time, not the pause before
+    s.state = "running"
+
+
+def _pause(s: Any, cmd: Pause) -> None:
+    if s.state == "running":
+        s.state = "paused"
+
+
+def _step(s: Any, cmd: Step) -> None:
+    if s.state == "running":
+        s.state = "paused"
+    for _ in range(cmd.ticks):
+        if s.state != "paused" or not s.tick():
+            break
+    s.publish(force=True)
+
+
+def _reset(s: Any, cmd: Reset) -> None:
+    s.load(s.mission)
+
+
+def _speed(s: Any, cmd: SetSpeed) -> None:
+    s.pacer.speed = cmd.factor
+
+
+def _load_mission(s: Any, cmd: LoadMission) -> None:
+    s.load(cmd.mission)
+    s.notify("info", "Mission loaded", f"{cmd.mission.name}: {cmd.mission.description}"[:300])
+
+
+def _predictor_flag(s: Any, cmd: SetPredictorFlag) -> None:
+    r = s.runner
+    pred = getattr(r.predictor, "inner", r.predictor)
+    if cmd.name not in predictor_flags(pred):
+        raise CommandError("predictor flag", cmd.name, f"predictor {r.predictor_name} has no such switch")
+    setattr(pred, cmd.name, bool(cmd.value))
+
+
+def _recording(s: Any, cmd: SetRecording) -> None:
+    if cmd.on:
+        s.start_recording()
+    else:
+        s.stop_recording()
+
+
+def _gain_scale(s: Any, cmd: SetGainScale) -> None:
+    s.runner.lab.set_gain_scale(cmd.translational, cmd.rotational)
+    s.gain_scale = (cmd.translational, cmd.rotational)
+
+
+def _target(s: Any, cmd: SetTarget) -> None:
+    if isinstance(s.mission.reference, PegInHoleRef):
+        try:
+            _task_object(s, cmd)
+        except ValueError:
+            if not cmd.dragging:
+                raise
+        return
+    old = targets(s.mission)
+    new, clamped = place_target(s.mission, s.region, cmd.index, cmd.position)
+    s.set_mission(new)
+    s.runner.trajectory = new.reference.build()
+    if clamped:
+        got = targets(new)[cmd.index]
+        whole = cmd.index == 0 and len(old) == 1 and not isinstance(new.reference, SetpointRef)
+        s.notify("warning", "Target kept in the workspace",
+                 f"{[round(v, 3) for v in cmd.position]} m is outside the arm's safe workspace at nominal "
+                 f"hover{' (the whole ellipse must fit)' if whole else ''}; "
+                 f"clamped to {[round(v, 3) for v in got]} m", cmd.client)
+
+
+def _task_object(s: Any, cmd: SetTarget) -> None:
+    """Move the peg-in-hole task's pick or hole and its object (targets.move_task_object)."""
+    new = move_task_object(s.runner, s.mission, s.region, cmd.index, cmd.position, s.state in ENDED)
+    s.set_mission(new)
+    s.runner.set_trajectory(new.reference.build())   # the runner feeds the new sequencer from the next tick
+    s.layout += 1
+    s.publish(force=True)
+
+
+def _switch_controller(s: Any, cmd: SwitchController) -> None:
+    params = mpc_params(s.mpc_config) if cmd.name == "mpc" else s.controller_params.get(cmd.name, {})
+    s.set_mission(switch_controller(s.runner, s.mission, cmd.name, params))
+
+
+def _switch_predictor(s: Any, cmd: SwitchPredictor) -> None:
+    s.set_mission(switch_predictor(s.runner, s.mission, cmd.name))
+
+
+def _update_mpc(s: Any, cmd: UpdateMPC) -> None:
+    s.mpc_config = mpc_config_with(s.mpc_config, dict(cmd.changes))
+    s.set_mission(apply_mpc_config(s.runner, s.mission, s.mpc_config))
+
+
+def _fan(s: Any, cmd: SetFan) -> None:
+    s.set_mission(set_fan(s.runner, s.mission, cmd))
+
+
+def _rotor_noise(s: Any, cmd: SetRotorNoise) -> None:
+    s.set_mission(set_rotor_noise(s.runner, s.mission, cmd))
+
+
+def _sensor_noise(s: Any, cmd: SetSensorNoise) -> None:
+    s.set_mission(set_sensor_noise(s.runner, s.mission, cmd))
+
+
+HANDLERS: dict[type, Callable[[Any, Any], None]] = {
+    Start: _start, Pause: _pause, Step: _step, Reset: _reset, SetSpeed: _speed, LoadMission: _load_mission,
+    SetTarget: _target, SwitchController: _switch_controller, SwitchPredictor: _switch_predictor,
+    SetPredictorFlag: _predictor_flag, UpdateMPC: _update_mpc, SetFan: _fan, SetRotorNoise: _rotor_noise,
+    SetSensorNoise: _sensor_noise, SetRecording: _recording, SetGainScale: _gain_scale,
+}
+"""The handler of each command type: handler(session, command), on the simulation thread."""
