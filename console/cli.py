@@ -94,9 +94,10 @@ def _cmd_missions(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
+def _run_overrides(args: argparse.Namespace) -> list[str] | None:
+    """The mission overrides that `amc run`'s options stand for, --set items last; None (after a
+    message) for an unknown controller or an invalid mission."""
     from amc.console.registry import controller_names
-    from amc.console.run.runner import Runner, write_metrics
 
     # a controller or predictor other than the mission's, chosen on the command line, starts from its
     # own defaults (the mission's own keeps the mission's parameters); --set items (applied after)
@@ -105,13 +106,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.controller is not None and args.controller not in controller_names():
         print(f"amc: error: --controller = {args.controller!r}: must be one of {', '.join(controller_names())}",
               file=sys.stderr)
-        return EXIT_INVALID
+        return None
     if args.controller is not None or args.predictor is not None:
         try:
             plain = load_mission(resolve_mission(args.mission))
         except MissionError as exc:
             print(f"amc: invalid mission: {exc}", file=sys.stderr)
-            return EXIT_INVALID
+            return None
         if args.controller is not None and args.controller != plain.controller.name:
             overrides += [f'controller.name="{args.controller}"', "controller.params={}"]
         if args.predictor is not None and args.predictor != plain.predictor.name:
@@ -120,22 +121,34 @@ def _cmd_run(args: argparse.Namespace) -> int:
         overrides.append(f"seed={args.seed}")
     if args.duration is not None:
         overrides.append(f"duration={args.duration}")
-    overrides += list(args.set or [])
+    return overrides + list(args.set or [])
+
+
+def _with_metrics_window(duration: float | None, path: Path, overrides: list[str]) -> list[str]:
+    """`overrides`, plus a metrics.start for a run shortened by --duration to or below the file's
+    start (a quarter of the run), unless --set gives one."""
+    if duration is not None and not any(o.startswith("metrics.start=") for o in overrides):
+        # a shortened run keeps a metrics window: the file's start, or a quarter of the run
+        start = _file_metrics_start(path)
+        if start >= duration:
+            return overrides + [f"metrics.start={0.25 * duration}"]
+    return overrides
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from amc.console.run.runner import Runner, write_metrics
+
+    overrides = _run_overrides(args)
+    if overrides is None:
+        return EXIT_INVALID
     try:
         path = resolve_mission(args.mission)
-        if args.duration is not None and not any(o.startswith("metrics.start=") for o in overrides):
-            # a shortened run keeps a metrics window: the file's start, or a quarter of the run
-            start = _file_metrics_start(path)
-            if start >= args.duration:
-                overrides.append(f"metrics.start={0.25 * args.duration}")
+        overrides = _with_metrics_window(args.duration, path, overrides)
         mission = load_mission(path, overrides)
         if args.trials is not None:
             return _cmd_trials(args, path, overrides, mission)
         runner = Runner(mission)
-    except MissionError as exc:
-        print(f"amc: invalid mission: {exc}", file=sys.stderr)
-        return EXIT_INVALID
-    except (ControlConfigError, ModelFileError) as exc:  # a controller's or predictor's own check, a model file
+    except (MissionError, ControlConfigError, ModelFileError) as exc:  # also a controller's own check, a model file
         print(f"amc: invalid mission: {exc}", file=sys.stderr)
         return EXIT_INVALID
     out = Path(args.out) if args.out else Path("runs") / f"{mission.name}-{runner.controller_name}-seed{mission.seed}"
@@ -146,9 +159,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except OutputPathError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
-    recorder = _start_recording(args.record, runner) if args.record else None
+    result = _fly(args, runner)
+    write_metrics(result.metrics, out / "metrics.json")
+    result.telemetry.save(out / "telemetry.npz")
+    return _print_run_summary(result.metrics, out)
+
+
+def _fly(args: argparse.Namespace, runner: Any) -> Any:
+    """Fly `runner` to its end (or to Ctrl-C / a stop signal: what was flown is kept), recorded with
+    --record; the peg-in-hole referee's verdict joins the metrics. Returns the RunResult."""
+    from amc.console.run.runner import RunResult
     from amc.console.studies.trials import attach_task
 
+    recorder = _start_recording(args.record, runner) if args.record else None
     task = attach_task(runner)      # the peg-in-hole referee, when the scene has the task objects
     progress = None if args.quiet else _progress_printer(sys.stderr)
     t0 = time.perf_counter()
@@ -158,16 +181,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         runner.abort(_stop_reason(exc))
         result = None
     if result is None:
-        from amc.console.run.runner import RunResult
-
         result = RunResult(runner.metrics(time.perf_counter() - t0), runner.telemetry)
     if task is not None:
         result.metrics["task"] = task.task()
     if recorder is not None:
         _stop_recording(recorder, result.metrics)
-    write_metrics(result.metrics, out / "metrics.json")
-    result.telemetry.save(out / "telemetry.npz")
-    m = result.metrics
+    return result
+
+
+def _print_run_summary(m: dict[str, Any], out: Path) -> int:
+    """Print a run's one-line summary; EXIT_ABORTED (with the reason) for a run that did not end ok."""
     ee, uav = m["ee_mm"], m["uav_mm"]
     line = (f"{m['mission']} [{m['controller']}, seed {m['seed']}] {m['status']}: "
             f"EE kappa/mu/sigma {ee['kappa']:.1f}/{ee['mu']:.1f}/{ee['sigma']:.1f} mm, "
@@ -345,13 +368,8 @@ def _cmd_experiments(args: argparse.Namespace) -> int:
     return main_experiments(args.which, quick=args.quick, out=args.out, seeds=args.seeds)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The `amc` argument parser."""
-    p = _Parser(prog="amc", description="Aerial manipulation mission console (simulation).")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    sub.add_parser("missions", help="list the shipped missions").set_defaults(func=_cmd_missions)
-
+def _add_run_parser(sub: Any) -> None:
+    """The sub-command parser of `amc run`."""
     r = sub.add_parser("run", help="fly one mission headless")
     r.add_argument("mission", help="a shipped mission name (see `amc missions`) or a TOML file")
     r.add_argument("--controller", help="arm controller by name (overrides the mission's)")
@@ -370,16 +388,25 @@ def build_parser() -> argparse.ArgumentParser:
                         "two worker processes; writes each trial's metrics.json and summary.json")
     r.set_defaults(func=_cmd_run)
 
+
+def _add_replay_parser(sub: Any) -> None:
+    """The sub-command parser of `amc replay`."""
     rp = sub.add_parser("replay", help="play a recorded session's scene.viser in the browser (serves 127.0.0.1)")
     rp.add_argument("session", help="a session folder (from --record or the console) or a .viser file")
     rp.add_argument("--port", type=int, default=0, help="port (default: a free one)")
     rp.set_defaults(func=_cmd_replay)
 
+
+def _add_report_parser(sub: Any) -> None:
+    """The sub-command parser of `amc report`."""
     rr = sub.add_parser("report", help="PNG plots and a Markdown summary of a recorded session")
     rr.add_argument("session", help="a session folder")
     rr.add_argument("--out", help="output folder (default SESSION/report)")
     rr.set_defaults(func=_cmd_report)
 
+
+def _add_analyze_parser(sub: Any) -> None:
+    """The sub-command parser of `amc analyze`."""
     a = sub.add_parser("analyze", help="analyses of the model")
     a.add_argument("what", choices=["servo", "amplification", "workspace"],
                    help="servo: position-loop bandwidth; amplification: Section III-C error ranges (+ PNG); "
@@ -388,11 +415,17 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--out", help="PNG path for amplification (default amplification.png)")
     a.set_defaults(func=_cmd_analyze)
 
+
+def _add_bench_parser(sub: Any) -> None:
+    """The sub-command parser of `amc bench`."""
     b = sub.add_parser("bench", help="speed: MPC QP backends on logged problems, full-loop real-time factor")
     b.add_argument("--seconds", type=float, default=4.0, help="seconds of the ellipse run to log problems from")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(func=_cmd_bench)
 
+
+def _add_serve_parser(sub: Any) -> None:
+    """The sub-command parser of `amc serve`."""
     sv = sub.add_parser("serve", help="the web mission console (binds 127.0.0.1 unless --host is given)")
     sv.add_argument("mission", nargs="?", default="setpoint", help="a shipped mission name or a TOML file")
     sv.add_argument("--host", default="127.0.0.1",
@@ -400,6 +433,9 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--port", type=int, default=8080, help="port (default 8080; a busy port is an error)")
     sv.set_defaults(func=_cmd_serve)
 
+
+def _add_bench_ui_parser(sub: Any) -> None:
+    """The sub-command parser of `amc bench-ui`."""
     bu = sub.add_parser("bench-ui", help="console load test: headless Chromium browsers watch a flight")
     bu.add_argument("mission", nargs="?", default="setpoint", help="a shipped mission name or a TOML file")
     bu.add_argument("--clients", type=int, default=3, help="browsers to connect (default 3)")
@@ -408,6 +444,9 @@ def build_parser() -> argparse.ArgumentParser:
     bu.add_argument("--predictor", default="esn-rls", help="predictor (default esn-rls: the full proposed stack)")
     bu.set_defaults(func=_cmd_bench_ui)
 
+
+def _add_train_parser(sub: Any) -> None:
+    """The sub-command parser of `amc train`."""
     tr = sub.add_parser("train", help="collect circle flights, fit the ESN/AR predictor model, print MAE tables")
     tr.add_argument("--stage-seconds", type=float, default=30.0,
                     help="seconds per angular-rate stage over both planes (default 30; the paper's is 120)")
@@ -417,6 +456,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--quiet", action="store_true", help="no progress display")
     tr.set_defaults(func=_cmd_train)
 
+
+def _add_experiments_parser(sub: Any) -> None:
+    """The sub-command parser of `amc experiments`."""
     ex = sub.add_parser("experiments", help="regenerate the paper's Tables III-VII and Figs. 6-8 (Markdown, CSV, PNG)")
     ex.add_argument("which", nargs="?", default="all",
                     choices=["table3", "table4", "table5", "table6", "table7", "all"], help="which table (default all)")
@@ -425,6 +467,17 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", help="output folder (default runs/experiments or runs/experiments-quick)")
     ex.add_argument("--seeds", type=int, help="seeds per Table VI/VII cell (default 3; --quick: 2)")
     ex.set_defaults(func=_cmd_experiments)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The `amc` argument parser."""
+    p = _Parser(prog="amc", description="Aerial manipulation mission console (simulation).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sub.add_parser("missions", help="list the shipped missions").set_defaults(func=_cmd_missions)
+    for add in (_add_run_parser, _add_replay_parser, _add_report_parser, _add_analyze_parser, _add_bench_parser,
+                _add_serve_parser, _add_bench_ui_parser, _add_train_parser, _add_experiments_parser):
+        add(sub)
     return p
 
 
