@@ -156,7 +156,7 @@ class SceneView:
 
     def update_cameras(self, snap: Any, camera_mode: dict[int, str]) -> None:
         """Move the cameras of the clients that follow the UAV or the end-effector (`camera_mode`
-        by client id: "follow" or "tool"; clients that left are dropped from it)."""
+        by client id: "follow" or "ee"; clients that left are dropped from it)."""
         for cid, mode in list(camera_mode.items()):
             client = self.server.get_clients().get(cid)
             if client is None:

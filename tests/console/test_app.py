@@ -156,7 +156,7 @@ def test_invalid_input_is_rejected_with_a_message(server, workspace) -> None:
         assert "mpc.track_weight" in app.messages[-1][2]
         app.tick_ui()     # the field shows the session's value again
         assert app.mpc_fields["track_weight"].value == "1e+06"
-    field = app._target_handles[0][1]
+    field = app.target_handles[0][1]
     field.value = (float("nan"), 0.0, 0.7)
     _fire(app.handles["targets_apply"])
     assert "target 1 [x]" in app.messages[-1][2] and "finite" in app.messages[-1][2]
@@ -168,16 +168,15 @@ def test_invalid_input_is_rejected_with_a_message(server, workspace) -> None:
 
 def test_typed_targets_apply_on_submit(server, workspace) -> None:
     app = _app(server, workspace, "setpoint")
-    field = app._target_handles[0][1]
+    field = app.target_handles[0][1]
     field.value = (0.36, 0.0, 0.75)
     app.session.advance(0)
     assert targets(app.session.mission) == [(0.35, 0.03, 0.74)]
-    for cb in app._targets_form._submit_cb:          # Enter in the form
-        cb(SimpleNamespace(client=None, client_id=None, target=app._targets_form))
+    app.targets_panel.form.submit()                  # Enter in the form
     app.session.advance(0)
     app.tick_ui()
     assert targets(app.session.mission) == [(0.36, 0.0, 0.75)]
-    np.testing.assert_allclose(app._target_handles[0][0].position, (0.36, 0.0, 0.75))
+    np.testing.assert_allclose(app.target_handles[0][0].position, (0.36, 0.0, 0.75))
 
 
 def test_uploaded_mission_errors_name_the_field(server, workspace) -> None:
@@ -205,7 +204,7 @@ def test_uploaded_mission_errors_name_the_field(server, workspace) -> None:
 def test_gizmo_drag_moves_the_target_and_clamps_outside(server, workspace) -> None:
     app = _app(server, workspace)
     s = app.session
-    gizmo, field = app._target_handles[0]
+    gizmo, field = app.target_handles[0]
 
     def drag(phase, p):
         _drag(gizmo, phase, p)
@@ -231,7 +230,7 @@ def test_every_client_sees_the_same_settings(server, workspace) -> None:
     s.advance(0)
     app.tick_ui()
     assert app.handles["controller"].value == "baseline1"
-    on, speed = app._fan_handles[0]
+    on, speed = app.fan_handles[0]
     speed.value = 2.5
     s.advance(0)
     assert s.runner.lab.wind.fans[0].speed == 2.5
@@ -277,7 +276,7 @@ def test_concurrent_users_cannot_crash_the_simulation(server, workspace) -> None
             if r.random() < 0.1:
                 p[r.integers(3)] = values[r.integers(len(values))]
             try:
-                gizmo = app._target_handles[0][0]
+                gizmo = app.target_handles[0][0]
             except IndexError:    # rebuilt by a reset at this very moment
                 continue
             _drag(gizmo, "update", p)
@@ -303,7 +302,7 @@ def test_concurrent_users_cannot_crash_the_simulation(server, workspace) -> None
         t0 = s.status.t
         time.sleep(0.4)
         assert s.status.t > t0 and s.status.state == "running"
-        assert s._thread is not None and s._thread.is_alive() and app._thread.is_alive()
+        assert s.alive and app.alive
     finally:
         app.stop()
     del rng

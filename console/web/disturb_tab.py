@@ -1,0 +1,93 @@
+"""The Disturb tab: the mission's fans (one switch and one speed slider each, rebuilt when a
+mission with other fans is loaded), rotor thrust and sensor noise, and the autopilot's gain scales."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from amc.console.live.commands import SetFan, SetGainScale, SetRotorNoise, SetSensorNoise
+from amc.console.live.views import Settings
+from amc.console.web.context import PanelContext
+
+__all__ = ["DisturbTab", "FAN_SPEED_MAX"]
+
+FAN_SPEED_MAX = 15.0
+"""Top of a fan's speed slider, at the target point [m/s]."""
+
+
+class DisturbTab:
+    """Fans, noise and gains (handles: no_fans, rotor_noise, rotor_std, sensor_noise, gain_t,
+    gain_r, gain_nominal)."""
+
+    def __init__(self, ctx: PanelContext) -> None:
+        self.ctx = ctx
+        self.fan_handles: list[tuple[Any, Any]] = []
+        """(on, speed) handles of each fan, in the mission's order."""
+        self._fans_folder: Any = None
+
+    def build(self, st: Settings) -> None:
+        """Create the tab's controls in the current GUI container (the fans' come with `build_fans`)."""
+        gui, h, ctx = self.ctx.server.gui, self.ctx.handles, self.ctx
+        s, guard, cid = ctx.session, ctx.guard, ctx.cid
+        self._fans_folder = gui.add_folder("Fans")
+        m = st.mission
+        with gui.add_folder("Rotor and sensor noise"):
+            h["rotor_noise"] = gui.add_checkbox("Rotor thrust noise", initial_value=m.rotor_noise.enabled)
+            h["rotor_std"] = gui.add_slider("Rotor noise (x hover thrust)", min=0.0, max=0.3, step=0.005,
+                                            initial_value=m.rotor_noise.relative_std)
+            h["sensor_noise"] = gui.add_checkbox("Sensor noise", initial_value=m.sensors.enabled,
+                                                 hint="off: exact sensors (analysis only)")
+        with gui.add_folder("Autopilot gains"):
+            h["gain_t"] = gui.add_slider("Translational x", min=0.3, max=2.0, step=0.01, initial_value=1.0)
+            h["gain_r"] = gui.add_slider("Rotational x", min=0.5, max=1.5, step=0.01, initial_value=1.0)
+            h["gain_nominal"] = gui.add_button("Nominal gains")
+
+        def rotor(ev: Any) -> None:
+            s.submit(SetRotorNoise(bool(h["rotor_noise"].value), h["rotor_std"].value, cid(ev)))
+
+        def gains(ev: Any) -> None:
+            s.submit(SetGainScale(h["gain_t"].value, h["gain_r"].value, cid(ev)))
+
+        h["rotor_noise"].on_update(guard(rotor))
+        h["rotor_std"].on_update(guard(rotor))
+        h["sensor_noise"].on_update(guard(lambda ev: s.submit(SetSensorNoise(bool(h["sensor_noise"].value),
+                                                                             cid(ev)))))
+        h["gain_t"].on_update(guard(gains))
+        h["gain_r"].on_update(guard(gains))
+        h["gain_nominal"].on_click(guard(lambda ev: s.submit(SetGainScale(1.0, 1.0, cid(ev)))))
+
+    def build_fans(self, st: Settings) -> None:
+        """(Re)create one switch and one speed slider per fan of the mission."""
+        gui, h = self.ctx.server.gui, self.ctx.handles
+        for on, speed in self.fan_handles:
+            on.remove()
+            speed.remove()
+        self.fan_handles = []
+        with self._fans_folder:
+            if "no_fans" not in h:
+                h["no_fans"] = gui.add_markdown("This mission has no fans.")
+            h["no_fans"].visible = not st.mission.wind.fans
+            for i, fan in enumerate(st.mission.wind.fans):
+                on = gui.add_checkbox(f"Fan {i + 1} on", initial_value=fan.enabled)
+                speed = gui.add_slider(f"Fan {i + 1} speed [m/s]", min=0.0, max=FAN_SPEED_MAX, step=0.1,
+                                       initial_value=fan.speed)
+
+                def cb(ev: Any, i: int = i, on: Any = on, speed: Any = speed) -> None:
+                    self.ctx.session.submit(SetFan(i, bool(on.value), speed.value, self.ctx.cid(ev)))
+
+                on.on_update(self.ctx.guard(cb))
+                speed.on_update(self.ctx.guard(cb))
+                self.fan_handles.append((on, speed))
+
+    def sync(self, st: Settings) -> None:
+        """Show the session's fans, noise settings and gain scales."""
+        ctx, h, m = self.ctx, self.ctx.handles, st.mission
+        for i, fan in enumerate(m.wind.fans):
+            if i < len(self.fan_handles):
+                ctx.set(self.fan_handles[i][0], fan.enabled)
+                ctx.set(self.fan_handles[i][1], float(fan.speed))
+        ctx.set(h["rotor_noise"], m.rotor_noise.enabled)
+        ctx.set(h["rotor_std"], float(m.rotor_noise.relative_std))
+        ctx.set(h["sensor_noise"], m.sensors.enabled)
+        ctx.set(h["gain_t"], float(st.gain_scale[0]))
+        ctx.set(h["gain_r"], float(st.gain_scale[1]))

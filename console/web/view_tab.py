@@ -1,0 +1,75 @@
+"""The View tab: each browser's own camera (overview, following the UAV, close on the
+end-effector) and what the scene shows (the workspace cloud, the UAV forecast, the end-effector
+traces). These change only the scene, never the session."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from amc.console.web.context import PanelContext
+from amc.console.web.scene_view import OVERVIEW, SceneView
+
+__all__ = ["ViewTab"]
+
+
+class ViewTab:
+    """Cameras and scene layers (handles: cam_overview, cam_follow, cam_ee, show_workspace,
+    show_forecast, show_trace).
+
+    Args:
+        ctx: the panels' shared state.
+        view: the scene whose layers the switches show and hide.
+    """
+
+    def __init__(self, ctx: PanelContext, view: SceneView) -> None:
+        self.ctx = ctx
+        self.view = view
+        self.camera_mode: dict[int, str] = {}
+        """Clients whose camera follows something: client id -> "follow" or "ee"."""
+
+    def build(self) -> None:
+        """Create the tab's controls in the current GUI container."""
+        gui, h, guard = self.ctx.server.gui, self.ctx.handles, self.ctx.guard
+        gui.add_markdown("Camera (for your browser only):")
+        h["cam_overview"] = gui.add_button("Overview")
+        h["cam_follow"] = gui.add_button("Follow the UAV")
+        h["cam_ee"] = gui.add_button("Close-up on the end-effector")
+        h["show_workspace"] = gui.add_checkbox("Reachable workspace (density, at nominal hover)", initial_value=False)
+        h["show_forecast"] = gui.add_checkbox("Predicted UAV trajectory", initial_value=True)
+        h["show_trace"] = gui.add_checkbox("End-effector trace (blue actual, red desired)", initial_value=True)
+        gui.add_markdown("Orange: forecast UAV positions and axes over the horizon; green: the MPC's planned "
+                         "end-effector path; magenta: the reference transformed into the arm-base frame (eq. 10); "
+                         "blue arrows: fans' wind (grey: off).")
+        h["cam_overview"].on_click(guard(self._camera("overview")))
+        h["cam_follow"].on_click(guard(self._camera("follow")))
+        h["cam_ee"].on_click(guard(self._camera("ee")))
+        h["show_workspace"].on_update(self._show_workspace)
+        h["show_forecast"].on_update(self._show_forecast)
+        h["show_trace"].on_update(self._show_trace)
+
+    def _camera(self, mode: str) -> Callable[[Any], None]:
+        def cb(ev: Any) -> None:
+            c = ev.client
+            if c is None:
+                return
+            if mode == "overview":
+                self.camera_mode.pop(c.client_id, None)
+                with c.atomic():
+                    c.camera.look_at = OVERVIEW[1]
+                    c.camera.position = OVERVIEW[0]
+            else:
+                self.camera_mode[c.client_id] = mode
+        return cb
+
+    def _show_workspace(self, ev: Any) -> None:
+        self.view.h_workspace.visible = bool(self.ctx.handles["show_workspace"].value)
+
+    def _show_forecast(self, ev: Any) -> None:
+        v = bool(self.ctx.handles["show_forecast"].value)
+        self.view.h_forecast.visible = v
+        self.view.h_forecast_axes.visible = v
+
+    def _show_trace(self, ev: Any) -> None:
+        v = bool(self.ctx.handles["show_trace"].value)
+        self.view.h_trace_act.visible = v
+        self.view.h_trace_des.visible = v
