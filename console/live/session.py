@@ -32,8 +32,6 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from amc.console.live.commands import Command, CommandError, SetTarget
 from amc.console.live.handlers import HANDLERS
 from amc.console.live.handover import ControllerHandover, PredictorHandover, predictor_flags
@@ -49,6 +47,7 @@ from amc.console.live.views import (
     make_snapshot,
     make_status,
     realtime_factor,
+    solve_ring,
 )
 from amc.console.mission.schema import Mission
 from amc.console.record.recorder import SessionRecorder
@@ -234,7 +233,7 @@ class Session:
         self._reason = ""
         self.pacer.restart()
         self._tick_wall = 0.0
-        self._solve_us = np.full(runner.n_ticks, np.nan)
+        self._solve_us = solve_ring(runner.dt)
         self._last_snap = self._last_status = self._last_plot = -math.inf
         self.gain_scale = (1.0, 1.0)
         if recording:
@@ -281,8 +280,8 @@ class Session:
         if isinstance(r.predictor, PredictorHandover):
             r.predictor = r.predictor.inner
         k = r.telemetry.k
-        if 0 < k <= len(self._solve_us):
-            self._solve_us[k - 1] = getattr(r.controller, "last_solve_us", math.nan)
+        if k > 0:
+            self._solve_us[(k - 1) % len(self._solve_us)] = getattr(r.controller, "last_solve_us", math.nan)
         if not more:
             self._end_run()
         return more

@@ -271,14 +271,21 @@ def make_status(r: Any, m: Mission, state: str, reason: str, rtf: float, missed_
         controller=r.controller_name, predictor=r.predictor_name, reason=reason,
     )
 
+def solve_ring(dt: float) -> np.ndarray:
+    """A ring of the QP solve times of the last PLOT_WINDOW seconds of ticks (row k at k % len),
+    NaN-filled; `dt` the control period [s]."""
+    return np.full(int(PLOT_WINDOW / dt) + 2, np.nan)
+
+
 def make_plots(r: Any, mission: Mission, solve_us: np.ndarray) -> PlotData:
-    """The live plots' data over the last PLOT_WINDOW seconds (`solve_us`: the QP times per tick)."""
+    """The live plots' data over the last PLOT_WINDOW seconds (`solve_us`: the QP times per tick,
+    a `solve_ring`)."""
     tel = r.telemetry
     k = tel.k
     lo = max(tel.first_in_memory, k - int(PLOT_WINDOW / r.dt))
     step = max(1, (k - lo) // PLOT_POINTS)
     hover = np.asarray(mission.hover)
-    solve = solve_us[slice(lo, k, step)]
+    solve = solve_us[np.arange(lo, k, step) % len(solve_us)]
     ctrl_us = tel.column("controller_us", lo, k, step)
     return PlotData(
         t=tel.column("t", lo, k, step),
