@@ -9,6 +9,7 @@ from amc.console.live.commands import SPEED_RANGE, CommandError, LoadMission, Pa
 from amc.console.live.views import Settings
 from amc.console.mission.schema import MissionError, load_mission, parse_mission, shipped_missions
 from amc.console.web.context import PanelContext
+from amc.console.web.upload_guard import UploadGuard
 
 __all__ = ["MissionTab", "MAX_UPLOAD_BYTES"]
 
@@ -22,6 +23,16 @@ class MissionTab:
 
     def __init__(self, ctx: PanelContext) -> None:
         self.ctx = ctx
+        self.upload_guard = UploadGuard(ctx.server, MAX_UPLOAD_BYTES, self._refused)
+        """Drops a too-large upload before viser buffers it (viser keeps every part until the last)."""
+
+    def _refused(self, client_id: int, name: str, size: int) -> None:
+        """An upload dropped by the guard (on viser's event loop: only quick GUI updates here)."""
+        text = f"toml = {name!r}: is {size / 1e6:.1f} MB; a mission file may be at most {MAX_UPLOAD_BYTES / 1e6:g} MB"
+        handle = self.ctx.handles.get("mission_error")
+        if handle is not None:
+            handle.content = f"**Upload rejected:** `{text}`"
+        self.ctx.notify("error", "Upload rejected", text, client_id)
 
     def build(self, st: Settings) -> None:
         """Create the controls in the current GUI container."""
@@ -69,7 +80,7 @@ class MissionTab:
         f = h["upload"].value
         try:
             if len(f.content) > MAX_UPLOAD_BYTES:
-                raise MissionError("toml", f.name, "is larger than 1 MB")
+                raise MissionError("toml", f.name, f"is larger than {MAX_UPLOAD_BYTES / 1e6:g} MB")
             try:
                 text = f.content.decode("utf-8")
             except UnicodeDecodeError as exc:

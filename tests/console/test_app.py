@@ -201,6 +201,24 @@ def test_uploaded_mission_errors_name_the_field(server, workspace) -> None:
     assert app.handles["mission_error"].content == ""
 
 
+def test_an_oversized_upload_is_refused_before_it_is_buffered(server, workspace) -> None:
+    """A client declaring a 150 MB mission file: the transfer is dropped at its first message,
+    the operator told why, and its parts never buffered."""
+    import asyncio
+
+    from viser import _messages
+
+    app = _app(server, workspace)
+    up = app.handles["upload"]
+    start = _messages.FileTransferStartUpload(source_component_uuid=up._impl.uuid, transfer_uuid="big",
+                                              filename="huge.toml", mime_type="text/plain", part_count=150,
+                                              size_bytes=150 * 2**20)
+    asyncio.run(server._websock_server._handle_incoming_message(0, start))
+    assert "big" not in server.gui._current_file_upload_states
+    assert "huge.toml" in app.handles["mission_error"].content and "at most 1 MB" in app.messages[-1][2]
+    assert app.mission_tab.upload_guard.refused == 1
+
+
 def test_gizmo_drag_moves_the_target_and_clamps_outside(server, workspace) -> None:
     app = _app(server, workspace)
     s = app.session
