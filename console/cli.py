@@ -12,7 +12,10 @@
     amc train [--stage-seconds S] [--seed N] [--out FILE]   fit the ESN/AR predictor model (paper IV-A)
     amc experiments [table3..table7|all] [--quick] [--out DIR] [--seeds N]   the paper's tables + figures
 
-Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted (diverged).
+    amc recording repair SESSION      give a recording cut short by a kill its MCAP summary back
+
+Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted (diverged),
+4 the run flew but its --record recording failed (metrics.json and telemetry.npz are complete).
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ __all__ = ["main"]
 EXIT_OK = 0
 EXIT_INVALID = 2
 EXIT_ABORTED = 3
+EXIT_RECORDING = 4
 
 
 class _Parser(argparse.ArgumentParser):
@@ -162,7 +166,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     result = _fly(args, runner)
     write_metrics(result.metrics, out / "metrics.json")
     result.telemetry.save(out / "telemetry.npz")
-    return _print_run_summary(result.metrics, out)
+    code = _print_run_summary(result.metrics, out)
+    if code == EXIT_OK and "recording_error" in result.metrics:
+        print(f"amc: the run flew, but its recording failed: {result.metrics['recording_error']} "
+              f"(metrics.json and telemetry.npz in {out} are complete)", file=sys.stderr)
+        return EXIT_RECORDING
+    return code
 
 
 def _fly(args: argparse.Namespace, runner: Any) -> Any:
@@ -185,7 +194,9 @@ def _fly(args: argparse.Namespace, runner: Any) -> Any:
     if task is not None:
         result.metrics["task"] = task.task()
     if recorder is not None:
-        _stop_recording(recorder, result.metrics)
+        error = _stop_recording(recorder, result.metrics)
+        if error:
+            result.metrics["recording_error"] = error
     return result
 
 
@@ -242,14 +253,17 @@ def _start_recording(folder: str, runner: Any) -> Any:
     return rec
 
 
-def _stop_recording(rec: Any, metrics: dict[str, Any]) -> None:
+def _stop_recording(rec: Any, metrics: dict[str, Any]) -> str:
+    """Finish the recording; returns its error ("" if it is complete)."""
     try:
         folder = rec.stop(metrics)
     except KeyboardInterrupt:   # a second Ctrl-C: the telemetry is readable up to its last flush
         print("amc: recording interrupted while finishing", file=sys.stderr)
-        return
+        return "interrupted while finishing (amc recording repair makes the file standard)"
     if rec.error is None:
         print(f"recording: {folder} ({rec.rows} ticks)", file=sys.stderr)
+        return ""
+    return str(rec.error)
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
@@ -405,6 +419,32 @@ def _add_report_parser(sub: Any) -> None:
     rr.set_defaults(func=_cmd_report)
 
 
+def _cmd_recording(args: argparse.Namespace) -> int:
+    from amc.console.record.repair import RepairError, repair_recording
+
+    try:
+        res = repair_recording(args.session)
+    except (RepairError, OSError) as exc:
+        print(f"amc: error: recording repair: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    if not res.repaired:
+        print(f"{res.path}: complete already (it has its summary); nothing to do")
+        return EXIT_OK
+    kept = ", ".join(f"{t} {n}" for t, n in sorted(res.messages.items()))
+    print(f"{res.path}: repaired ({sum(res.messages.values())} messages: {kept}); the cut-short original is "
+          f"{res.backup}" + (f"; it ended with {res.cut}" if res.cut else ""))
+    return EXIT_OK
+
+
+def _add_recording_parser(sub: Any) -> None:
+    """The sub-command parser of `amc recording`."""
+    rc = sub.add_parser("recording", help="maintenance of session recordings")
+    rc.add_argument("action", choices=["repair"],
+                    help="repair: give a telemetry.mcap cut short by a kill its summary back (the original is kept)")
+    rc.add_argument("session", help="the recording's folder (or its telemetry.mcap)")
+    rc.set_defaults(func=_cmd_recording)
+
+
 def _add_analyze_parser(sub: Any) -> None:
     """The sub-command parser of `amc analyze`."""
     a = sub.add_parser("analyze", help="analyses of the model")
@@ -476,7 +516,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("missions", help="list the shipped missions").set_defaults(func=_cmd_missions)
     for add in (_add_run_parser, _add_replay_parser, _add_report_parser, _add_analyze_parser, _add_bench_parser,
-                _add_serve_parser, _add_bench_ui_parser, _add_train_parser, _add_experiments_parser):
+                _add_serve_parser, _add_bench_ui_parser, _add_train_parser, _add_experiments_parser,
+                _add_recording_parser):
         add(sub)
     return p
 

@@ -146,3 +146,37 @@ def test_bad_options_exit_2_naming_the_field(tmp_path: Path, capsys, argv: list[
         argv = argv + ["--out", str(tmp_path / "out")]
     assert main(argv) == 2
     assert expected in capsys.readouterr().err
+
+
+def test_a_run_whose_recording_failed_exits_4_with_its_metrics(tmp_path: Path, capsys, monkeypatch) -> None:
+    """The flight is kept (metrics.json, telemetry.npz) but the exit status says the recording
+    is not whole. The failure is injected where the recorder reports it (a full disk at stop)."""
+    from amc.console.record.recorder import SessionRecorder
+
+    real_stop = SessionRecorder.stop
+
+    def failing_stop(self, metrics):
+        folder = real_stop(self, metrics)
+        self.error = "OSError: [Errno 28] No space left on device"
+        return folder
+
+    monkeypatch.setattr(SessionRecorder, "stop", failing_stop)
+    code = main(["run", "setpoint", "--duration", "0.5", "--quiet", "--out", str(tmp_path / "o"),
+                 "--record", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert code == 4 and "recording failed: OSError: [Errno 28] No space left on device" in err
+    m = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert m["status"] == "ok" and "No space left" in m["recording_error"]
+    assert (tmp_path / "o" / "telemetry.npz").is_file()
+
+
+def test_recording_repair_from_the_command_line(tmp_path: Path, capsys) -> None:
+    from tests.console.test_repair import _cut_short
+
+    _cut_short(tmp_path / "telemetry.mcap")
+    assert main(["recording", "repair", str(tmp_path)]) == 0
+    assert "repaired (153 messages: /ee 150, /events 3)" in capsys.readouterr().out
+    assert main(["recording", "repair", str(tmp_path)]) == 0
+    assert "complete already" in capsys.readouterr().out
+    assert main(["recording", "repair", str(tmp_path / "none")]) == 2
+    assert "no telemetry.mcap there" in capsys.readouterr().err
