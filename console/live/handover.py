@@ -71,7 +71,6 @@ def mpc_params(cfg: MPCConfig) -> dict[str, Any]:
     return {f.name: getattr(cfg, f.name) for f in fields(MPCConfig) if getattr(cfg, f.name) != getattr(default, f.name)}
 
 
-
 def switch_controller(runner: Any, mission: Mission, name: str, params: dict[str, Any]) -> Mission:
     """Fly `runner` on with controller `name` built from `params` (handed over from the current
     measurement once the run has started). Returns the mission that names it. Raises CommandError."""

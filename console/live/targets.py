@@ -70,7 +70,6 @@ def target_is_safe(mission: Mission, region: SafeRegion) -> bool:
     return bool(np.all(region.distances(p_delta) >= 0.0))
 
 
-
 def place_target(mission: Mission, region: SafeRegion, index: int,
                  position: tuple[float, float, float]) -> tuple[Mission, bool]:
     """The mission with target `index` moved to `position` (world frame [m]) or, if that puts the
