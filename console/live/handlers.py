@@ -118,7 +118,7 @@ def _target(s: Any, cmd: SetTarget) -> None:
     old = targets(s.mission)
     new, clamped = place_target(s.mission, s.region, cmd.index, cmd.position)
     s.set_mission(new)
-    s.runner.trajectory = new.reference.build()
+    s.runner.set_trajectory(new.reference.build())
     if clamped:
         got = targets(new)[cmd.index]
         whole = cmd.index == 0 and len(old) == 1 and not isinstance(new.reference, SetpointRef)

@@ -138,11 +138,6 @@ class ConsoleApp:
         return self.targets_panel.handles
 
     @property
-    def _target_handles(self) -> list[tuple[Any, Any]]:
-        # the name tests/console/test_peg_drag.py reads; `target_handles` is the public one
-        return self.targets_panel.handles
-
-    @property
     def fan_handles(self) -> list[tuple[Any, Any]]:
         """(on, speed) handles of each fan of the mission."""
         return self.disturb_tab.fan_handles

@@ -204,9 +204,9 @@ def test_dragging_the_hole_in_the_console_moves_the_drawn_cylinder(server, works
 
     s = Session(_mission(), safe_region=workspace.region, paced=False)
     app = ConsoleApp(server, s, workspace)
-    names = [f.label for _, f in app._target_handles]
+    names = [f.label for _, f in app.target_handles]
     assert names == ["pick (pen grasp point)", "hole (rim centre)"]
-    gizmo, field = app._target_handles[HOLE]
+    gizmo, field = app.target_handles[HOLE]
     model = s.runner.lab.model
     hole_body, bracket_body = model.body("hole").id, model.body("bracket").id
     start = np.asarray(s.mission.reference.hole)
