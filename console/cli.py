@@ -3,7 +3,7 @@
     amc missions                      list the shipped missions
     amc run MISSION [options]         fly one mission headless, write metrics.json + telemetry.npz
     amc run peg-in-hole --trials K --seed S   K peg-in-hole trials on two workers, summary.json
-    amc analyze servo|amplification|workspace
+    amc analyze servo|amplification|workspace|envelope
     amc bench [--json]                speed of the MPC's QP path and of the full loop
     amc serve [MISSION] [--host H] [--port P]   the web mission console (viser)
     amc bench-ui [MISSION] [--clients N] [--seconds S]   console load test with headless browsers
@@ -319,8 +319,50 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         print(workspace_summary(ws))
         print(f"({time.perf_counter() - t0:.2f} s, cached after the first call)")
         return EXIT_OK
-    print(f"amc: error: analyze {args.what!r}: must be one of servo, amplification, workspace", file=sys.stderr)
+    if args.what == "envelope":
+        return _analyze_envelope(args)
+    print(f"amc: error: analyze {args.what!r}: must be one of servo, amplification, workspace, envelope",
+          file=sys.stderr)
     return EXIT_INVALID
+
+
+def _analyze_envelope(args: argparse.Namespace) -> int:
+    """`amc analyze envelope`: fly the operator fields' grids, print and write the stable ranges."""
+    from amc.console.studies.envelope import FIELDS, format_table, sweep, write
+    from amc.console.studies.trials import WORKERS
+
+    known = {f.path.rsplit(".", 1)[-1]: f for f in FIELDS} | {f.path: f for f in FIELDS}
+    names = args.field or []
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        print(f"amc: error: --field = {unknown[0]!r}: must be one of {', '.join(f.path for f in FIELDS)}",
+              file=sys.stderr)
+        return EXIT_INVALID
+    if not 1.0 <= args.duration <= 600.0:
+        print(f"amc: error: --duration = {args.duration:g}: must be in [1, 600] s", file=sys.stderr)
+        return EXIT_INVALID
+    fields = [known[n] for n in names] if names else list(FIELDS)
+    try:
+        out = prepare_output(args.out or "envelope", "--out")
+    except OutputPathError as exc:
+        print(f"amc: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    t0 = time.perf_counter()
+
+    def show(done: int, total: int) -> None:
+        el = time.perf_counter() - t0
+        print(f"envelope: {done}/{total} flights, {el:.0f} s, about {el / done * (total - done):.0f} s to go",
+              file=sys.stderr, flush=True)
+
+    if args.workers is not None and not 1 <= args.workers <= 64:
+        print(f"amc: error: --workers = {args.workers}: must be an integer in [1, 64]", file=sys.stderr)
+        return EXIT_INVALID
+    results = sweep(fields, duration=args.duration, workers=args.workers or WORKERS,
+                    progress=None if args.quiet else show)
+    write(results, out)
+    print(format_table(results))
+    print(f"envelope: {out / 'envelope.md'}, {out / 'envelope.json'}")
+    return EXIT_OK
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -448,11 +490,18 @@ def _add_recording_parser(sub: Any) -> None:
 def _add_analyze_parser(sub: Any) -> None:
     """The sub-command parser of `amc analyze`."""
     a = sub.add_parser("analyze", help="analyses of the model")
-    a.add_argument("what", choices=["servo", "amplification", "workspace"],
+    a.add_argument("what", choices=["servo", "amplification", "workspace", "envelope"],
                    help="servo: position-loop bandwidth; amplification: Section III-C error ranges (+ PNG); "
-                        "workspace: reachable workspace and the MPC's safe region")
+                        "workspace: reachable workspace and the MPC's safe region; envelope: the operator "
+                        "fields' stable ranges, by flying the shipped missions over a grid of each")
     a.add_argument("--samples", type=int, default=20000, help="samples for amplification / workspace")
-    a.add_argument("--out", help="PNG path for amplification (default amplification.png)")
+    a.add_argument("--out", help="PNG path for amplification (default amplification.png); folder for envelope "
+                                 "(default envelope/)")
+    a.add_argument("--field", action="append", help="envelope: sweep only this field (repeatable; the last part "
+                                                    "of its path is enough: varsigma)")
+    a.add_argument("--duration", type=float, default=20.0, help="envelope: seconds per flight (default 20)")
+    a.add_argument("--workers", type=int, default=None, help="envelope: worker processes (default: the trials')")
+    a.add_argument("--quiet", action="store_true", help="envelope: no progress bar")
     a.set_defaults(func=_cmd_analyze)
 
 

@@ -1,0 +1,51 @@
+"""The flight envelope: the sweep's verdicts and ranges, and one real sweep across a known edge."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from amc.console.studies.envelope import EnvelopeField, classify, format_table, stable_range, sweep
+
+
+def _m(status="ok", tilt=3.0, ee=8.0, uav=45.0, reason=""):
+    return {"status": status, "reason": reason, "uav_tilt_deg": {"max": tilt}, "ee_mm": {"kappa": ee},
+            "uav_mm": {"kappa": uav}}
+
+
+@pytest.mark.parametrize("metrics, stable, why", [
+    (_m(), True, ""),
+    (_m(status="aborted", reason="vehicle tilted 78 deg (crash)"), False, "aborted: vehicle tilted 78 deg (crash)"),
+    (_m(tilt=16.0), False, "tilt 16 deg"),
+    (_m(ee=51.0), False, "end-effector error 51 mm"),
+    (_m(uav=2569.0), False, "UAV 2569 mm from hover"),
+    (_m(ee=math.nan), False, "end-effector error nan mm"),
+])
+def test_a_flight_is_stable_only_inside_every_limit(metrics, stable, why):
+    assert classify(metrics) == (stable, why)
+
+
+def test_the_stable_range_is_the_run_around_the_default():
+    f = EnvelopeField("x", "x", 10.0, (0.0, 2.0, 5.0, 10.0, 12.0, 15.0, 20.0))
+    assert stable_range(f, [False, True, True, True, True, False, True]) == (2.0, 12.0)
+    assert stable_range(f, [True] * 7) == (0.0, 20.0)
+    assert stable_range(f, [True, True, True, False, True, True, True]) is None
+
+
+@pytest.mark.slow
+def test_a_sweep_across_the_horizon_edge_finds_it(tmp_path):
+    """A 4-step MPC horizon crashes the coupled vehicle within 8 s (the envelope's sweep saw 5 and
+    below crash in 20 s flights); the default 15 flies: the sweep finds the edge between them."""
+    from amc.console.studies.envelope import write
+
+    f = EnvelopeField("controller.params.horizon", "MPC horizon N [steps]", 15, (4, 15), missions=("setpoint",),
+                      integer=True)
+    res = sweep([f], duration=8.0, workers=1)
+    assert res[0]["stable_range"] == [15, 15]
+    low = res[0]["values"][0]
+    assert not low["stable"] and "setpoint" in low["why"], low
+    write(res, tmp_path)
+    table = (tmp_path / "envelope.md").read_text()
+    assert "| MPC horizon N [steps] (`controller.params.horizon`) | 15 | [15, 15] | 4 (setpoint: " in table
+    assert table.strip() == format_table(res)
