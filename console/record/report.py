@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -165,16 +166,50 @@ def _stats_line(s: dict[str, float]) -> str:
                       for k in ("kappa", "mu", "sigma"))
 
 
-def write_report(session: Path | str, out: Path | str | None = None) -> Path:
-    """Write the plots and summary.md of a session folder; returns summary.md's path.
-    Raises FileNotFoundError without telemetry.mcap, ValueError if it holds no ticks."""
+@dataclass
+class _Session:
+    """What the plots and the summary of one session are drawn from."""
+
+    folder: Path
+    d: dict[str, Any]
+    """read_telemetry's columns and metadata."""
+    t: np.ndarray
+    """Tick times, shape (T,) [s]."""
+    metrics: dict[str, Any]
+    """metrics.json, or {} without one."""
+    hover: np.ndarray
+    """The hover setpoint (the mission's, else the first UAV position), shape (3,) [m]."""
+    start: float
+    """Start of the metrics window [s]."""
+    end: float
+    """End of the metrics window (no later than the last tick) [s]."""
+    win: np.ndarray
+    """Ticks in the metrics window (all of them if none is), bool (T,)."""
+    ee_err: np.ndarray
+    """End-effector |desired - actual| per tick, shape (T,) [mm]."""
+    uav_err: np.ndarray
+    """UAV |position - hover| per tick, shape (T,) [mm]."""
+    name: str
+    """The mission's name."""
+
+
+def _load_mission(folder: Path) -> Any:
+    """The session's mission.toml, or None when it is missing or invalid."""
+    if not (folder / "mission.toml").is_file():
+        return None
+    from amc.console.mission.schema import MissionError, load_mission
+
+    try:
+        return load_mission(folder / "mission.toml")
+    except MissionError:
+        return None
+
+
+def _read_session(folder: Path, mcap: Path) -> _Session:
+    """Telemetry, metrics.json and mission.toml of a session folder, with the metrics window and
+    the per-tick errors. Raises ValueError if telemetry.mcap holds no ticks."""
     from amc.console.record.session_files import read_telemetry
 
-    folder = Path(session)
-    mcap = folder / "telemetry.mcap"
-    if not mcap.is_file():
-        raise FileNotFoundError(f"{folder}: no telemetry.mcap (not a session folder?)")
-    out = prepare_output(out if out else folder / "report", "--out")
     d = read_telemetry(mcap)
     t = np.asarray(d["t"], float)
     if len(t) == 0:
@@ -182,14 +217,7 @@ def write_report(session: Path | str, out: Path | str | None = None) -> Path:
     metrics: dict[str, Any] = {}
     if (folder / "metrics.json").is_file():
         metrics = json.loads((folder / "metrics.json").read_text())
-    mission = None
-    if (folder / "mission.toml").is_file():
-        from amc.console.mission.schema import MissionError, load_mission
-
-        try:
-            mission = load_mission(folder / "mission.toml")
-        except MissionError:
-            mission = None
+    mission = _load_mission(folder)
     hover = np.asarray(mission.hover, float) if mission is not None else np.asarray(d["uav_pos"][0], float)
     start = mission.metrics.start if mission is not None else float(t[0])
     end = min(mission.metrics_end, float(t[-1])) if mission is not None else float(t[-1])
@@ -199,65 +227,96 @@ def write_report(session: Path | str, out: Path | str | None = None) -> Path:
     ee_err = np.linalg.norm(d["ee_ref"] - d["ee_pos"], axis=1) * 1000.0
     uav_err = np.linalg.norm(d["uav_pos"] - hover, axis=1) * 1000.0
     name = (mission.name if mission is not None else d["metadata"].get("session", {}).get("mission", folder.name))
+    return _Session(folder, d, t, metrics, hover, start, end, win, ee_err, uav_err, name)
 
+
+def _plot_errors(s: _Session, out: Path) -> None:
+    """errors.png (both errors over time) and histogram.png (their distribution in the window)."""
+    t = s.t
     line_plot(out / "errors.png", [
-        {"series": [("end-effector error [mm]", t, ee_err)], "xlabel": "t [s]", "ylabel": "[mm]", "zero": True,
-         "title": f"end-effector |desired - actual| (metrics window {start:g}-{end:g} s)"},
-        {"series": [("UAV distance from hover [mm]", t, uav_err)], "xlabel": "t [s]", "ylabel": "[mm]",
+        {"series": [("end-effector error [mm]", t, s.ee_err)], "xlabel": "t [s]", "ylabel": "[mm]", "zero": True,
+         "title": f"end-effector |desired - actual| (metrics window {s.start:g}-{s.end:g} s)"},
+        {"series": [("UAV distance from hover [mm]", t, s.uav_err)], "xlabel": "t [s]", "ylabel": "[mm]",
          "zero": True, "title": "UAV |position - hover setpoint|"},
-    ], f"{name}: errors over time")
-    histogram_plot(out / "histogram.png", [("end-effector error", ee_err[win]), ("UAV error", uav_err[win])],
-                   "error [mm]", f"{name}: error distribution over the metrics window")
+    ], f"{s.name}: errors over time")
+    histogram_plot(out / "histogram.png", [("end-effector error", s.ee_err[s.win]), ("UAV error", s.uav_err[s.win])],
+                   "error [mm]", f"{s.name}: error distribution over the metrics window")
 
+
+def _plot_forecast(s: _Session, out: Path) -> tuple[int, np.ndarray, bool]:
+    """forecast.png, when the recording has forecasts longer than the longest horizon h.
+
+    Returns h [steps], the forecast error at h steps per tick, shape (T,) [mm] (NaN where there
+    is none), and whether forecast.png was written."""
+    d, t = s.d, s.t
     horizons = [int(h) for h in d["metadata"].get("session", {}).get("prediction_horizons", "5,10,15,20").split(",")]
     h = horizons[-1]
     fc = np.asarray(d["forecast_pos"], float)
     fc_err = np.full(len(t), np.nan)
+    if not (fc.ndim == 3 and len(t) > h):
+        return h, fc_err, False
+    pred = fc[:-h, -1, :]           # made at t, for t + h dt
+    truth = d["uav_pos"][h:]
+    tt = t[h:]
+    fc_err[h:] = np.linalg.norm(pred - truth, axis=1) * 1000.0
     panels = []
-    if fc.ndim == 3 and len(t) > h:
-        pred = fc[:-h, -1, :]           # made at t, for t + h dt
-        truth = d["uav_pos"][h:]
-        tt = t[h:]
-        fc_err[h:] = np.linalg.norm(pred - truth, axis=1) * 1000.0
-        for i, ax in enumerate("xyz"):
-            panels.append({"series": [(f"true {ax} [mm]", tt, truth[:, i] * 1000.0),
-                                      (f"forecast {ax}, {h} steps earlier [mm]", tt, pred[:, i] * 1000.0)],
-                           "xlabel": "t [s]", "ylabel": "[mm]", "title": f"UAV {ax}: forecast vs truth"})
-        panels.append({"series": [(f"|forecast - truth| at {h} steps [mm]", tt, fc_err[h:])], "xlabel": "t [s]",
-                       "ylabel": "[mm]", "zero": True, "title": "forecast error"})
-        line_plot(out / "forecast.png", panels, f"{name}: predictor {d['predictor'][0] if len(d['predictor']) else ''}")
+    for i, ax in enumerate("xyz"):
+        panels.append({"series": [(f"true {ax} [mm]", tt, truth[:, i] * 1000.0),
+                                  (f"forecast {ax}, {h} steps earlier [mm]", tt, pred[:, i] * 1000.0)],
+                       "xlabel": "t [s]", "ylabel": "[mm]", "title": f"UAV {ax}: forecast vs truth"})
+    panels.append({"series": [(f"|forecast - truth| at {h} steps [mm]", tt, fc_err[h:])], "xlabel": "t [s]",
+                   "ylabel": "[mm]", "zero": True, "title": "forecast error"})
+    line_plot(out / "forecast.png", panels, f"{s.name}: predictor {d['predictor'][0] if len(d['predictor']) else ''}")
+    return h, fc_err, True
+
+
+def _plot_timing(s: _Session, out: Path) -> None:
+    """solve_times.png: controller, QP and whole-tick wall time per tick [us]."""
+    d, t = s.d, s.t
     line_plot(out / "solve_times.png", [
         {"series": [("controller wall time [us]", t, d["controller_us"]), ("QP solves [us]", t, d["solve_us"])],
          "xlabel": "t [s]", "ylabel": "[us]", "zero": True, "title": "controller and QP time per tick"},
         {"series": [("whole tick [us]", t, d["tick_us"])], "xlabel": "t [s]", "ylabel": "[us]", "zero": True,
          "title": "control tick wall time"},
-    ], f"{name}: timing")
+    ], f"{s.name}: timing")
 
+
+def _summary_head(s: _Session) -> list[str]:
+    """summary.md's title, session facts and the kappa/mu/sigma table of the metrics window."""
+    d, t, win = s.d, s.t, s.win
     ee_s = error_stats(d["ee_ref"][win], d["ee_pos"][win])
-    uav_s = error_stats(np.broadcast_to(hover, (int(win.sum()), 3)), d["uav_pos"][win])
-    status = [str(s) for s in d["qp_status"]]
-    n_fb = sum(1 for s in status if s == "fallback")
-    solve = np.asarray(d["solve_us"], float)
-    solve = solve[np.isfinite(solve)]
-    lines = [f"# Session report: {name}", ""]
+    uav_s = error_stats(np.broadcast_to(s.hover, (int(win.sum()), 3)), d["uav_pos"][win])
+    lines = [f"# Session report: {s.name}", ""]
     if d["truncated"]:
         lines += ["**The telemetry file was cut short** (the recording did not finish): the report covers "
                   f"the {len(t)} ticks up to its last flush.", ""]
     ctrl = sorted(set(str(c) for c in d["controller"]))
     pred = sorted(set(str(p) for p in d["predictor"]))
-    lines += [f"- folder: `{folder}`", f"- controller: {', '.join(ctrl)}; predictor: {', '.join(pred)}",
+    lines += [f"- folder: `{s.folder}`", f"- controller: {', '.join(ctrl)}; predictor: {', '.join(pred)}",
               f"- recorded: {t[0]:.3f}-{t[-1]:.3f} s simulated, {len(t)} control ticks",
-              f"- metrics window: {start:g}-{end:g} s", ""]
+              f"- metrics window: {s.start:g}-{s.end:g} s", ""]
     lines += ["| error over the metrics window [mm] | kappa (max) | mu (mean) | sigma (std) |", "|---|---|---|---|"]
     lines += [f"| end-effector | {' | '.join(_stats_line(ee_s).split(' / '))} |",
               f"| UAV from hover | {' | '.join(_stats_line(uav_s).split(' / '))} |", ""]
+    return lines
+
+
+def _summary_rest(s: _Session, h: int, fc_err: np.ndarray, forecast_png: bool) -> list[str]:
+    """summary.md after the table: metrics.json, forecast error at h steps ([mm], shape (T,)), QP
+    statistics, events and the links to the plots."""
+    d, metrics = s.d, s.metrics
+    lines: list[str] = []
     if metrics:
         lines += [f"metrics.json (the whole run): end-effector {_stats_line(metrics.get('ee_mm', {}))} mm, UAV "
                   f"{_stats_line(metrics.get('uav_mm', {}))} mm (kappa / mu / sigma), status "
                   f"{metrics.get('status', '?')}" + (f" ({metrics['reason']})" if metrics.get("reason") else ""), ""]
-    fe = fc_err[win & np.isfinite(fc_err)]
+    fe = fc_err[s.win & np.isfinite(fc_err)]
     if len(fe):
         lines += [f"- forecast error at {h} steps: mean {fe.mean():.2f} mm, max {fe.max():.2f} mm", ""]
+    status = [str(st) for st in d["qp_status"]]
+    n_fb = sum(1 for st in status if st == "fallback")
+    solve = np.asarray(d["solve_us"], float)
+    solve = solve[np.isfinite(solve)]
     if len(solve):
         lines += [f"- QP: {len(solve)} ticks with a QP, solve time median {np.median(solve):.1f} us, "
                   f"p99 {np.percentile(solve, 99):.1f} us; {n_fb} fallback ticks", ""]
@@ -265,9 +324,24 @@ def write_report(session: Path | str, out: Path | str | None = None) -> Path:
     if ev:
         lines += ["## Events", ""] + [f"- t = {e['t']:.3f} s, {e['kind']}: {e['text']}" for e in ev] + [""]
     lines += ["## Plots", "", "![errors](errors.png)", "", "![distribution](histogram.png)", ""]
-    if panels:
+    if forecast_png:
         lines += ["![forecast](forecast.png)", ""]
     lines += ["![timing](solve_times.png)", ""]
+    return lines
+
+
+def write_report(session: Path | str, out: Path | str | None = None) -> Path:
+    """Write the plots and summary.md of a session folder; returns summary.md's path.
+    Raises FileNotFoundError without telemetry.mcap, ValueError if it holds no ticks."""
+    folder = Path(session)
+    mcap = folder / "telemetry.mcap"
+    if not mcap.is_file():
+        raise FileNotFoundError(f"{folder}: no telemetry.mcap (not a session folder?)")
+    out = prepare_output(out if out else folder / "report", "--out")
+    s = _read_session(folder, mcap)
+    _plot_errors(s, out)
+    h, fc_err, forecast_png = _plot_forecast(s, out)
+    _plot_timing(s, out)
     summary = out / "summary.md"
-    summary.write_text("\n".join(lines))
+    summary.write_text("\n".join(_summary_head(s) + _summary_rest(s, h, fc_err, forecast_png)))
     return summary
