@@ -61,6 +61,107 @@ def _moved(frames: SceneFrames, i: int, ids: np.ndarray, tol: float = 1e-6) -> b
                 or np.max(np.abs(frames.xquat[i][ids] - frames.xquat[i - 1][ids]), initial=0.0) > tol)
 
 
+def _add_workspace(sc: Any, workspace: Any, hover: tuple[float, float, float], yaw: float) -> None:
+    """The workspace cloud (at most WORKSPACE_POINTS points, coloured by density) at the arm base's
+    pose for the hover pose `hover` [m] and `yaw` [rad]."""
+    from amc.control.frames import arm_base_pose, euler_to_mat, mat_to_quat
+
+    origin, rot = arm_base_pose(np.asarray(hover, float), euler_to_mat(0.0, 0.0, float(yaw)))
+    pts, dens = np.asarray(workspace.points, np.float32), np.asarray(workspace.density, float)
+    if len(pts) > WORKSPACE_POINTS:   # a light cloud: the arm stays visible through it
+        keep = np.linspace(0, len(pts) - 1, WORKSPACE_POINTS).astype(int)
+        pts, dens = pts[keep], dens[keep]
+    dn = (dens - dens.min()) / max(1e-12, float(np.ptp(dens)))
+    cols = (np.stack([0.55 + 0.45 * dn, 0.75 - 0.35 * dn, 1.0 - 0.6 * dn], axis=1) * 255).astype(np.uint8)
+    sc.add_point_cloud("/workspace", points=pts, colors=cols,
+                       point_size=0.002, point_shape="circle", position=tuple(float(v) for v in origin),
+                       wxyz=tuple(float(v) for v in mat_to_quat(rot)))
+
+
+class _Playback:
+    """The scene's moving parts, re-posed frame by frame: the reference path, the UAV forecast, the
+    MPC's plan, the actual and desired end-effector and the end-effector's path so far."""
+
+    def __init__(self, sc: Any, frames: SceneFrames) -> None:
+        self.sc, self.frames = sc, frames
+        self.refs = list(frames.references)
+        self.ref_i = 0
+        self.h_ref: Any = None
+        if self.refs and self.refs[0][0] <= frames.t[0] + 1e-9:
+            self.h_ref = self._draw_ref(self.refs[0][1])
+            self.ref_i = 1
+        f0 = np.asarray(frames.forecast[0], np.float32)
+        self.h_fc = sc.add_point_cloud("/uav_forecast", points=f0, colors=(255, 140, 0), point_size=0.008,
+                                       point_shape="circle")
+        p0 = frames.plan[0] if len(frames.plan) and len(frames.plan[0]) else frames.ee[0][None, :]
+        self.h_plan = sc.add_point_cloud("/mpc/plan", points=np.asarray(p0, np.float32), colors=(20, 170, 60),
+                                         point_size=0.004, point_shape="circle")
+        self.h_ee = sc.add_icosphere("/ee/actual", radius=0.006, color=(30, 90, 220), position=tuple(frames.ee[0]))
+        self.h_des = sc.add_icosphere("/ee/desired", radius=0.006, color=(220, 40, 40), opacity=0.6,
+                                      position=tuple(frames.ee_ref[0]))
+        self.h_trail = sc.add_line_segments("/trajectories/actual/current", points=_segments(frames.ee[0][None, :]),
+                                            colors=(30, 90, 220), thickness=2.0, thickness_units="screen")
+        self.per_piece = max(2, int(round(TRAIL_SECONDS * SCENE_HZ)))
+        self.piece_start, self.pieces = 0, 0
+
+    def _draw_ref(self, points: np.ndarray) -> Any:
+        return self.sc.add_line_segments("/trajectories/reference", points=_segments(points), colors=(220, 40, 40),
+                                         thickness=1.5, thickness_units="screen")
+
+    def update_reference(self, i: int) -> None:
+        """Redraw the reference path for each change recorded up to frame i."""
+        while self.ref_i < len(self.refs) and self.refs[self.ref_i][0] <= self.frames.t[i] + 1e-9:
+            if self.h_ref is not None:
+                self.h_ref.remove()
+            self.h_ref = self._draw_ref(self.refs[self.ref_i][1])
+            self.ref_i += 1
+
+    def update_markers(self, i: int) -> None:
+        """Frame i's end-effector, desired point, forecast, plan and path so far."""
+        frames = self.frames
+        self.h_ee.position = tuple(float(v) for v in frames.ee[i])
+        self.h_des.position = tuple(float(v) for v in frames.ee_ref[i])
+        self.h_fc.points = np.asarray(frames.forecast[i], np.float32)
+        if i < len(frames.plan) and len(frames.plan[i]):
+            self.h_plan.points = np.asarray(frames.plan[i], np.float32)
+        if i - self.piece_start + 1 >= self.per_piece:   # the path so far grows in fixed pieces
+            self.sc.add_line_segments(f"/trajectories/actual/p{self.pieces:05d}",
+                                      points=_segments(np.asarray(frames.ee[self.piece_start:i + 1])),
+                                      colors=(30, 90, 220), thickness=2.0, thickness_units="screen")
+            self.pieces += 1
+            self.piece_start = i
+            self.h_trail.points = _segments(np.asarray(frames.ee[i:i + 1]))
+        elif i > self.piece_start:
+            self.h_trail.points = _segments(np.asarray(frames.ee[self.piece_start:i + 1]))
+
+
+def _serialize_scene(server: Any, model: Any, frames: SceneFrames, workspace: Any,
+                     hover: tuple[float, float, float], yaw: float) -> bytes:
+    """Build the scene on `server` and serialize every frame, with sleeps of simulated time [s]."""
+    from amc.console.record.scene import BodyScene
+
+    sc = server.scene
+    server.initial_camera.position = (1.25, -1.15, 1.3)
+    server.initial_camera.look_at = (0.2, 0.0, 0.85)
+    sc.add_grid("/grid", width=8.0, height=8.0, cell_size=0.25, section_size=1.0, position=(0.0, 0.0, 0.001))
+    bodies = BodyScene(sc, model, frames.xpos[0], frames.xquat[0], root="/mujoco")
+    if workspace is not None:
+        _add_workspace(sc, workspace, hover, yaw)
+    playback = _Playback(sc, frames)
+    ser = server.get_scene_serializer()
+    static_ids = np.nonzero(np.asarray(model.body_weldid) == 0)[0]   # bodies welded to the world
+    for i in range(len(frames.t)):
+        if i > 0:
+            ser.insert_sleep(max(0.0, frames.t[i] - frames.t[i - 1]))
+        with server.atomic():
+            playback.update_reference(i)
+            if i > 0 and _moved(frames, i, static_ids):   # e.g. the operator moved the hole
+                bodies.refresh_static(model, frames.xpos[i], frames.xquat[i])
+            bodies.update(frames.xpos[i], frames.xquat[i])
+            playback.update_markers(i)
+    return ser.serialize()
+
+
 def write_scene(path: Path | str, model: Any, frames: SceneFrames, workspace: Any = None,
                 hover: tuple[float, float, float] = (0.0, 0.0, 1.0), yaw: float = 0.0) -> Path:
     """Write scene.viser from recorded frames: the MuJoCo bodies (batched, console/record/scene.py; the
@@ -77,86 +178,13 @@ def write_scene(path: Path | str, model: Any, frames: SceneFrames, workspace: An
     """
     import viser
 
-    from amc.console.record.scene import BodyScene
-
     path = Path(path)
     with contextlib.redirect_stdout(io.StringIO()):   # viser prints a banner whatever `verbose` says
         server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
-        sc = server.scene
-        n = len(frames.t)
-        if n == 0:
+        if len(frames.t) == 0:
             raise ValueError("no scene frames recorded")
-        server.initial_camera.position = (1.25, -1.15, 1.3)
-        server.initial_camera.look_at = (0.2, 0.0, 0.85)
-        sc.add_grid("/grid", width=8.0, height=8.0, cell_size=0.25, section_size=1.0, position=(0.0, 0.0, 0.001))
-        bodies = BodyScene(sc, model, frames.xpos[0], frames.xquat[0], root="/mujoco")
-        if workspace is not None:
-            from amc.control.frames import arm_base_pose, euler_to_mat, mat_to_quat
-
-            origin, rot = arm_base_pose(np.asarray(hover, float), euler_to_mat(0.0, 0.0, float(yaw)))
-            pts, dens = np.asarray(workspace.points, np.float32), np.asarray(workspace.density, float)
-            if len(pts) > WORKSPACE_POINTS:   # a light cloud: the arm stays visible through it
-                keep = np.linspace(0, len(pts) - 1, WORKSPACE_POINTS).astype(int)
-                pts, dens = pts[keep], dens[keep]
-            dn = (dens - dens.min()) / max(1e-12, float(np.ptp(dens)))
-            cols = (np.stack([0.55 + 0.45 * dn, 0.75 - 0.35 * dn, 1.0 - 0.6 * dn], axis=1) * 255).astype(np.uint8)
-            sc.add_point_cloud("/workspace", points=pts, colors=cols,
-                               point_size=0.002, point_shape="circle", position=tuple(float(v) for v in origin),
-                               wxyz=tuple(float(v) for v in mat_to_quat(rot)))
-        refs = list(frames.references)
-        ref_i = 0
-        h_ref = None
-
-        def draw_ref(points: np.ndarray) -> Any:
-            return sc.add_line_segments("/trajectories/reference", points=_segments(points), colors=(220, 40, 40),
-                                        thickness=1.5, thickness_units="screen")
-
-        if refs and refs[0][0] <= frames.t[0] + 1e-9:
-            h_ref = draw_ref(refs[0][1])
-            ref_i = 1
-        f0 = np.asarray(frames.forecast[0], np.float32)
-        h_fc = sc.add_point_cloud("/uav_forecast", points=f0, colors=(255, 140, 0), point_size=0.008,
-                                  point_shape="circle")
-        p0 = frames.plan[0] if len(frames.plan) and len(frames.plan[0]) else frames.ee[0][None, :]
-        h_plan = sc.add_point_cloud("/mpc/plan", points=np.asarray(p0, np.float32), colors=(20, 170, 60),
-                                    point_size=0.004, point_shape="circle")
-        h_ee = sc.add_icosphere("/ee/actual", radius=0.006, color=(30, 90, 220), position=tuple(frames.ee[0]))
-        h_des = sc.add_icosphere("/ee/desired", radius=0.006, color=(220, 40, 40), opacity=0.6,
-                                 position=tuple(frames.ee_ref[0]))
-        h_trail = sc.add_line_segments("/trajectories/actual/current", points=_segments(frames.ee[0][None, :]),
-                                       colors=(30, 90, 220), thickness=2.0, thickness_units="screen")
-        ser = server.get_scene_serializer()
-        static_ids = np.nonzero(np.asarray(model.body_weldid) == 0)[0]   # bodies welded to the world
-        per_piece = max(2, int(round(TRAIL_SECONDS * SCENE_HZ)))
-        piece_start, pieces = 0, 0
-        for i in range(n):
-            if i > 0:
-                ser.insert_sleep(max(0.0, frames.t[i] - frames.t[i - 1]))
-            with server.atomic():
-                while ref_i < len(refs) and refs[ref_i][0] <= frames.t[i] + 1e-9:
-                    if h_ref is not None:
-                        h_ref.remove()
-                    h_ref = draw_ref(refs[ref_i][1])
-                    ref_i += 1
-                if i > 0 and _moved(frames, i, static_ids):   # e.g. the operator moved the hole
-                    bodies.refresh_static(model, frames.xpos[i], frames.xquat[i])
-                bodies.update(frames.xpos[i], frames.xquat[i])
-                h_ee.position = tuple(float(v) for v in frames.ee[i])
-                h_des.position = tuple(float(v) for v in frames.ee_ref[i])
-                h_fc.points = np.asarray(frames.forecast[i], np.float32)
-                if i < len(frames.plan) and len(frames.plan[i]):
-                    h_plan.points = np.asarray(frames.plan[i], np.float32)
-                if i - piece_start + 1 >= per_piece:   # the path so far grows in fixed pieces
-                    sc.add_line_segments(f"/trajectories/actual/p{pieces:05d}",
-                                         points=_segments(np.asarray(frames.ee[piece_start:i + 1])),
-                                         colors=(30, 90, 220), thickness=2.0, thickness_units="screen")
-                    pieces += 1
-                    piece_start = i
-                    h_trail.points = _segments(np.asarray(frames.ee[i:i + 1]))
-                elif i > piece_start:
-                    h_trail.points = _segments(np.asarray(frames.ee[piece_start:i + 1]))
-        data = ser.serialize()
+        data = _serialize_scene(server, model, frames, workspace, hover, yaw)
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()
