@@ -225,6 +225,86 @@ def _support_grid(feasible: np.ndarray, voxel: float) -> tuple[np.ndarray, np.nd
     return lo, near
 
 
+def _check_fit_inputs(feasible: np.ndarray, rejected: np.ndarray, required: np.ndarray, normals: np.ndarray,
+                      lengths: dict[str, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`fit_safe_region`'s inputs checked: feasible (M, 3), rejected (L, 3), required (R, 3) [m] and
+    the normals (m, 3), normalised; `lengths` [m] each within its range. Raises WorkspaceError."""
+    feasible = _check_points("feasible", feasible, min_rows=10)
+    rejected = _check_points("rejected", rejected)
+    required = _check_points("required", required, min_rows=1)
+    for name, lo, hi in (("d0", 0.0, 0.05), ("voxel", 0.005, 0.1), ("clearance", 0.0, 0.05),
+                         ("overshoot", 0.0, 0.05), ("step", 0.001, 0.05)):
+        value = lengths[name]
+        if not lo <= float(value) <= hi:
+            raise WorkspaceError(name, value, f"must be in [{lo}, {hi}] m")
+    a = np.asarray(normals, float)
+    if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] < 4:
+        raise WorkspaceError("normals", f"array of shape {a.shape}", "must have shape (m, 3) with m >= 4")
+    return feasible, rejected, required, a / np.linalg.norm(a, axis=1, keepdims=True)
+
+
+class _SafetyCheck:
+    """What a candidate polytope A p <= b (A fixed, b varied) must satisfy in `fit_safe_region`.
+
+    Obstacles: rejected samples, kept `clearance` [m] outside, and unsupported cells of the support
+    grid, kept outside; the grid's empty border shell encloses the samples, so it stops every face."""
+
+    def __init__(self, feasible: np.ndarray, rejected: np.ndarray, a: np.ndarray, voxel: float,
+                 clearance: float, overshoot: float) -> None:
+        self.a, self.voxel, self.clearance, self.overshoot = a, voxel, clearance, overshoot
+        self.grid_lo, self.near = _support_grid(feasible, voxel)
+        holes = self.grid_lo + voxel * (np.argwhere(~self.near) + 0.5)
+        self.proj = np.vstack([rejected, holes]) @ a.T
+        """Every obstacle projected on every normal, shape (L + holes, m) [m]."""
+        self.keep = np.concatenate([np.full(rejected.shape[0], clearance), np.zeros(holes.shape[0])])
+        self.n_rej = rejected.shape[0]
+        self.dirs = _sphere_directions(2000)
+        self.hull = np.max(feasible @ self.dirs.T, axis=0) + overshoot
+
+    def violation(self, b: np.ndarray) -> str | None:
+        """Why the polytope with offsets b [m], shape (m,), is not safe, or None if it is."""
+        inside = np.max(self.proj - b, axis=1) <= self.keep
+        if inside[:self.n_rej].any():
+            return f"a rejected sample lies within {self.clearance} m of it"
+        if inside[self.n_rej:].any():
+            return "part of it has no feasible sample nearby"
+        if np.any(polytope_vertices(SafeRegion(A=self.a, b=b)) @ self.dirs.T > self.hull):
+            return f"it reaches more than {self.overshoot} m past the convex hull of the feasible samples"
+        return None
+
+    def check_supported(self, required: np.ndarray) -> None:
+        """Raise WorkspaceError unless every required point [m], shape (R, 3), has a feasible sample nearby."""
+        cell = np.floor((required - self.grid_lo) / self.voxel).astype(int)
+        ok = np.all((cell >= 0) & (cell < self.near.shape), axis=1)
+        ok[ok] = self.near[tuple(cell[ok].T)]
+        if not ok.all():
+            raise WorkspaceError("required", required[~ok][0].round(4).tolist(),
+                                 f"is outside the sampled workspace (no feasible sample within {2 * self.voxel:g} m)")
+
+
+def _grow_faces(check: _SafetyCheck, b: np.ndarray, step: float) -> np.ndarray:
+    """Push the faces outwards in turn, `step` [m] at a time, while the polytope stays safe; the
+    final offsets [m], shape (m,)."""
+    limit = check.proj[check.n_rej:].max(axis=0)   # the grid's border shell, per face [m]
+    moving = np.ones(b.shape[0], bool)
+    while moving.any():
+        for i in np.flatnonzero(moving):
+            trial = b.copy()
+            trial[i] += step
+            if trial[i] <= limit[i] and check.violation(trial) is None:
+                b = trial
+            else:
+                moving[i] = False
+    return b
+
+
+def _without_redundant_faces(a: np.ndarray, b: np.ndarray) -> SafeRegion:
+    """The polytope A p <= b without the faces that touch none of its vertices."""
+    verts = polytope_vertices(SafeRegion(A=a, b=b))
+    active = np.any(np.abs(verts @ a.T - b) < 1e-9, axis=0)
+    return SafeRegion(A=a[active].copy(), b=b[active].copy())
+
+
 def fit_safe_region(feasible: np.ndarray, rejected: np.ndarray, required: np.ndarray, d0: float = D0,
                     normals: np.ndarray = FACE_NORMALS, voxel: float = 0.02, clearance: float = 0.01,
                     overshoot: float = 0.01, step: float = 0.005) -> SafeRegion:
@@ -258,65 +338,16 @@ def fit_safe_region(feasible: np.ndarray, rejected: np.ndarray, required: np.nda
     Raises:
         WorkspaceError: on bad input, or if the operating points are not inside sampled safe space.
     """
-    feasible = _check_points("feasible", feasible, min_rows=10)
-    rejected = _check_points("rejected", rejected)
-    required = _check_points("required", required, min_rows=1)
-    for name, value, lo, hi in (("d0", d0, 0.0, 0.05), ("voxel", voxel, 0.005, 0.1),
-                                ("clearance", clearance, 0.0, 0.05), ("overshoot", overshoot, 0.0, 0.05),
-                                ("step", step, 0.001, 0.05)):
-        if not lo <= float(value) <= hi:
-            raise WorkspaceError(name, value, f"must be in [{lo}, {hi}] m")
-    a = np.asarray(normals, float)
-    if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] < 4:
-        raise WorkspaceError("normals", f"array of shape {a.shape}", "must have shape (m, 3) with m >= 4")
-    a = a / np.linalg.norm(a, axis=1, keepdims=True)
-
-    # obstacles: rejected samples, kept `clearance` outside, and unsupported cells, kept outside;
-    # the grid's empty border shell encloses the samples, so it stops every face.
-    grid_lo, near = _support_grid(feasible, voxel)
-    holes = grid_lo + voxel * (np.argwhere(~near) + 0.5)
-    proj = np.vstack([rejected, holes]) @ a.T
-    keep = np.concatenate([np.full(rejected.shape[0], clearance), np.zeros(holes.shape[0])])
-    n_rej = rejected.shape[0]
-
-    dirs = _sphere_directions(2000)
-    hull = np.max(feasible @ dirs.T, axis=0) + overshoot
-
-    def violation(b: np.ndarray) -> str | None:
-        inside = np.max(proj - b, axis=1) <= keep
-        if inside[:n_rej].any():
-            return f"a rejected sample lies within {clearance} m of it"
-        if inside[n_rej:].any():
-            return "part of it has no feasible sample nearby"
-        if np.any(polytope_vertices(SafeRegion(A=a, b=b)) @ dirs.T > hull):
-            return f"it reaches more than {overshoot} m past the convex hull of the feasible samples"
-        return None
-
-    cell = np.floor((required - grid_lo) / voxel).astype(int)
-    ok = np.all((cell >= 0) & (cell < near.shape), axis=1)
-    ok[ok] = near[tuple(cell[ok].T)]
-    if not ok.all():
-        raise WorkspaceError("required", required[~ok][0].round(4).tolist(),
-                             f"is outside the sampled workspace (no feasible sample within {2 * voxel:g} m)")
+    lengths = {"d0": d0, "voxel": voxel, "clearance": clearance, "overshoot": overshoot, "step": step}
+    feasible, rejected, required, a = _check_fit_inputs(feasible, rejected, required, normals, lengths)
+    check = _SafetyCheck(feasible, rejected, a, voxel, clearance, overshoot)
+    check.check_supported(required)
     b = np.max(required @ a.T, axis=0) + d0
-    reason = violation(b)
+    reason = check.violation(b)
     if reason is not None:
         raise WorkspaceError("required", f"{required.shape[0]} operating points",
                              f"no safe region holds them {d0} m inside: {reason}")
-    limit = proj[n_rej:].max(axis=0)
-    moving = np.ones(a.shape[0], bool)
-    while moving.any():
-        for i in np.flatnonzero(moving):
-            trial = b.copy()
-            trial[i] += step
-            if trial[i] <= limit[i] and violation(trial) is None:
-                b = trial
-            else:
-                moving[i] = False
-    region = SafeRegion(A=a, b=b)
-    verts = polytope_vertices(region)
-    active = np.any(np.abs(verts @ a.T - b) < 1e-9, axis=0)
-    return SafeRegion(A=a[active].copy(), b=b[active].copy())
+    return _without_redundant_faces(a, _grow_faces(check, b, step))
 
 
 # ----------------------------------------------------------------------------- bundle and cache
