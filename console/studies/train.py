@@ -285,6 +285,76 @@ def _true_rpy(quat: np.ndarray) -> np.ndarray:
     return np.array([mat_to_euler(quat_to_mat(q)) for q in quat])
 
 
+def _forecast_ticks(f: Flight, train_stride: int, hmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per tick of the flight: its stage index, int (n,); whether it is in a training stage, bool
+    (n,); whether a forecast of `hmax` steps is made and scored there, bool (n,)."""
+    n = len(f)
+    stage = f.stage_index()
+    usable = f.usable() & (np.arange(n) + hmax < n)
+    is_train = np.isin(stage, [STAGE_RATES.index(r) for r in TRAIN_RATES])
+    ask = usable & (~is_train | (np.arange(n) % train_stride == 0))
+    return stage, is_train, ask
+
+
+def _replay(pred: Predictor, meas: list[Measurement], ask: np.ndarray, progress: Callable[[str, float, float], None] | None,
+            label: str, done: int, total: int) -> tuple[np.ndarray, np.ndarray]:
+    """Update `pred` on every measurement and forecast max(EVAL_HORIZONS) steps where `ask` (bool
+    (n,)) is set. Returns the forecasts at EVAL_HORIZONS: positions [m] and roll/pitch/yaw [rad],
+    each shape (asked ticks, len(EVAL_HORIZONS), 3)."""
+    hmax = max(EVAL_HORIZONS)
+    rows = np.array(EVAL_HORIZONS) - 1
+    pred.reset(meas[0])
+    n_ask = int(np.count_nonzero(ask))
+    fc_pos = np.empty((n_ask, len(rows), 3))
+    fc_rpy = np.empty((n_ask, len(rows), 3))
+    j = 0
+    for i in range(len(meas)):
+        pred.update(meas[i])
+        if ask[i]:
+            fc = pred.forecast(hmax)
+            fc_pos[j] = fc.pos[rows]
+            fc_rpy[j] = [mat_to_euler(fc.rot[r]) for r in rows]
+            j += 1
+        if progress is not None and i % 5000 == 0:
+            progress(label, done + i, total)
+    return fc_pos, fc_rpy
+
+
+def _forecast_errors(fc_pos: np.ndarray, fc_rpy: np.ndarray, idx: np.ndarray, true_pos: np.ndarray,
+                     true_rpy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Absolute per-axis errors of forecasts made at ticks `idx` (K,) (`_replay`'s arrays) against
+    the true positions [m] and roll/pitch/yaw [rad], shape (n, 3): [mm] and [deg] (angles wrapped),
+    each shape (K, len(EVAL_HORIZONS), 3)."""
+    tgt = idx[:, None] + np.array(EVAL_HORIZONS)[None, :]
+    e_pos = np.abs(fc_pos - true_pos[tgt]) * 1000.0
+    d_rpy = fc_rpy - true_rpy[tgt]
+    e_rpy = np.degrees(np.abs((d_rpy + math.pi) % (2 * math.pi) - math.pi))
+    return e_pos, e_rpy
+
+
+def _score_groups(stage: np.ndarray, is_train: np.ndarray) -> dict[str, np.ndarray]:
+    """Which scored ticks (stage index and training flag, shape (K,)) belong to each group: 'train',
+    'test' and one per stage rate, bool (K,) each."""
+    groups = {"train": is_train, "test": ~is_train}
+    for k, rate in enumerate(STAGE_RATES):
+        groups[f"{rate:g}"] = stage == k
+    return groups
+
+
+def _mean_scores(sums: dict[str, dict[str, list[Any]]]) -> dict[str, Any]:
+    """`evaluate`'s result from the per-group sums [position error mm, angle error deg, count]."""
+    out: dict[str, Any] = {}
+    for name, acc in sums.items():
+        out[name] = {}
+        for g, (sp, sr, c) in acc.items():
+            if c == 0:
+                continue
+            out[name][g] = {"pos_mm": {str(h): (sp[j] / c).round(6).tolist() for j, h in enumerate(EVAL_HORIZONS)},
+                            "rpy_deg": {str(h): (sr[j] / c).round(6).tolist() for j, h in enumerate(EVAL_HORIZONS)},
+                            "count": c}
+    return out
+
+
 def evaluate(flights: list[Flight], builders: dict[str, Callable[[], Predictor]], train_stride: int = 5,
              progress: Callable[[str, float, float], None] | None = None) -> dict[str, Any]:
     """Replay every pass through each predictor and score its forecasts against the true pose.
@@ -296,62 +366,30 @@ def evaluate(flights: list[Flight], builders: dict[str, Callable[[], Predictor]]
         {predictor: {group: {"pos_mm": {h: [x, y, z]}, "rpy_deg": {h: [r, p, y]}, "count": n}}}
         with groups 'train', 'test' and one per stage rate ('0', '0.2', ...).
     """
-    hmax = max(EVAL_HORIZONS)
-    rows = np.array(EVAL_HORIZONS) - 1
+    n_rows = len(EVAL_HORIZONS)
     sums: dict[str, dict[str, list[Any]]] = {}
     total = sum(len(f) for f in flights) * len(builders)
     done = 0
     for f in flights:
-        n = len(f)
-        stage = f.stage_index()
-        usable = f.usable() & (np.arange(n) + hmax < n)
-        is_train = np.isin(stage, [STAGE_RATES.index(r) for r in TRAIN_RATES])
-        ask = usable & (~is_train | (np.arange(n) % train_stride == 0))
+        stage, is_train, ask = _forecast_ticks(f, train_stride, max(EVAL_HORIZONS))
         true_pos = f.arrays["true_pos"]
         true_rpy = _true_rpy(f.arrays["true_quat"])
-        meas = [f.measurement(i) for i in range(n)]
+        meas = [f.measurement(i) for i in range(len(f))]
+        idx = np.nonzero(ask)[0]
+        groups = _score_groups(stage[idx], is_train[idx])
         for name, build in builders.items():
-            pred = build()
-            pred.reset(meas[0])
-            idx = np.nonzero(ask)[0]
-            fc_pos = np.empty((len(idx), len(rows), 3))
-            fc_rpy = np.empty((len(idx), len(rows), 3))
-            j = 0
-            for i in range(n):
-                pred.update(meas[i])
-                if ask[i]:
-                    fc = pred.forecast(hmax)
-                    fc_pos[j] = fc.pos[rows]
-                    fc_rpy[j] = [mat_to_euler(fc.rot[r]) for r in rows]
-                    j += 1
-                if progress is not None and i % 5000 == 0:
-                    progress(f"evaluate {name} ({f.plane})", done + i, total)
-            done += n
-            tgt = idx[:, None] + np.array(EVAL_HORIZONS)[None, :]
-            e_pos = np.abs(fc_pos - true_pos[tgt]) * 1000.0
-            d_rpy = fc_rpy - true_rpy[tgt]
-            e_rpy = np.degrees(np.abs((d_rpy + math.pi) % (2 * math.pi) - math.pi))
-            groups = {"train": is_train[idx], "test": ~is_train[idx]}
-            for k, rate in enumerate(STAGE_RATES):
-                groups[f"{rate:g}"] = stage[idx] == k
+            fc_pos, fc_rpy = _replay(build(), meas, ask, progress, f"evaluate {name} ({f.plane})", done, total)
+            done += len(f)
+            e_pos, e_rpy = _forecast_errors(fc_pos, fc_rpy, idx, true_pos, true_rpy)
             acc = sums.setdefault(name, {})
             for g, sel in groups.items():
-                a = acc.setdefault(g, [np.zeros((len(rows), 3)), np.zeros((len(rows), 3)), 0])
+                a = acc.setdefault(g, [np.zeros((n_rows, 3)), np.zeros((n_rows, 3)), 0])
                 a[0] += e_pos[sel].sum(axis=0)
                 a[1] += e_rpy[sel].sum(axis=0)
                 a[2] += int(sel.sum())
     if progress is not None:
         progress("evaluate", total, total)
-    out: dict[str, Any] = {}
-    for name, acc in sums.items():
-        out[name] = {}
-        for g, (sp, sr, c) in acc.items():
-            if c == 0:
-                continue
-            out[name][g] = {"pos_mm": {str(h): (sp[j] / c).round(6).tolist() for j, h in enumerate(EVAL_HORIZONS)},
-                            "rpy_deg": {str(h): (sr[j] / c).round(6).tolist() for j, h in enumerate(EVAL_HORIZONS)},
-                            "count": c}
-    return out
+    return _mean_scores(sums)
 
 
 def default_builders(model: ESNModel, dt: float, rls: ESNRLSConfig = ESNRLSConfig()) -> dict[str, Callable[[], Predictor]]:
