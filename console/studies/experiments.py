@@ -49,69 +49,70 @@ from amc.console.studies.prediction_tables import prediction_study, table3, tabl
 __all__ = ["run_experiments", "main_experiments", "smoke_config"]
 
 # ---------------------------------------------------------------------------- the whole run
-def run_experiments(which: Sequence[str], cfg: ExperimentConfig, out: Path | str, log: Log | None = None) -> dict[str, Any]:
-    """Run the chosen tables, write tableN.md / tableN.csv, the figures and experiments.md +
-    results.json into `out`. Returns the tables' data."""
-    log = log or stderr_log()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    which = [w for w in TABLES if w in which]
-    t_start = time.perf_counter()
-    sections: list[str] = []
-    data: dict[str, Any] = {"config": asdict(cfg), "tables": {}, "files": [], "timings_s": {}}
-    files: list[Path] = []
+class _Results:
+    """What `run_experiments` writes into `out`, gathered table by table."""
 
-    def emit(name: str, result: tuple[str, list[str], list[list[Any]], dict[str, Any]]) -> None:
+    def __init__(self, out: Path, cfg: ExperimentConfig) -> None:
+        self.out = out
+        self.sections: list[str] = []
+        """Each table's Markdown, in experiments.md's order."""
+        self.data: dict[str, Any] = {"config": asdict(cfg), "tables": {}, "files": [], "timings_s": {}}
+        """results.json; timings_s are wall times [s]."""
+        self.files: list[Path] = []
+
+    def emit(self, name: str, result: tuple[str, list[str], list[list[Any]], dict[str, Any]]) -> None:
+        """Write table `name`'s .md and .csv from (markdown, CSV header, CSV rows, data)."""
         md, header, rows, d = result
-        (out / f"{name}.md").write_text(md + "\n")
-        write_csv(out / f"{name}.csv", header, rows)
-        files.extend([out / f"{name}.md", out / f"{name}.csv"])
-        sections.append(md)
-        data["tables"][name] = d
+        (self.out / f"{name}.md").write_text(md + "\n")
+        write_csv(self.out / f"{name}.csv", header, rows)
+        self.files.extend([self.out / f"{name}.md", self.out / f"{name}.csv"])
+        self.sections.append(md)
+        self.data["tables"][name] = d
 
-    if {"table3", "table4", "table5"} & set(which):
-        t0 = time.perf_counter()
-        study = prediction_study(cfg, bool({"table3", "table5"} & set(which)), log)
-        data["prediction_info"] = study["info"]
-        if study["learned"]:  # the fitted GPR / SVR, for `--set predictor.params.model_path=...` (not pickles)
-            (out / "models").mkdir(exist_ok=True)
-            for name, lm in study["learned"].items():
-                lm.save(out / "models" / f"{name}.npz")
-                files.append(out / "models" / f"{name}.npz")
-        if "table3" in which:
-            emit("table3", table3(study))
-        if "table4" in which:
-            emit("table4", table4(study))
-        if "table5" in which:
-            emit("table5", table5(study))
-        data["timings_s"]["tables_3_5"] = time.perf_counter() - t0
-    if "table6" in which:
-        t0 = time.perf_counter()
-        t6 = table6_runs(cfg, log)
-        emit("table6", table6(t6, cfg))
-        tel = t6["telemetry"]
-        if "setpoint" in tel and "proposed" in tel["setpoint"]:
-            files.append(fig6_forecast(tel["setpoint"]["proposed"], out / "fig6_forecast.png", cfg.figure_seconds))
-        if "setpoint" in tel:
-            files.append(fig7d_errors(tel["setpoint"], out / "fig7d_errors.png", "Experiment I (setpoint)"))
-        if "wind" in tel:
-            files.append(fig7d_errors(tel["wind"], out / "fig9c_errors_wind.png", "Experiment II (wind)"))
-        if "ellipse" in tel:
-            files.append(fig8_ellipse(tel["ellipse"], out / "fig8_ellipse.png", cfg.figure_seconds))
-        data["timings_s"]["table6"] = time.perf_counter() - t0
-    if "table7" in which:
-        t0 = time.perf_counter()
-        emit("table7", table7(table7_runs(cfg, log), cfg))
-        data["timings_s"]["table7"] = time.perf_counter() - t0
-    wall = time.perf_counter() - t_start
-    data["timings_s"]["total"] = wall
-    figs = [f.name for f in files if f.suffix == ".png"]
+
+def _prediction_tables(res: _Results, which: list[str], cfg: ExperimentConfig, log: Log) -> None:
+    """Tables III-V, from one prediction study, and the GPR / SVR models it fitted."""
+    study = prediction_study(cfg, bool({"table3", "table5"} & set(which)), log)
+    res.data["prediction_info"] = study["info"]
+    if study["learned"]:  # the fitted GPR / SVR, for `--set predictor.params.model_path=...` (not pickles)
+        (res.out / "models").mkdir(exist_ok=True)
+        for name, lm in study["learned"].items():
+            lm.save(res.out / "models" / f"{name}.npz")
+            res.files.append(res.out / "models" / f"{name}.npz")
+    if "table3" in which:
+        res.emit("table3", table3(study))
+    if "table4" in which:
+        res.emit("table4", table4(study))
+    if "table5" in which:
+        res.emit("table5", table5(study))
+
+
+def _table6_and_figures(res: _Results, cfg: ExperimentConfig, log: Log) -> None:
+    """Table VI and, from its flights' telemetry, figures 6, 7(d), 9(c) and 8."""
+    out = res.out
+    t6 = table6_runs(cfg, log)
+    res.emit("table6", table6(t6, cfg))
+    tel = t6["telemetry"]
+    if "setpoint" in tel and "proposed" in tel["setpoint"]:
+        res.files.append(fig6_forecast(tel["setpoint"]["proposed"], out / "fig6_forecast.png", cfg.figure_seconds))
+    if "setpoint" in tel:
+        res.files.append(fig7d_errors(tel["setpoint"], out / "fig7d_errors.png", "Experiment I (setpoint)"))
+    if "wind" in tel:
+        res.files.append(fig7d_errors(tel["wind"], out / "fig9c_errors_wind.png", "Experiment II (wind)"))
+    if "ellipse" in tel:
+        res.files.append(fig8_ellipse(tel["ellipse"], out / "fig8_ellipse.png", cfg.figure_seconds))
+
+
+def _experiments_head(res: _Results, which: list[str], cfg: ExperimentConfig, wall: float) -> str:
+    """experiments.md's head: the command, the wall time [s] (in total and per part), the figures."""
+    data = res.data
+    figs = [f.name for f in res.files if f.suffix == ".png"]
     info = data.get("prediction_info", {})
     extra = []
     if "same_as_shipped" in info:
         extra.append(f"The model fitted here is {'identical to' if info['same_as_shipped'] else 'different from'} "
                      "the shipped assets/esn_default.npz.")
-    head = "\n".join([
+    return "\n".join([
         "# Paper tables regenerated in simulation",
         "",
         f"`amc experiments {' '.join(which) if len(which) < len(TABLES) else 'all'}"
@@ -121,14 +122,41 @@ def run_experiments(which: Sequence[str], cfg: ExperimentConfig, out: Path | str
         "",
         "Figures: " + (", ".join(f"[{f}]({f})" for f in figs) if figs else "none (they come with table6)"),
     ])
-    (out / "experiments.md").write_text(head + "\n\n" + "\n\n".join(sections) + "\n")
-    files.append(out / "experiments.md")
-    data["files"] = [str(f) for f in files]
+
+
+def run_experiments(which: Sequence[str], cfg: ExperimentConfig, out: Path | str, log: Log | None = None) -> dict[str, Any]:
+    """Run the chosen tables, write tableN.md / tableN.csv, the figures and experiments.md +
+    results.json into `out`. Returns the tables' data."""
+    log = log or stderr_log()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    which = [w for w in TABLES if w in which]
+    t_start = time.perf_counter()
+    res = _Results(out, cfg)
+    timings = res.data["timings_s"]
+    if {"table3", "table4", "table5"} & set(which):
+        t0 = time.perf_counter()
+        _prediction_tables(res, which, cfg, log)
+        timings["tables_3_5"] = time.perf_counter() - t0
+    if "table6" in which:
+        t0 = time.perf_counter()
+        _table6_and_figures(res, cfg, log)
+        timings["table6"] = time.perf_counter() - t0
+    if "table7" in which:
+        t0 = time.perf_counter()
+        res.emit("table7", table7(table7_runs(cfg, log), cfg))
+        timings["table7"] = time.perf_counter() - t0
+    wall = time.perf_counter() - t_start
+    timings["total"] = wall
+    head = _experiments_head(res, which, cfg, wall)
+    (out / "experiments.md").write_text(head + "\n\n" + "\n\n".join(res.sections) + "\n")
+    res.files.append(out / "experiments.md")
+    res.data["files"] = [str(f) for f in res.files]
     from amc.console.run.runner import json_safe
 
-    (out / "results.json").write_text(json.dumps(json_safe(data), indent=1, default=str) + "\n")
+    (out / "results.json").write_text(json.dumps(json_safe(res.data), indent=1, default=str) + "\n")
     log(f"done in {wall:.0f} s -> {out}")
-    return data
+    return res.data
 
 
 def main_experiments(which: str = "all", quick: bool = False, out: str | None = None, seeds: int | None = None) -> int:
