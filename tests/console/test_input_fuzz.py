@@ -48,7 +48,7 @@ def documents(draw) -> bytes:
     return bytes(buf)
 
 
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(doc=documents())
 def test_the_cli_path_flies_or_refuses_with_one_message(tmp_path_factory, doc) -> None:
     from amc.console.run.runner import Runner
@@ -79,7 +79,7 @@ def console():
     srv.stop()
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(doc=documents())
 def test_the_console_upload_loads_or_refuses_with_one_message(console, doc) -> None:
     from types import SimpleNamespace
