@@ -15,7 +15,7 @@
     amc recording repair SESSION      give a recording cut short by a kill its MCAP summary back
 
 Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted (diverged),
-4 the run flew but its --record recording failed (metrics.json and telemetry.npz are complete).
+5 the run flew but its --record recording failed (metrics.json and telemetry.npz are complete).
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ __all__ = ["main"]
 EXIT_OK = 0
 EXIT_INVALID = 2
 EXIT_ABORTED = 3
-EXIT_RECORDING = 4
+EXIT_RECORDING = 5
 
 
 class _Parser(argparse.ArgumentParser):

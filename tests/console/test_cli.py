@@ -148,7 +148,7 @@ def test_bad_options_exit_2_naming_the_field(tmp_path: Path, capsys, argv: list[
     assert expected in capsys.readouterr().err
 
 
-def test_a_run_whose_recording_failed_exits_4_with_its_metrics(tmp_path: Path, capsys, monkeypatch) -> None:
+def test_a_run_whose_recording_failed_exits_5_with_its_metrics(tmp_path: Path, capsys, monkeypatch) -> None:
     """The flight is kept (metrics.json, telemetry.npz) but the exit status says the recording
     is not whole. The failure is injected where the recorder reports it (a full disk at stop)."""
     from amc.console.record.recorder import SessionRecorder
@@ -164,7 +164,7 @@ def test_a_run_whose_recording_failed_exits_4_with_its_metrics(tmp_path: Path, c
     code = main(["run", "setpoint", "--duration", "0.5", "--quiet", "--out", str(tmp_path / "o"),
                  "--record", str(tmp_path / "r")])
     err = capsys.readouterr().err
-    assert code == 4 and "recording failed: OSError: [Errno 28] No space left on device" in err
+    assert code == 5 and "recording failed: OSError: [Errno 28] No space left on device" in err
     m = json.loads((tmp_path / "o" / "metrics.json").read_text())
     assert m["status"] == "ok" and "No space left" in m["recording_error"]
     assert (tmp_path / "o" / "telemetry.npz").is_file()
