@@ -12,7 +12,8 @@
     amc train [--stage-seconds S] [--seed N] [--out FILE]   fit the ESN/AR predictor model (paper IV-A)
     amc experiments [table3..table7|all] [--quick] [--out DIR] [--seeds N]   the paper's tables + figures
 
-Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted (diverged).
+Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted (diverged),
+4 run degraded (the supervisor had to hold the arm, or the UAV tilted beyond 30 deg).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ __all__ = ["main"]
 EXIT_OK = 0
 EXIT_INVALID = 2
 EXIT_ABORTED = 3
+EXIT_DEGRADED = 4
 
 
 class _Parser(argparse.ArgumentParser):
@@ -175,7 +177,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"{m['sim_time_s']:.1f} s sim at {m['realtime_factor']:.1f}x real time -> {out}")
     if m["status"] != "ok":
         print(line + f"  ({m.get('reason', '')})")
-        return EXIT_ABORTED
+        return EXIT_DEGRADED if m["status"] == "degraded" else EXIT_ABORTED
     print(line)
     return EXIT_OK
 

@@ -19,8 +19,9 @@ encoders) and the reference window, never the simulator's truth. Every tick it d
 A trip replaces the controller's command by a synchronised, rate-limited joint motion (a cosine
 profile, peak rate `hold_rate`) from the measured joints to `hold_pose`, a folded pose whose
 centre of mass lies on the UAV's vertical axis (so the arm's weight puts no moment on the UAV and
-its inertia about the UAV is small), gripper command kept. `resume()` hands back to the
-controller, which is reset from the measurement of the next tick (no jump in the command).
+its inertia about the UAV is small), gripper command kept. `resume()` moves the arm back the
+same way to the joints that put the end-effector on the reference at nominal hover, then hands it
+to the controller, reset from that tick's measurement (no jump in the command).
 """
 
 from __future__ import annotations
@@ -70,9 +71,13 @@ class SupervisorConfig:
     """The safe envelope and the hold. A mission's `[supervisor]` table; `enabled = false` flies
     unsupervised (experiments).
 
-    The defaults are about three times the largest value measured on every shipped mission at
-    its defaults (README, "Supervisor"), and below what the unstable settings of issue 13 reach
-    before the vehicle is lost.
+    The defaults sit above the largest values measured on the shipped missions at their defaults
+    (40 s each; README, "Supervisor") and below what the unstable settings of issue 13 reach
+    before the vehicle is lost: end-effector error 14 mm with the MPC, 64 mm with the baselines in
+    the wind, 120 mm with the uncompensated joint hold (-> 200 mm); joint rate 3.5 rad/s, in the
+    start transient (-> 4.5 rad/s, below the servos' 4.8 rad/s no-load speed, which the unstable
+    loops reach first); tilt 7 deg (-> 15 deg); 0.10 m from the hover point (-> 0.3 m); band RMS
+    6 mm with the MPC (-> 15 mm, at 1-8 Hz: the far-reach oscillation is 2.5 Hz).
     """
 
     enabled: bool = True
@@ -83,7 +88,7 @@ class SupervisorConfig:
     """How long the error must stay beyond `ee_error_max` to trip [s]."""
     joint_rate_max: float = 4.5
     """Measured joint rate (any joint) beyond which the arm is out of control [rad/s]."""
-    joint_rate_time: float = 0.05
+    joint_rate_time: float = 0.1
     """How long a joint rate must stay beyond `joint_rate_max` to trip [s]."""
     tilt_max: float = 15.0
     """UAV tilt (body z from the vertical) that trips at once [deg]."""

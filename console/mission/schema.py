@@ -16,6 +16,7 @@ Layout of a mission file (every table and key optional unless marked):
     [predictor]   name, [predictor.params]
     [metrics]     start, end       # metrics window [s]
     [autopilot] [sensors] [rotor_noise] [wind] [[wind.fans]] [[gain_schedule]] [servo]
+    [supervisor]  enabled = true, the safe envelope and the hold (amc.control.supervisor)
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from amc.control.frames import euler_to_mat, world_to_arm_base
 from amc.control.predict.learned import LEARNED_PREDICTORS
 from amc.control.reference.sequencer import PegInHoleRef
 from amc.control.reference.trajectories import REFERENCE_KINDS, CircleRef, EllipseRef, SetpointRef, WaypointsRef
+from amc.control.supervisor import SupervisorConfig
 from amc.control.validate import ControlConfigError
 from amc.sim.config import (
     AutopilotGains,
@@ -135,6 +137,8 @@ class Mission:
     """Relative error of the autopilot's nominal mass [-]."""
     scene: str = "lab.xml"
     """MJCF scene the sim loads: a file name in assets/ (e.g. lab_peg.xml for the peg-in-hole task)."""
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    """The failsafe's envelope and hold; `enabled = false` flies unsupervised (experiments)."""
 
     @property
     def metrics_end(self) -> float:

@@ -188,6 +188,7 @@ class SessionRecorder:
             self._mission0 = self._mission = runner.mission
             self._ctrl_name, self._pred_name = runner.controller_name, runner.predictor_name
             self._k_done = runner.telemetry.k
+            self._sup_seen = len(runner.supervisor.events)
             self._cap = 1024
             self._x = np.full((self._cap, 11), np.nan)
             self._obj: list[tuple[Any, str, str, str]] = []
@@ -315,6 +316,9 @@ class SessionRecorder:
                 self._obj.append((None, "-", runner.controller_name, runner.predictor_name))
             self._n = i + 1
             self.rows += 1
+            for e in runner.supervisor.events[self._sup_seen:]:   # trips and resumes of the failsafe
+                self._add_event(e.t, f"supervisor_{e.kind}", e.text, {"reason": e.reason, **e.values})
+            self._sup_seen = len(runner.supervisor.events)
             if runner.mission is not self._mission or runner.controller_name != self._ctrl_name \
                     or runner.predictor_name != self._pred_name:
                 self._detect_changes(runner)

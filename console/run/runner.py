@@ -24,14 +24,17 @@ from amc.control.estimation import MeasurementAdapter
 from amc.control.frames import mats_to_euler
 from amc.control.metrics import error_stats, tilt_deg
 from amc.control.predict.base import MAX_HORIZON, Predictor, PredictorContext
+from amc.control.supervisor import Supervisor
 from amc.control.types import ArmCommand, Forecast, Measurement, ReferenceWindow, SafeRegion
 from amc.control.validate import ControlConfigError
 from amc.sim.lab import Lab
 
-__all__ = ["Runner", "RunResult", "HORIZON", "json_safe", "write_metrics"]
+__all__ = ["Runner", "RunResult", "HORIZON", "DEGRADED_TILT_DEG", "json_safe", "write_metrics"]
 
 HORIZON = MAX_HORIZON
 """Reference window and forecast length handed to controllers (steps ahead); they use up to this."""
+DEGRADED_TILT_DEG = 30.0
+"""A run whose UAV tilted beyond this [deg] (anywhere in it) is `degraded`, not `ok`."""
 
 @dataclass
 class RunResult:
@@ -129,6 +132,11 @@ class Runner:
         pparams = mission.predictor.params if self.predictor_name == mission.predictor.name else {}
         self.predictor_params: dict[str, Any] = dict(pparams)
         self.predictor: Predictor = make_predictor(self.predictor_name, pparams, PredictorContext(dt=self.dt))
+        self.supervisor = Supervisor(mission.supervisor, self.dt, np.asarray(mission.hover), mission.yaw)
+        """The failsafe: takes the arm from the controller into a retracted hold when the flight
+        leaves its envelope (`supervisor.resume()` hands it back)."""
+        self.last_command: ArmCommand | None = None
+        """The command sent in the last tick (None before the first)."""
         attach = getattr(self.predictor, "attach", None)
         if attach is not None:  # analysis predictors that read the simulator (oracle): non-causal
             attach(self)
@@ -164,12 +172,16 @@ class Runner:
         if not self._started:
             self.predictor.reset(meas)
             self.controller.reset(meas, ref)
+            self.supervisor.reset(meas, ref)
             self._started = True
         self.predictor.update(meas)
         forecast = self.predictor.forecast(HORIZON)
         c0 = time.perf_counter_ns()
+        held = self.supervisor.check(meas, ref, self.last_command)   # None: the controller flies
+        if held is None and self.supervisor.take_resume():
+            self.controller.reset(meas, ref)
         try:
-            cmd: ArmCommand = self.controller.step(meas, ref, forecast)
+            cmd: ArmCommand = self.controller.step(meas, ref, forecast) if held is None else held
         except (ValueError, ControlConfigError, np.linalg.LinAlgError) as exc:
             self.abort(f"controller {self.controller_name} failed: {exc}")
             return False
@@ -287,8 +299,16 @@ class Runner:
                           "predictor": _percentiles(a["predictor_us"])},
         }
         out.update(self.prediction_errors(win))
+        out["supervisor"] = self.supervisor.report()
         if self.status != "ok":
             out["reason"] = self.reason
+        else:
+            degraded = [f"supervisor held the arm at {e.t:.2f} s: {e.text}" for e in self.supervisor.trips]
+            tilt_all = float(tilt_deg(a["uav_quat"]).max()) if len(t) else 0.0
+            if tilt_all > DEGRADED_TILT_DEG:
+                degraded.append(f"UAV tilt reached {tilt_all:.1f} deg > {DEGRADED_TILT_DEG:g} deg")
+            if degraded:
+                out["status"], out["reason"] = "degraded", "; ".join(degraded)
         out.update(self.controller.stats())
         out.update(self.predictor.stats())
         return out
