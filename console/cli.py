@@ -15,6 +15,7 @@
     amc recording repair SESSION      give a recording cut short by a kill its MCAP summary back
 
 Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted (diverged),
+4 run degraded (the supervisor had to hold the arm, or the UAV tilted beyond 30 deg),
 5 the run flew but its --record recording failed (metrics.json and telemetry.npz are complete).
 """
 
@@ -43,6 +44,7 @@ __all__ = ["main"]
 EXIT_OK = 0
 EXIT_INVALID = 2
 EXIT_ABORTED = 3
+EXIT_DEGRADED = 4
 EXIT_RECORDING = 5
 
 
@@ -209,7 +211,7 @@ def _print_run_summary(m: dict[str, Any], out: Path) -> int:
             f"{m['sim_time_s']:.1f} s sim at {m['realtime_factor']:.1f}x real time -> {out}")
     if m["status"] != "ok":
         print(line + f"  ({m.get('reason', '')})")
-        return EXIT_ABORTED
+        return EXIT_DEGRADED if m["status"] == "degraded" else EXIT_ABORTED
     print(line)
     return EXIT_OK
 

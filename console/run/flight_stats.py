@@ -68,6 +68,8 @@ class FlightStats:
         self.tilt_max = -math.inf
         self.tilt_sq = 0.0
         self.tilt_n = 0
+        self.run_tilt_max = 0.0
+        """Largest UAV tilt over every row, in the metrics window or not [deg]."""
         self.times = {name: LogHistogram() for name in TIMED}
         nh = len(PREDICTION_HORIZONS)
         self.pred_n = np.zeros(nh, dtype=np.int64)
@@ -79,6 +81,8 @@ class FlightStats:
     def fold(self, start: int, a: dict[str, np.ndarray]) -> None:
         """Fold in telemetry rows [start, start + len(a["t"])), the signals of one block."""
         m = self.mission
+        if len(a["t"]):
+            self.run_tilt_max = max(self.run_tilt_max, float(np.max(tilt_deg(a["uav_quat"]))))
         win = m.in_metrics_window(a["t"])
         nwin = int(win.sum())
         if nwin:
