@@ -42,6 +42,8 @@ from amc.console.live.handover import (
     switch_predictor,
 )
 from amc.console.live.targets import move_task_object, place_target, targets
+from amc.console.mission.envelope import check_controller_params, check_fan_speed
+from amc.console.mission.schema import MissionError
 from amc.control.reference.sequencer import PegInHoleRef
 from amc.control.reference.trajectories import SetpointRef
 
@@ -147,11 +149,19 @@ def _switch_predictor(s: Any, cmd: SwitchPredictor) -> None:
 
 
 def _update_mpc(s: Any, cmd: UpdateMPC) -> None:
-    s.mpc_config = mpc_config_with(s.mpc_config, dict(cmd.changes))
+    cfg = mpc_config_with(s.mpc_config, dict(cmd.changes))
+    refused = check_controller_params("mpc", dict(cmd.changes)) if s.mission.envelope else None
+    if refused is not None:
+        raise MissionError(*refused)
+    s.mpc_config = cfg
     s.set_mission(apply_mpc_config(s.runner, s.mission, s.mpc_config))
 
 
 def _fan(s: Any, cmd: SetFan) -> None:
+    known = 0 <= cmd.index < len(s.mission.wind.fans)      # an unknown fan: set_fan names it
+    refused = check_fan_speed(cmd.index, cmd.speed) if s.mission.envelope and known else None
+    if refused is not None:
+        raise MissionError(*refused)
     s.set_mission(set_fan(s.runner, s.mission, cmd))
 
 

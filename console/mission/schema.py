@@ -34,6 +34,7 @@ import numpy as np
 import tomli_w
 
 from amc.assets import asset_path, mission_dir
+from amc.console.mission.envelope import check_mission_envelope
 from amc.console.registry import CONTROLLERS, PREDICTORS, controller_names, predictor_names
 from amc.control.arm.kinematics import ARM, IKError
 from amc.control.frames import euler_to_mat, world_to_arm_base
@@ -140,6 +141,9 @@ class Mission:
     """MJCF scene the sim loads: a file name in assets/ (e.g. lab_peg.xml for the peg-in-hole task)."""
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     """The failsafe's envelope and hold; `enabled = false` flies unsupervised (experiments)."""
+    envelope: bool = True
+    """Refuse operator settings outside the flight envelope (console/mission/envelope.py, the
+    README's "Flight envelope"); false flies beyond it on purpose (experiments on the instability)."""
 
     @property
     def metrics_end(self) -> float:
@@ -305,6 +309,12 @@ def _validate(m: Mission, check_reach: bool = True) -> None:
         m.lab_config(np.zeros(4))
     except SimConfigError as exc:
         raise MissionError(exc.field, exc.value, exc.allowed) from exc
+    if not isinstance(m.envelope, bool):
+        raise MissionError("envelope", m.envelope, "must be true or false")
+    if m.envelope:
+        refused = check_mission_envelope(m)
+        if refused is not None:
+            raise MissionError(*refused)
     if not isinstance(m.scene, str) or "/" in m.scene or not m.scene.endswith(".xml") or not asset_path(m.scene).is_file():
         shipped = ", ".join(sorted(p.name for p in asset_path("").glob("*.xml")))
         raise MissionError("scene", m.scene, f"must name a scene file in assets/ ({shipped})")

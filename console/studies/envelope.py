@@ -125,7 +125,8 @@ def sweep(fields: Sequence[EnvelopeField], duration: float = 20.0, seed: int = 0
     for fi, f in enumerate(fields):
         for vi, v in enumerate(f.values):
             for mi, name in enumerate(f.missions):
-                ov = [f"duration={duration}", f"seed={seed}", f"metrics.start={start}", *base, *f.extra, f.override(v)]
+                ov = [f"duration={duration}", f"seed={seed}", f"metrics.start={start}", "supervisor.enabled=false",
+                      *base, *f.extra, f.override(v)]
                 jobs.append((name, ov))
                 where.append((fi, vi, mi))
     runs: list[list[list[dict[str, Any] | None]]] = [[[None] * len(f.missions) for _ in f.values] for f in fields]

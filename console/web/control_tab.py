@@ -15,6 +15,8 @@ from typing import Any
 
 from amc.console.live.commands import SetPredictorFlag, SwitchController, SwitchPredictor, UpdateMPC
 from amc.console.live.views import Settings
+from amc.console.mission.envelope import ENVELOPE, check_controller_params
+from amc.console.mission.schema import MissionError
 from amc.console.registry import CONTROLLERS, PREDICTORS
 from amc.console.web.context import PanelContext
 from amc.control.mpc.controller import MPCConfig
@@ -106,6 +108,9 @@ class ControlTab:
                 tp = hints[f.name]
                 v = getattr(st.mpc, f.name)
                 hint = docs.get(f.name, "")[:300] or None
+                stable = ENVELOPE.get(f"controller.params.{f.name}")
+                if stable is not None:
+                    hint = f"Stable range [{stable.lo:g}, {stable.hi:g}] {stable.unit}. " + (hint or "")
                 if tp is bool:
                     hd = gui.add_checkbox(f.name, initial_value=bool(v), hint=hint)
                 elif f.name == "backend":
@@ -149,6 +154,10 @@ class ControlTab:
             if v != getattr(cur, name):
                 changes[name] = v
         replace(cur, **changes)   # validate here: ControlConfigError names the field and its range
+        if self.ctx.session.settings.mission.envelope:
+            refused = check_controller_params("mpc", changes)
+            if refused is not None:
+                raise MissionError(*refused)
         if changes:
             self.ctx.session.submit(UpdateMPC(tuple(changes.items()), self.ctx.cid(ev)))
         self.ctx.form_done(self._mpc_form)

@@ -7,12 +7,14 @@ from typing import Any
 
 from amc.console.live.commands import SetFan, SetGainScale, SetRotorNoise, SetSensorNoise
 from amc.console.live.views import Settings
+from amc.console.mission.envelope import ENVELOPE
 from amc.console.web.context import PanelContext
 
 __all__ = ["DisturbTab", "FAN_SPEED_MAX"]
 
 FAN_SPEED_MAX = 15.0
-"""Top of a fan's speed slider, at the target point [m/s]."""
+"""Top of a fan's speed slider at the target point, for a mission flown outside the flight
+envelope (`envelope = false`) [m/s]; inside it the envelope's top (8 m/s)."""
 
 
 class DisturbTab:
@@ -67,10 +69,12 @@ class DisturbTab:
             if "no_fans" not in h:
                 h["no_fans"] = gui.add_markdown("This mission has no fans.")
             h["no_fans"].visible = not st.mission.wind.fans
+            stable = ENVELOPE["wind.fans.N.speed"].hi if st.mission.envelope else FAN_SPEED_MAX
             for i, fan in enumerate(st.mission.wind.fans):
                 on = gui.add_checkbox(f"Fan {i + 1} on", initial_value=fan.enabled)
-                speed = gui.add_slider(f"Fan {i + 1} speed [m/s]", min=0.0, max=FAN_SPEED_MAX, step=0.1,
-                                       initial_value=fan.speed)
+                speed = gui.add_slider(f"Fan {i + 1} speed [m/s]", min=0.0, max=max(stable, fan.speed), step=0.1,
+                                       initial_value=fan.speed, hint=f"the flight envelope's stable range: "
+                                                                     f"0 to {stable:g} m/s")
 
                 def cb(ev: Any, i: int = i, on: Any = on, speed: Any = speed) -> None:
                     self.ctx.session.submit(SetFan(i, bool(on.value), speed.value, self.ctx.cid(ev)))

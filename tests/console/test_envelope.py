@@ -49,3 +49,37 @@ def test_a_sweep_across_the_horizon_edge_finds_it(tmp_path):
     table = (tmp_path / "envelope.md").read_text()
     assert "| MPC horizon N [steps] (`controller.params.horizon`) | 15 | [15, 15] | 4 (setpoint: " in table
     assert table.strip() == format_table(res)
+
+
+def test_a_mission_outside_the_envelope_is_refused_naming_the_stable_range(capsys):
+    from amc.console.cli import main
+    from amc.console.mission.schema import MissionError, load_mission, resolve_mission
+
+    path = resolve_mission("setpoint")
+    with pytest.raises(MissionError, match=r"controller.params.varsigma = 15: must be in \[0, 12\] 1/s, the stable"):
+        load_mission(path, ["controller.params.varsigma=15"])
+    with pytest.raises(MissionError, match=r"controller.params.horizon = 8: must be in \[10, 30\] steps"):
+        load_mission(path, ["controller.params.horizon=8"])
+    assert load_mission(path, ["controller.params.varsigma=12"]).controller.params["varsigma"] == 12
+    assert load_mission(path, ["controller.params.varsigma=15", "envelope=false"]).envelope is False
+    # a baseline's parameters are not the MPC's
+    assert load_mission(path, ['controller.name="baseline1"', "controller.params={}"]).controller.name == "baseline1"
+    assert main(["run", "setpoint", "--duration", "1", "--set", "controller.params.varsigma=20"]) == 2
+    assert "stable range" in capsys.readouterr().err
+
+
+def test_the_console_refuses_a_live_mpc_change_outside_the_envelope():
+    from amc.console.live.commands import UpdateMPC
+    from amc.console.live.session import Session
+    from amc.console.mission.schema import load_mission, resolve_mission
+    from amc.console.mission.workspace import compute_workspace
+
+    s = Session(load_mission(resolve_mission("setpoint")), safe_region=compute_workspace().region, paced=False)
+    s.submit(UpdateMPC((("varsigma", 15.0),), None))
+    s.advance(0)
+    notes = [n.text for n in s.notices if n.level == "error"]
+    assert any("varsigma = 15" in t and "stable range" in t for t in notes), notes
+    assert s.mpc_config.varsigma == 10.0
+    s.submit(UpdateMPC((("varsigma", 12.0),), None))
+    s.advance(0)
+    assert s.mpc_config.varsigma == 12.0

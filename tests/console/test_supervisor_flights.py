@@ -41,8 +41,8 @@ def max_tilt(runner: Runner) -> float:
     return float(tilt_deg(runner.telemetry.trimmed()["uav_quat"]).max())
 
 
-# Each case: the mission and its --set overrides, the seconds to fly past the trip, a limit, and the
-# checks the trip may come from. Without the supervisor every one of them crashes (79 deg) or ends
+# Each case: the mission and its --set overrides (flown with envelope=false: the flight envelope
+# refuses them), the seconds to fly past the trip, a limit, and the checks the trip may come from. Without the supervisor every one of them crashes (79 deg) or ends
 # far off (763 mm, 47 deg tilt) within 20 s (the far reach within 60 s, the fans within 21 s).
 UNSTABLE = {
     "varsigma 15": (("setpoint", "controller.params.varsigma=15"), 4.0, 20.0, {"joint_rate", "oscillation"}),
@@ -59,7 +59,8 @@ UNSTABLE = {
 @pytest.mark.parametrize("case", list(UNSTABLE))
 def test_unstable_settings_are_caught_and_the_vehicle_stays_up(case: str, region) -> None:
     (name, *overrides), after, limit, reasons = UNSTABLE[case]
-    r = Runner(mission(name, *overrides, f"duration={limit}", "metrics.start=0.0"), safe_region=region)
+    r = Runner(mission(name, *overrides, f"duration={limit}", "metrics.start=0.0", "envelope=false"),
+               safe_region=region)
     fly_until(r, after, limit)
     assert r.status == "ok", r.reason                          # not aborted: no crash, no divergence
     trips = r.supervisor.trips
@@ -77,8 +78,8 @@ def test_unstable_settings_are_caught_and_the_vehicle_stays_up(case: str, region
 
 @pytest.mark.slow
 def test_varsigma_100_is_caught_and_the_operator_resumes_with_a_sane_value(region) -> None:
-    r = Runner(mission("setpoint", "controller.params.varsigma=100", "duration=20", "metrics.start=0.0"),
-               safe_region=region)
+    r = Runner(mission("setpoint", "controller.params.varsigma=100", "duration=20", "metrics.start=0.0",
+                       "envelope=false"), safe_region=region)
     fly_until(r, 3.0, 20.0)
     (trip,) = r.supervisor.trips
     assert trip.t < 1.0 and max_tilt(r) < 30.0
