@@ -26,6 +26,7 @@ __all__ = [
     "Pause",
     "Step",
     "Reset",
+    "ResumeArm",
     "SetSpeed",
     "LoadMission",
     "SetTarget",
@@ -99,6 +100,13 @@ class Step:
 @dataclass(frozen=True)
 class Reset:
     """Restart the current mission (with its edited targets and settings) from t = 0, paused."""
+
+    client: int | None = None
+
+
+@dataclass(frozen=True)
+class ResumeArm:
+    """Give the arm back to the controller after the supervisor took it into its hold."""
 
     client: int | None = None
 
@@ -235,5 +243,5 @@ class SetRecording:
             raise CommandError("record", self.on, "must be true or false")
 
 
-Command = Union[Start, Pause, Step, Reset, SetSpeed, LoadMission, SetTarget, SwitchController, SwitchPredictor,
+Command = Union[Start, Pause, Step, Reset, ResumeArm, SetSpeed, LoadMission, SetTarget, SwitchController, SwitchPredictor,
                 SetPredictorFlag, UpdateMPC, SetFan, SetRotorNoise, SetSensorNoise, SetGainScale, SetRecording]

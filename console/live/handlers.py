@@ -18,6 +18,7 @@ from amc.console.live.commands import (
     LoadMission,
     Pause,
     Reset,
+    ResumeArm,
     SetFan,
     SetGainScale,
     SetPredictorFlag,
@@ -78,6 +79,13 @@ def _step(s: Any, cmd: Step) -> None:
 
 def _reset(s: Any, cmd: Reset) -> None:
     s.load(s.mission)
+
+
+def _resume_arm(s: Any, cmd: ResumeArm) -> None:
+    sup = s.runner.supervisor
+    if sup.mode != "hold":
+        raise CommandError("resume", sup.mode, "the supervisor is not holding the arm (nothing to resume)")
+    sup.resume()
 
 
 def _speed(s: Any, cmd: SetSpeed) -> None:
@@ -174,7 +182,7 @@ def _sensor_noise(s: Any, cmd: SetSensorNoise) -> None:
 
 
 HANDLERS: dict[type, Callable[[Any, Any], None]] = {
-    Start: _start, Pause: _pause, Step: _step, Reset: _reset, SetSpeed: _speed, LoadMission: _load_mission,
+    Start: _start, Pause: _pause, Step: _step, Reset: _reset, ResumeArm: _resume_arm, SetSpeed: _speed, LoadMission: _load_mission,
     SetTarget: _target, SwitchController: _switch_controller, SwitchPredictor: _switch_predictor,
     SetPredictorFlag: _predictor_flag, UpdateMPC: _update_mpc, SetFan: _fan, SetRotorNoise: _rotor_noise,
     SetSensorNoise: _sensor_noise, SetRecording: _recording, SetGainScale: _gain_scale,

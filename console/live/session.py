@@ -222,7 +222,7 @@ class Session:
         if recording:
             self.stop_recording()
         self.runner = runner
-        runner.supervisor.on_event = lambda e: self._notify(  # the failsafe took or gave back the arm
+        runner.supervisor.on_event = lambda e: self.notify(  # the failsafe took or gave back the arm
             "warning" if e.kind == "trip" else "info", f"Supervisor: {e.kind}", f"t = {e.t:.2f} s: {e.text}")
         self.mission = mission
         self.layout += 1                  # a new model: the scene redraws the static bodies

@@ -230,6 +230,12 @@ def phase_text(m: Mission, r: Any, state: str, reason: str) -> str:
     if isinstance(task_phase, str):
         failure = getattr(r.trajectory, "failure", None)
         parts.append(f"task: {task_phase}" + (f" (failed: {failure})" if failure else ""))
+    sup = getattr(r, "supervisor", None)
+    if sup is not None and sup.mode == "hold" and sup.trips:
+        parts.append(f"ARM HELD by the supervisor since {sup.trips[-1].t:.1f} s ({sup.trips[-1].text}): "
+                     "Resume arm in the Mission tab")
+    elif sup is not None and sup.mode == "return":
+        parts.append("arm returning to the controller")
     return ", ".join(parts)
 
 

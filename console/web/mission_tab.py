@@ -5,7 +5,17 @@ from __future__ import annotations
 
 from typing import Any
 
-from amc.console.live.commands import SPEED_RANGE, CommandError, LoadMission, Pause, Reset, SetSpeed, Start, Step
+from amc.console.live.commands import (
+    SPEED_RANGE,
+    CommandError,
+    LoadMission,
+    Pause,
+    Reset,
+    ResumeArm,
+    SetSpeed,
+    Start,
+    Step,
+)
 from amc.console.live.views import Settings
 from amc.console.mission.schema import MissionError, load_mission, parse_mission, shipped_missions
 from amc.console.web.context import PanelContext
@@ -49,6 +59,9 @@ class MissionTab:
         h["pause"] = gui.add_button("Pause")
         h["step"] = gui.add_button("Step 10 ms", hint="5 control ticks, then paused")
         h["reset"] = gui.add_button("Reset", color="red", hint="restart this mission (with your edits) from t = 0")
+        h["resume_arm"] = gui.add_button("Resume arm", color="yellow",
+                                         hint="after the supervisor took the arm into its hold: give it back to "
+                                              "the controller (change the setting that caused the trip first)")
         h["speed"] = gui.add_slider("Speed", min=SPEED_RANGE[0], max=SPEED_RANGE[1], step=0.05,
                                     initial_value=st.speed, hint="simulated seconds per wall second")
         self._connect()
@@ -62,6 +75,7 @@ class MissionTab:
         h["pause"].on_click(guard(lambda ev: s.submit(Pause(cid(ev)))))
         h["step"].on_click(guard(lambda ev: s.submit(Step(5, cid(ev)))))
         h["reset"].on_click(guard(lambda ev: s.submit(Reset(cid(ev)))))
+        h["resume_arm"].on_click(guard(lambda ev: s.submit(ResumeArm(cid(ev)))))
         h["speed"].on_update(guard(lambda ev: s.submit(SetSpeed(h["speed"].value, cid(ev)))))
 
     def _choose(self, ev: Any) -> None:

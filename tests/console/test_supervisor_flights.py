@@ -182,3 +182,25 @@ def test_supervisor_section_in_missions_and_set(tmp_path: Path) -> None:
     with pytest.raises(MissionError) as exc:
         mission("setpoint", "supervisor.hold_rate=fast")
     assert exc.value.field == "supervisor.hold_rate"
+
+
+def test_the_operator_resumes_the_arm_from_the_console(region) -> None:
+    """A trip shows in the status line; Resume arm gives the arm back; a resume with nothing held
+    is refused with a message."""
+    from amc.console.live.commands import ResumeArm, Start
+    from amc.console.live.session import Session
+
+    s = Session(mission("setpoint", "duration=3", "metrics.start=0.5", "supervisor.geofence_radius=0.02"),
+                safe_region=region, paced=False)
+    s.submit(ResumeArm())
+    s.advance(0)
+    assert any("not holding the arm" in n.text for n in s.notices if n.level == "error")
+    s.submit(Start())
+    while s.runner.supervisor.mode != "hold" and s.runner.tick():
+        pass
+    s.advance(1)
+    assert "ARM HELD by the supervisor" in s.status.phase and "geofence" in s.status.phase
+    s.submit(ResumeArm())
+    s.advance(1)
+    assert s.runner.supervisor.mode in ("return", "fly", "hold")    # a tiny geofence may trip again
+    assert len(s.runner.supervisor.report()["resumes"]) == 1
