@@ -321,7 +321,7 @@ def test_ctrl_c_ends_the_recording_with_every_file_complete(tmp_path: Path) -> N
     """SIGINT to the whole process group (a terminal's Ctrl-C): the writer process ignores it,
     the CLI stops the recorder, and every file is complete."""
     rec_dir = tmp_path / "rec"
-    proc = subprocess.Popen([sys.executable, "-m", "amc.console.cli", "run", "setpoint", "--duration", "30", "--quiet",
+    proc = subprocess.Popen([sys.executable, "-m", "amc.console.cli", "run", "setpoint", "--duration", "300", "--quiet",
                              "--out", str(tmp_path / "out"), "--record", str(rec_dir)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     try:

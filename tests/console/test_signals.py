@@ -21,7 +21,7 @@ from amc.console.record.session_files import read_telemetry
 def _run_until(rec_dir: Path | None, out: Path, rows: int = 300) -> subprocess.Popen:
     """`amc run setpoint` in its own process group, returned once `rows` ticks are on disk (or,
     without a recording, once it has flown a few seconds)."""
-    cmd = [sys.executable, "-m", "amc.console.cli", "run", "setpoint", "--duration", "30", "--quiet", "--out", str(out)]
+    cmd = [sys.executable, "-m", "amc.console.cli", "run", "setpoint", "--duration", "300", "--quiet", "--out", str(out)]
     if rec_dir is not None:
         cmd += ["--record", str(rec_dir)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
