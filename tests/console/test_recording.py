@@ -30,6 +30,7 @@ from amc.console.record.session_files import read_changes, read_telemetry
 from amc.console.record.topics import TOPICS
 from amc.console.run.runner import Runner
 from tests.conftest import mission as shipped
+from tests.console.test_signals import default_stop_signals, warn_if_sigint_changed
 
 
 def _short(name: str = "setpoint", seconds: float = 1.0, *extra: str):
@@ -321,9 +322,11 @@ def test_ctrl_c_ends_the_recording_with_every_file_complete(tmp_path: Path) -> N
     """SIGINT to the whole process group (a terminal's Ctrl-C): the writer process ignores it,
     the CLI stops the recorder, and every file is complete."""
     rec_dir = tmp_path / "rec"
+    warn_if_sigint_changed()
     proc = subprocess.Popen([sys.executable, "-m", "amc.console.cli", "run", "setpoint", "--duration", "300", "--quiet",
                              "--out", str(tmp_path / "out"), "--record", str(rec_dir)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=default_stop_signals)
     try:
         deadline = time.monotonic() + 120.0
         while time.monotonic() < deadline and proc.poll() is None:

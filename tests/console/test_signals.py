@@ -18,13 +18,31 @@ from amc.console.paths import atomic_file
 from amc.console.record.session_files import read_telemetry
 
 
+def default_stop_signals() -> None:
+    """(A Popen preexec_fn) the child's stop signals at their defaults, whatever this process's are:
+    a process that starts with SIGINT ignored, as a shell's background job does, rightly keeps
+    ignoring it, and the signal tests must not depend on how pytest was started or on what an
+    earlier test left. This process's own SIGINT handler is reported if it is not Python's."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+
+
+def warn_if_sigint_changed() -> None:
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        import warnings
+
+        warnings.warn(f"pytest's SIGINT handler is {signal.getsignal(signal.SIGINT)!r}, not Python's default")
+
+
 def _run_until(rec_dir: Path | None, out: Path, rows: int = 300) -> subprocess.Popen:
     """`amc run setpoint` in its own process group, returned once `rows` ticks are on disk (or,
     without a recording, once it has flown a few seconds)."""
     cmd = [sys.executable, "-m", "amc.console.cli", "run", "setpoint", "--duration", "300", "--quiet", "--out", str(out)]
     if rec_dir is not None:
         cmd += ["--record", str(rec_dir)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    warn_if_sigint_changed()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=default_stop_signals)
     deadline = time.monotonic() + 120.0
     while time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.5)
