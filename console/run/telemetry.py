@@ -128,12 +128,6 @@ class Telemetry:
             np.ascontiguousarray(block[:, c: c + w]).tofile(self._spill[name])
         self._spilled += len(block)
 
-    def close(self) -> None:
-        """Free the spill files (the rows on disk are lost)."""
-        for f in self._spill.values():
-            f.close()
-        self._spill = {}
-
     # ------------------------------------------------------------------ reading
     @property
     def first_in_memory(self) -> int:
