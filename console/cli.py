@@ -32,6 +32,7 @@ from typing import Any
 
 from amc.console.kernels import check_kernels_env, limit_blas_threads, pin_kernels
 from amc.console.paths import OutputPathError, prepare_output
+from amc.console.progress import Progress, sim_progress
 
 pin_kernels()   # before numpy loads (console.kernels says why); AMC_KERNELS=native opts out
 
@@ -53,30 +54,6 @@ class _Parser(argparse.ArgumentParser):
         self.print_usage(sys.stderr)
         print(f"amc: error: {message}", file=sys.stderr)
         raise SystemExit(EXIT_INVALID)
-
-
-def _progress_printer(stream: Any) -> Any:
-    tty = stream.isatty()
-    state = {"last_decile": -1, "t0": time.perf_counter()}
-
-    def show(t: float, duration: float) -> None:
-        frac = min(1.0, t / duration) if duration > 0 else 1.0
-        wall = time.perf_counter() - state["t0"]
-        rtf = t / wall if wall > 0 else math.nan
-        if tty:
-            bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
-            stream.write(f"\r[{bar}] {t:7.2f}/{duration:.1f} s sim  {rtf:5.1f}x real time")
-            if frac >= 1.0:
-                stream.write("\n")
-            stream.flush()
-        else:
-            decile = int(frac * 10)
-            if decile > state["last_decile"]:
-                state["last_decile"] = decile
-                stream.write(f"  {100 * frac:3.0f}%  {t:.1f}/{duration:.1f} s sim  {rtf:.1f}x real time\n")
-                stream.flush()
-
-    return show
 
 
 def _file_metrics_start(path: Path) -> float:
@@ -184,7 +161,7 @@ def _fly(args: argparse.Namespace, runner: Any) -> Any:
 
     recorder = _start_recording(args.record, runner) if args.record else None
     task = attach_task(runner)      # the peg-in-hole referee, when the scene has the task objects
-    progress = None if args.quiet else _progress_printer(sys.stderr)
+    progress = None if args.quiet else sim_progress(runner.mission.name, runner.mission.duration)
     t0 = time.perf_counter()
     try:
         result = runner.run(progress)
@@ -221,7 +198,7 @@ def _cmd_trials(args: argparse.Namespace, path: Path, overrides: list[str], miss
     import mujoco
 
     from amc.assets import asset_path
-    from amc.console.studies.trials import format_table, progress_bar, run_trials
+    from amc.console.studies.trials import format_table, run_trials, trial_progress
     from amc.sim.task import TaskGeometry
 
     if args.trials < 1:
@@ -240,7 +217,7 @@ def _cmd_trials(args: argparse.Namespace, path: Path, overrides: list[str], miss
     except OutputPathError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
-    summary = run_trials(path, args.trials, seed, out, base, progress=None if args.quiet else progress_bar())
+    summary = run_trials(path, args.trials, seed, out, base, progress=None if args.quiet else trial_progress(args.trials))
     print(format_table(summary))
     print(f"-> {out}/summary.json")
     return EXIT_OK
@@ -349,18 +326,12 @@ def _analyze_envelope(args: argparse.Namespace) -> int:
     except OutputPathError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
-    t0 = time.perf_counter()
-
-    def show(done: int, total: int) -> None:
-        el = time.perf_counter() - t0
-        print(f"envelope: {done}/{total} flights, {el:.0f} s, about {el / done * (total - done):.0f} s to go",
-              file=sys.stderr, flush=True)
-
     if args.workers is not None and not 1 <= args.workers <= 64:
         print(f"amc: error: --workers = {args.workers}: must be an integer in [1, 64]", file=sys.stderr)
         return EXIT_INVALID
-    results = sweep(fields, duration=args.duration, workers=args.workers or WORKERS,
-                    progress=None if args.quiet else show)
+    bar = Progress("envelope", 1, "flights", items=True, quiet=args.quiet)
+    with bar:
+        results = sweep(fields, duration=args.duration, workers=args.workers or WORKERS, progress=bar)
     write(results, out)
     print(format_table(results))
     print(f"envelope: {out / 'envelope.md'}, {out / 'envelope.json'}")

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from amc.console.progress import Progress, sim_progress
 from amc.console.studies.paper import (
     PAPER_TABLE6_CM,
     PAPER_TABLE6_IMPROVEMENT,
@@ -87,8 +88,10 @@ def table6_runs(cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
         log(f"Table VI: {mname} {label} seed {r[0]['seed']}: {r[0]['status']}, EE mu {r[0]['ee_mm']['mu']:.2f} mm "
             f"({r[2]:.0f} s)")
 
-    for j, r in in_workers(_t6_flight, [jobs[i] for i in order], cfg.workers):
-        note(order[j], r)   # logged as each run ends
+    with Progress("Table VI", len(jobs), "flights", items=True) as bar:
+        for j, r in in_workers(_t6_flight, [jobs[i] for i in order], cfg.workers):
+            note(order[j], r)   # logged as each run ends
+            bar(len(done))
     runs: dict[str, dict[str, list[dict[str, Any]]]] = {}
     telemetry: dict[str, dict[str, dict[str, np.ndarray]]] = {}
     for i, (mname, key, _) in enumerate(cells):   # in the table's order, whatever the workers did
@@ -188,7 +191,7 @@ def table7_runs(cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
         mission = load_mission(resolve_mission("gain-schedule"), ov)
         t0 = time.perf_counter()
         runner = Runner(mission, controller="mpc", predictor="esn-rls")
-        res = runner.run()
+        res = runner.run(sim_progress(f"Table VII seed {seed}", mission.duration))
         a = runner.telemetry.trimmed()
         t = a["t"]
         hover = np.asarray(mission.hover, float)

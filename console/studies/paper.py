@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import csv
 import math
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
+
+from amc.console.progress import write
 
 __all__ = ["TABLES", "ExperimentConfig", "full_config", "quick_config", "Log", "stderr_log", "fmt", "mean_spread", "pm",
            "md_table", "write_csv", "improvement", "extras_status"]
@@ -153,8 +154,7 @@ def stderr_log() -> Log:
     t0 = time.perf_counter()
 
     def log(msg: str) -> None:
-        sys.stderr.write(f"[{time.perf_counter() - t0:6.0f} s] {msg}\n")
-        sys.stderr.flush()
+        write(f"[{time.perf_counter() - t0:6.0f} s] {msg}")   # above a live progress bar
 
     return log
 

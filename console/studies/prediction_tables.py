@@ -9,6 +9,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from amc.console.progress import phase_progress
 from amc.console.studies.paper import (
     EXTRA_PREDICTORS,
     HORIZONS,
@@ -35,7 +36,7 @@ def prediction_study(cfg: ExperimentConfig, replay_needed: bool, log: Log) -> di
 
     t0 = time.perf_counter()
     log(f"Tables III-V: collecting the circle flights ({cfg.stage_seconds:g} s per stage, seed {cfg.collect_seed})")
-    flights = collect(cfg.stage_seconds, cfg.collect_seed)
+    flights = collect(cfg.stage_seconds, cfg.collect_seed, phase_progress())
     dt = round(float(flights[0].arrays["t"][1] - flights[0].arrays["t"][0]) * 1e6) / 1e6
     shipped = ESNModel.load(default_model_path())
     info: dict[str, Any] = {"collect_s": time.perf_counter() - t0, "ticks": [len(f) for f in flights]}

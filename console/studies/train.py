@@ -33,6 +33,7 @@ from threadpoolctl import threadpool_limits
 
 from amc.console.kernels import kernel_signature
 from amc.console.paths import OutputPathError, prepare_output
+from amc.console.progress import phase_progress
 from amc.control.frames import mat_to_euler, quat_to_mat
 from amc.control.predict.base import HoldConfig, HoldPose, Predictor, PredictorContext
 from amc.control.predict.classic import (
@@ -457,33 +458,6 @@ def train(stage_seconds: float = DEFAULT_STAGE_SECONDS, seed: int = 0, hyper: ES
     return TrainResult(model, scores, flights, {"collect_s": t1 - t0, "fit_s": t2 - t1, "evaluate_s": t3 - t2})
 
 
-def _progress(stream: Any) -> Callable[[str, float, float], None]:
-    """A plain-text progress bar: redrawn in place on a terminal, one line per 10 % otherwise."""
-    tty = stream.isatty()
-    state: dict[str, Any] = {"label": "", "last": 0.0, "t0": time.perf_counter(), "decile": -1}
-
-    def show(label: str, done: float, total: float) -> None:
-        now = time.perf_counter()
-        frac = min(1.0, done / total) if total > 0 else 1.0
-        if label != state["label"]:
-            if tty and state["label"]:
-                stream.write("\n")
-            state.update(label=label, t0=now, decile=-1, last=0.0)
-        bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
-        line = f"  {label:32s} [{bar}] {100 * frac:5.1f}%  {now - state['t0']:5.0f} s"
-        if tty:
-            if now - state["last"] >= 0.5 or frac >= 1.0:
-                state["last"] = now
-                stream.write("\r" + line)
-                stream.flush()
-        elif int(10 * frac) > state["decile"]:
-            state["decile"] = int(10 * frac)
-            stream.write(line + "\n")
-            stream.flush()
-
-    return show
-
-
 def main_train(stage_seconds: float = DEFAULT_STAGE_SECONDS, seed: int = 0, out: str | None = None,
                data: str | None = None, quiet: bool = False) -> int:
     """`amc train`: returns the exit status (0, or 2 for an invalid option)."""
@@ -500,13 +474,11 @@ def main_train(stage_seconds: float = DEFAULT_STAGE_SECONDS, seed: int = 0, out:
     except OutputPathError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return 2
-    progress = None if quiet else _progress(sys.stderr)
+    progress = None if quiet else phase_progress()
     flights = None
     if data is not None and Path(data).is_file():
         flights = load_flights(data)
     result = train(stage_seconds, seed, flights=flights, progress=progress)
-    if progress is not None and sys.stderr.isatty():
-        sys.stderr.write("\n")
     if data is not None and not Path(data).is_file():
         save_flights(result.flights, data)
     result.model.save(path)

@@ -266,24 +266,19 @@ def format_table(summary: dict[str, Any]) -> str:
     return "\n".join(rows)
 
 
-def progress_bar(stream: Any = None) -> Callable[[int, int, dict[str, Any]], None]:
-    """A progress display for run_trials: a bar on a terminal, one line per trial otherwise."""
-    stream = stream or sys.stderr
-    tty = stream.isatty()
-    t0 = time.perf_counter()
+def trial_progress(trials: int, stream: Any = None) -> Callable[[int, int, dict[str, Any]], None]:
+    """A run_trials callback: the progress display (console/progress.py) counting trials and
+    successes, with the last trial's outcome."""
+    from amc.console.progress import Progress
+
+    bar = Progress("trials", trials, "trials", items=True, stream=stream)
     wins = [0]
 
     def show(done: int, total: int, r: dict[str, Any]) -> None:
         wins[0] += int(bool(r["task"]["success"]))
         res = "success" if r["task"]["success"] else r["task"]["failure"]
-        el = time.perf_counter() - t0
-        if tty:
-            bar = "#" * int(30 * done / total) + "." * (30 - int(30 * done / total))
-            stream.write(f"\r[{bar}] {done}/{total} trials, {wins[0]} successes, {el:5.0f} s  (seed {r['seed']}: {res})   ")
-            if done == total:
-                stream.write("\n")
-        else:
-            stream.write(f"  trial {done}/{total} seed {r['seed']}: {res}  ({el:.0f} s)\n")
-        stream.flush()
+        bar(done, total, f"{wins[0]} successes (seed {r['seed']}: {res})")
+        if done == total:
+            bar.close()
 
     return show
