@@ -1,18 +1,23 @@
 """The command line: `amc`.
 
+    amc --version                     the installed version
     amc missions                      list the shipped missions
     amc run MISSION [options]         fly one mission headless, write metrics.json + telemetry.npz
     amc run peg-in-hole --trials K --seed S   K peg-in-hole trials on two workers, summary.json
     amc analyze servo|amplification|workspace|envelope
     amc bench [--json]                speed of the MPC's QP path and of the full loop
     amc serve [MISSION] [--host H] [--port P]   the web mission console (viser)
-    amc bench-ui [MISSION] [--clients N] [--seconds S]   console load test with headless browsers
+    amc bench-ui [MISSION] [--clients N] [--seconds S]   console load test, headless browsers
     amc replay SESSION [--port P]     play a recorded session (viser's player on 127.0.0.1)
     amc report SESSION [--out DIR]    plots (PNG) and summary.md of a recorded session
-    amc train [--stage-seconds S] [--seed N] [--out FILE]   fit the ESN/AR predictor model (paper IV-A)
-    amc experiments [table3..table7|all] [--quick] [--out DIR] [--seeds N]   the paper's tables + figures
-
+    amc train [--stage-seconds S] [--seed N] [--out DIR]   fit the ESN/AR predictor (paper IV-A)
+    amc experiments [table3..table7|all] [--quick] [--out DIR] [--seeds N]   tables + figures
     amc recording repair SESSION      give a recording cut short by a kill its MCAP summary back
+    amc mission schema|docs [--out DIR]   the mission file's JSON Schema, its field list
+
+Every --out names a folder (the files inside have fixed names); an earlier output is never
+written over (console/paths.py `fresh_output`: the output goes into FOLDER-2, ... and says so).
+Long commands show console/progress.py's display. Help text fits 100 columns.
 
 Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted (diverged),
 4 run degraded (the supervisor had to hold the arm, or the UAV tilted beyond 30 deg),
@@ -23,15 +28,17 @@ from __future__ import annotations
 
 import argparse
 import math
+import shutil
 import signal
 import sys
+import textwrap
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
 from amc.console.kernels import check_kernels_env, limit_blas_threads, pin_kernels
-from amc.console.paths import OutputPathError, prepare_output
+from amc.console.paths import OutputPathError, fresh_output
 from amc.console.progress import Progress, sim_progress
 
 pin_kernels()   # before numpy loads (console.kernels says why); AMC_KERNELS=native opts out
@@ -42,6 +49,9 @@ from amc.control.validate import ControlConfigError  # noqa: E402
 
 __all__ = ["main"]
 
+DISTRIBUTION = "aerial-manipulation-console"
+"""The distribution `amc --version` reports."""
+
 EXIT_OK = 0
 EXIT_INVALID = 2
 EXIT_ABORTED = 3
@@ -49,11 +59,59 @@ EXIT_DEGRADED = 4
 EXIT_RECORDING = 5
 
 
+HELP_WIDTH = 100
+"""Widest line of any help text [columns] (narrower on a narrower terminal)."""
+
+
+class _Formatter(argparse.HelpFormatter):
+    """argparse's help, at most HELP_WIDTH wide, never breaking a name at its hyphen (svr-rbf)."""
+
+    def __init__(self, prog: str) -> None:
+        super().__init__(prog, width=min(HELP_WIDTH, shutil.get_terminal_size((HELP_WIDTH, 24)).columns) - 2)
+
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        return textwrap.fill(" ".join(text.split()), width, initial_indent=indent, subsequent_indent=indent,
+                             break_on_hyphens=False)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _Formatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> None:  # argparse exits 2 too; keep one clear line
         self.print_usage(sys.stderr)
         print(f"amc: error: {message}", file=sys.stderr)
         raise SystemExit(EXIT_INVALID)
+
+
+def _version() -> str:
+    """The installed distribution's version (importlib.metadata)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(DISTRIBUTION)
+    except PackageNotFoundError:    # run from a source tree that was never installed
+        return "unknown (not installed)"
+
+
+def _claim(path: str | Path, option: str = "--out") -> Path:
+    """The output folder for `path` (console/paths.py's policy: an earlier output is never written
+    over; a suffixed folder is said on stderr). Raises OutputPathError."""
+    folder, note = fresh_output(path, option)
+    if note:
+        print(f"amc: {note}", file=sys.stderr)
+    return folder
+
+
+def _not_a_file(out: str | None, option: str, example: str) -> str | None:
+    """The refusal of an --out that names a file (it names a folder: the outputs have fixed names)."""
+    if out is not None and Path(out).suffix in (".png", ".svg", ".npz", ".json", ".md"):
+        return f"{option} = {out!r}: must be a folder (the output is written as FOLDER/{example})"
+    return None
 
 
 def _file_metrics_start(path: Path) -> float:
@@ -68,12 +126,16 @@ def _file_metrics_start(path: Path) -> float:
 
 
 def _cmd_missions(args: argparse.Namespace) -> int:
+    width = min(HELP_WIDTH, shutil.get_terminal_size((HELP_WIDTH, 24)).columns)
     for name, path in shipped_missions().items():
         try:
             m = load_mission(path)
-            print(f"{name:16s} {m.duration:6.0f} s  {m.controller.name:10s} {m.description}")
+            head = f"{name:16s} {m.duration:6.0f} s  {m.controller.name:10s} "
+            text = m.description
         except MissionError as exc:  # a shipped mission must load; say so rather than hide it
-            print(f"{name:16s} INVALID: {exc}")
+            head, text = f"{name:16s} INVALID: ", str(exc)
+        print(textwrap.fill(text, width, initial_indent=head, subsequent_indent=" " * len(head),
+                            break_on_hyphens=False))
     return EXIT_OK
 
 
@@ -134,15 +196,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except (MissionError, ControlConfigError, ModelFileError) as exc:  # also a controller's own check, a model file
         print(f"amc: invalid mission: {exc}", file=sys.stderr)
         return EXIT_INVALID
-    out = Path(args.out) if args.out else Path("runs") / f"{mission.name}-{runner.controller_name}-seed{mission.seed}"
     try:
-        prepare_output(out, "--out")
-        if args.record:
-            prepare_output(args.record, "--record")
+        out = _claim(args.out or Path("runs") / f"{mission.name}-{runner.controller_name}-seed{mission.seed}")
+        record = _claim(args.record, "--record") if args.record else None
     except OutputPathError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
-    result = _fly(args, runner)
+    result = _fly(args, runner, record)
     write_metrics(result.metrics, out / "metrics.json")
     result.telemetry.save(out / "telemetry.npz")
     code = _print_run_summary(result.metrics, out)
@@ -153,13 +213,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return code
 
 
-def _fly(args: argparse.Namespace, runner: Any) -> Any:
-    """Fly `runner` to its end (or to Ctrl-C / a stop signal: what was flown is kept), recorded with
-    --record; the peg-in-hole referee's verdict joins the metrics. Returns the RunResult."""
+def _fly(args: argparse.Namespace, runner: Any, record: Path | None) -> Any:
+    """Fly `runner` to its end (or to Ctrl-C / a stop signal: what was flown is kept), recorded into
+    `record` if given; the peg-in-hole referee's verdict joins the metrics. Returns the RunResult."""
     from amc.console.run.runner import RunResult
     from amc.console.studies.trials import attach_task
 
-    recorder = _start_recording(args.record, runner) if args.record else None
+    recorder = _start_recording(record, runner) if record is not None else None
     task = attach_task(runner)      # the peg-in-hole referee, when the scene has the task objects
     progress = None if args.quiet else sim_progress(runner.mission.name, runner.mission.duration)
     t0 = time.perf_counter()
@@ -210,10 +270,9 @@ def _cmd_trials(args: argparse.Namespace, path: Path, overrides: list[str], miss
         return EXIT_INVALID
     seed = mission.seed
     base = [o for o in overrides if not o.startswith("seed=")]
-    out = Path(args.out) if args.out else (Path("runs") / f"{mission.name}-{mission.controller.name}-"
-                                           f"{mission.predictor.name}-trials{args.trials}-seed{seed}")
     try:
-        prepare_output(out, "--out")
+        out = _claim(args.out or Path("runs") / f"{mission.name}-{mission.controller.name}-"
+                     f"{mission.predictor.name}-trials{args.trials}-seed{seed}")
     except OutputPathError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
@@ -223,7 +282,7 @@ def _cmd_trials(args: argparse.Namespace, path: Path, overrides: list[str], miss
     return EXIT_OK
 
 
-def _start_recording(folder: str, runner: Any) -> Any:
+def _start_recording(folder: Path, runner: Any) -> Any:
     """A SessionRecorder on the runner; a failure is printed and the run goes on."""
     from amc.console.record.recorder import SessionRecorder
 
@@ -259,8 +318,11 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from amc.console.record.report import write_report
 
+    if not (Path(args.session) / "telemetry.mcap").is_file():
+        print(f"amc: error: report {args.session!r}: no telemetry.mcap (not a session folder?)", file=sys.stderr)
+        return EXIT_INVALID
     try:
-        summary = write_report(args.session, args.out)
+        summary = write_report(args.session, _claim(args.out or Path(args.session) / "report"))
     except (OSError, ValueError) as exc:
         print(f"amc: error: report {args.session!r}: {exc}", file=sys.stderr)
         return EXIT_INVALID
@@ -280,13 +342,18 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     if args.what == "amplification":
         from amc.console.studies.analysis import amplification, write_amplification_plot
 
+        refused = _not_a_file(args.out, "--out", "amplification.png")
+        if refused:
+            print(f"amc: error: {refused}", file=sys.stderr)
+            return EXIT_INVALID
         try:
-            out = prepare_output(args.out or "amplification.png", "--out", kind="file")
+            folder = _claim(args.out or Path("runs") / "amplification")
         except OutputPathError as exc:
             print(f"amc: error: {exc}", file=sys.stderr)
             return EXIT_INVALID
         res = amplification(n=args.samples)
         print(res.table())
+        out = folder / "amplification.png"
         write_amplification_plot(res, out)
         print(f"plot: {out}")
         return EXIT_OK
@@ -321,8 +388,12 @@ def _analyze_envelope(args: argparse.Namespace) -> int:
         print(f"amc: error: --duration = {args.duration:g}: must be in [1, 600] s", file=sys.stderr)
         return EXIT_INVALID
     fields = [known[n] for n in names] if names else list(FIELDS)
+    refused = _not_a_file(args.out, "--out", "envelope.md")
+    if refused:
+        print(f"amc: error: {refused}", file=sys.stderr)
+        return EXIT_INVALID
     try:
-        out = prepare_output(args.out or "envelope", "--out")
+        out = _claim(args.out or Path("runs") / "envelope")
     except OutputPathError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
@@ -397,21 +468,41 @@ def _cmd_experiments(args: argparse.Namespace) -> int:
     return main_experiments(args.which, quick=args.quick, out=args.out, seeds=args.seeds)
 
 
+def _controllers() -> str:
+    """The controller names, for help texts."""
+    from amc.console.registry import controller_names
+
+    return ", ".join(controller_names())
+
+
+def _predictors() -> str:
+    """The predictor names, for help texts (the scikit-learn ones too, installed or not)."""
+    from amc.console.registry import predictor_names
+    from amc.control.predict.learned import LEARNED_PREDICTORS
+
+    return ", ".join(predictor_names() + [n for n in LEARNED_PREDICTORS if n not in predictor_names()])
+
+
 def _add_run_parser(sub: Any) -> None:
     """The sub-command parser of `amc run`."""
     r = sub.add_parser("run", help="fly one mission headless")
     r.add_argument("mission", help="a shipped mission name (see `amc missions`) or a TOML file")
-    r.add_argument("--controller", help="arm controller by name (overrides the mission's)")
-    r.add_argument("--predictor", help="UAV motion predictor by name (overrides the mission's; 'oracle' is "
-                                       "non-causal, for analysis only)")
-    r.add_argument("--seed", type=int, help="random seed (overrides the mission's)")
-    r.add_argument("--duration", type=float, help="simulated duration [s] (overrides the mission's)")
+    r.add_argument("--controller", metavar="NAME",
+                   help=f"arm controller, overrides the mission's: one of {_controllers()}")
+    r.add_argument("--predictor", metavar="NAME",
+                   help=f"UAV motion predictor, overrides the mission's: one of {_predictors()} ('oracle' is "
+                        "non-causal, for analysis only; gpr and svr-* need scikit-learn)")
+    r.add_argument("--seed", type=int, metavar="N", help="random seed (overrides the mission's)")
+    r.add_argument("--duration", type=float, metavar="S", help="simulated duration [s] (overrides the mission's)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a mission field, e.g. --set autopilot.kp_xy=5 (repeatable)")
-    r.add_argument("--out", help="output folder (default runs/<mission>-<controller>-seed<N>)")
+    r.add_argument("--out", metavar="DIR", help="output folder: metrics.json, telemetry.npz (default "
+                                                "runs/<mission>-<controller>-seed<N>; with --trials, each trial's "
+                                                "seed<N>/ and summary.json)")
     r.add_argument("--quiet", action="store_true", help="no progress display")
     r.add_argument("--record", metavar="DIR",
-                   help="also record the session into DIR (mission.toml, metrics.json, telemetry.mcap, scene.viser)")
+                   help="also record the session into folder DIR: mission.toml, metrics.json, telemetry.mcap, "
+                        "scene.viser")
     r.add_argument("--trials", type=int, metavar="K",
                    help="peg-in-hole missions: run K trials with seeds S..S+K-1 (S = --seed or the mission's) on "
                         "two worker processes; writes each trial's metrics.json and summary.json")
@@ -430,7 +521,7 @@ def _add_report_parser(sub: Any) -> None:
     """The sub-command parser of `amc report`."""
     rr = sub.add_parser("report", help="PNG plots and a Markdown summary of a recorded session")
     rr.add_argument("session", help="a session folder")
-    rr.add_argument("--out", help="output folder (default SESSION/report)")
+    rr.add_argument("--out", metavar="DIR", help="output folder: PNG plots, summary.md (default SESSION/report)")
     rr.set_defaults(func=_cmd_report)
 
 
@@ -451,6 +542,41 @@ def _cmd_recording(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_mission(args: argparse.Namespace) -> int:
+    """`amc mission schema|docs`: the mission file's JSON Schema, or its Markdown field list, on
+    stdout or as OUT/mission.schema.json / OUT/missions.md."""
+    from amc.console.mission.describe import SCHEMA_FILE, docs_markdown, schema_text
+
+    text, name = (schema_text(), SCHEMA_FILE) if args.what == "schema" else (docs_markdown(), "missions.md")
+    if args.out is None:
+        sys.stdout.write(text)
+        return EXIT_OK
+    refused = _not_a_file(args.out, "--out", name)
+    if refused:
+        print(f"amc: error: {refused}", file=sys.stderr)
+        return EXIT_INVALID
+    try:
+        path = _claim(args.out) / name
+    except OutputPathError as exc:
+        print(f"amc: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    path.write_text(text)
+    print(f"{args.what}: {path}")
+    return EXIT_OK
+
+
+def _add_mission_parser(sub: Any) -> None:
+    """The sub-command parser of `amc mission`."""
+    mi = sub.add_parser("mission", help="the mission file's JSON Schema or its documented field list")
+    mi.add_argument("what", choices=["schema", "docs"],
+                    help="schema: JSON Schema (draft 2020-12) of a mission file, as shipped in "
+                         "assets/mission.schema.json; docs: every field with its unit, default and range "
+                         "(docs/missions.md)")
+    mi.add_argument("--out", metavar="DIR", help="output folder: mission.schema.json or missions.md "
+                                                 "(default: print to stdout)")
+    mi.set_defaults(func=_cmd_mission)
+
+
 def _add_recording_parser(sub: Any) -> None:
     """The sub-command parser of `amc recording`."""
     rc = sub.add_parser("recording", help="maintenance of session recordings")
@@ -458,6 +584,13 @@ def _add_recording_parser(sub: Any) -> None:
                     help="repair: give a telemetry.mcap cut short by a kill its summary back (the original is kept)")
     rc.add_argument("session", help="the recording's folder (or its telemetry.mcap)")
     rc.set_defaults(func=_cmd_recording)
+
+
+def _envelope_fields() -> str:
+    """The fields `amc analyze envelope` sweeps, for its help text."""
+    from amc.console.mission.envelope import ENVELOPE
+
+    return ", ".join(ENVELOPE)
 
 
 def _add_analyze_parser(sub: Any) -> None:
@@ -468,10 +601,11 @@ def _add_analyze_parser(sub: Any) -> None:
                         "workspace: reachable workspace and the MPC's safe region; envelope: the operator "
                         "fields' stable ranges, by flying the shipped missions over a grid of each")
     a.add_argument("--samples", type=int, default=20000, help="samples for amplification / workspace")
-    a.add_argument("--out", help="PNG path for amplification (default amplification.png); folder for envelope "
-                                 "(default envelope/)")
-    a.add_argument("--field", action="append", help="envelope: sweep only this field (repeatable; the last part "
-                                                    "of its path is enough: varsigma)")
+    a.add_argument("--out", metavar="DIR", help="output folder: amplification.png (default runs/amplification), "
+                                                "envelope.md and envelope.json (default runs/envelope)")
+    a.add_argument("--field", action="append", metavar="NAME",
+                   help=f"envelope: sweep only this field, one of {_envelope_fields()} (repeatable; the last part "
+                        "of its path is enough: varsigma)")
     a.add_argument("--duration", type=float, default=20.0, help="envelope: seconds per flight (default 20)")
     a.add_argument("--workers", type=int, default=None, help="envelope: worker processes (default: the trials')")
     a.add_argument("--quiet", action="store_true", help="envelope: no progress bar")
@@ -502,8 +636,10 @@ def _add_bench_ui_parser(sub: Any) -> None:
     bu.add_argument("mission", nargs="?", default="setpoint", help="a shipped mission name or a TOML file")
     bu.add_argument("--clients", type=int, default=3, help="browsers to connect (default 3)")
     bu.add_argument("--seconds", type=float, default=60.0, help="wall seconds of flight (default 60)")
-    bu.add_argument("--controller", default="mpc", help="controller to fly with (default mpc)")
-    bu.add_argument("--predictor", default="esn-rls", help="predictor (default esn-rls: the full proposed stack)")
+    bu.add_argument("--controller", default="mpc", metavar="NAME",
+                    help=f"controller to fly with: one of {_controllers()} (default mpc)")
+    bu.add_argument("--predictor", default="esn-rls", metavar="NAME",
+                    help=f"predictor: one of {_predictors()} (default esn-rls: the full proposed stack)")
     bu.set_defaults(func=_cmd_bench_ui)
 
 
@@ -513,8 +649,10 @@ def _add_train_parser(sub: Any) -> None:
     tr.add_argument("--stage-seconds", type=float, default=30.0,
                     help="seconds per angular-rate stage over both planes (default 30; the paper's is 120)")
     tr.add_argument("--seed", type=int, default=0, help="sim and reservoir seed (default 0)")
-    tr.add_argument("--out", help="model file (default: the shipped assets/esn_default.npz)")
-    tr.add_argument("--data", help="npz of recorded flights: reused if it exists, else written")
+    tr.add_argument("--out", metavar="DIR",
+                    help="output folder: model.npz (default runs/train-stage<S>-seed<N>; the installed package is "
+                         "never written); fly it with --set predictor.params.model_path=DIR/model.npz")
+    tr.add_argument("--data", metavar="FILE", help="npz of recorded flights: reused if it exists, else written")
     tr.add_argument("--quiet", action="store_true", help="no progress display")
     tr.set_defaults(func=_cmd_train)
 
@@ -526,20 +664,25 @@ def _add_experiments_parser(sub: Any) -> None:
                     choices=["table3", "table4", "table5", "table6", "table7", "all"], help="which table (default all)")
     ex.add_argument("--quick", action="store_true",
                     help="short runs, 2 seeds, the shipped model without training (3-5 min instead of about 14)")
-    ex.add_argument("--out", help="output folder (default runs/experiments or runs/experiments-quick)")
+    ex.add_argument("--out", metavar="DIR", help="output folder: tables (Markdown, CSV), figures, experiments.md, "
+                                                 "results.json (default runs/experiments or runs/experiments-quick)")
     ex.add_argument("--seeds", type=int, help="seeds per Table VI/VII cell (default 3; --quick: 2)")
     ex.set_defaults(func=_cmd_experiments)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The `amc` argument parser."""
-    p = _Parser(prog="amc", description="Aerial manipulation mission console (simulation).")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = _Parser(prog="amc", description="Aerial manipulation mission console (simulation).",
+                epilog="Every --out names a folder; an earlier output there is never overwritten (the output goes "
+                       "into FOLDER-2, FOLDER-3, ... instead). Exit status: 0 ok, 2 invalid input, 3 aborted, "
+                       "4 degraded, 5 recording failed.")
+    p.add_argument("--version", action="version", version=f"amc {_version()}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
 
     sub.add_parser("missions", help="list the shipped missions").set_defaults(func=_cmd_missions)
     for add in (_add_run_parser, _add_replay_parser, _add_report_parser, _add_analyze_parser, _add_bench_parser,
                 _add_serve_parser, _add_bench_ui_parser, _add_train_parser, _add_experiments_parser,
-                _add_recording_parser):
+                _add_recording_parser, _add_mission_parser):
         add(sub)
     return p
 

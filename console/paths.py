@@ -1,4 +1,9 @@
-"""Output paths: made and proven writable before any long computation starts, never after."""
+"""Output paths: made and proven writable before any long computation starts, never after.
+
+Every command writes into an output folder, files inside with fixed names. One policy for all of
+them: an earlier output is never written over. A folder that exists and is not empty is left
+alone, and the output goes into the first free `<folder>-2`, `<folder>-3`, ... instead, which the
+command says (`fresh_output`'s note)."""
 
 from __future__ import annotations
 
@@ -8,7 +13,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Iterator
 
-__all__ = ["OutputPathError", "prepare_output", "atomic_file"]
+__all__ = ["OutputPathError", "prepare_output", "fresh_output", "next_free", "atomic_file"]
 
 
 class OutputPathError(ValueError):
@@ -50,6 +55,50 @@ def prepare_output(path: str | os.PathLike[str], option: str = "--out", kind: st
     if kind == "file" and p.exists() and not os.access(p, os.W_OK):
         raise OutputPathError(f"{option} = {shown!r}: the file exists and is not writable")
     return p
+
+
+def _free(p: Path) -> bool:
+    """A path an output may take: nothing there, or an empty folder."""
+    try:
+        return not p.exists() or (p.is_dir() and not any(p.iterdir()))
+    except OSError:
+        return False
+
+
+def next_free(path: str | os.PathLike[str]) -> Path:
+    """`path` if nothing is there (or an empty folder), else the first free `path-2`, `path-3`, ..."""
+    base = Path(path)
+    p, i = base, 2
+    while not _free(p):
+        p = base.with_name(f"{base.name}-{i}")
+        i += 1
+    return p
+
+
+def fresh_output(path: str | os.PathLike[str], option: str = "--out") -> tuple[Path, str]:
+    """The output folder for `path`, created and proven writable: `path` itself if it is new or
+    empty, else the first free `path-2`, `path-3`, ... (an earlier output is never written over).
+
+    Returns (folder, note): the note is "" or the sentence that says where the output goes
+    instead. A file in the way, or a folder that cannot be made or written, raises
+    OutputPathError naming `option`.
+    """
+    base = Path(path)
+    if base.exists() and not base.is_dir():
+        raise OutputPathError(f"{option} = {str(path)!r}: is a file; give a folder (the outputs go inside it)")
+    while True:
+        p = next_free(base)
+        try:
+            p.mkdir(parents=True)      # the claim: a second command choosing the same name loses the race
+        except FileExistsError:
+            if not _free(p):
+                continue
+        except OSError:
+            pass                       # prepare_output names the reason
+        prepare_output(p, option)
+        note = "" if p == base else (f"{option} {str(base)!r} holds an earlier output, left as it is; "
+                                     f"writing into {str(p)!r}")
+        return p, note
 
 
 @contextmanager

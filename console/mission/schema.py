@@ -91,7 +91,9 @@ class ControllerSpec:
     """Which arm controller flies the mission, and its parameters (validated by its config type)."""
 
     name: str = "hold"
+    """The controller's name (`amc run --help` lists them)."""
     params: dict[str, Any] = field(default_factory=dict)
+    """Its parameters, the fields of its config type."""
 
 
 @dataclass(frozen=True)
@@ -107,9 +109,9 @@ class MetricsWindow:
     """The part of the run the metrics are computed over."""
 
     start: float = 10.0
-    """Window start [s] (after the vehicle has settled)."""
+    """Window start [s] (after the vehicle has settled), in [0, duration)."""
     end: float | None = None
-    """Window end [s]; None: the end of the run."""
+    """Window end [s], in (start, duration]; absent: the end of the run."""
 
 
 @dataclass(frozen=True)
@@ -117,11 +119,15 @@ class Mission:
     """One run, as a mission file describes it."""
 
     name: str
+    """Mission name, 1 to 64 letters, digits, spaces and . _ - + ( ): it names the run's folders."""
     reference: Reference
+    """What the end-effector follows: a table tagged by its `kind`."""
     description: str = ""
+    """What the mission flies, in a sentence or two (`amc missions` lists it)."""
     duration: float = 40.0
     """Simulated duration [s]."""
     seed: int = 0
+    """Seed of every random draw of the run (noise, gusts) [-]."""
     hover: tuple[float, float, float] = (0.0, 0.0, 1.0)
     """UAV hover setpoint, world frame [m]."""
     yaw: float = 0.0
@@ -280,15 +286,23 @@ NAME_RE = re.compile(r"[\w .+()-]+")
 """Characters a mission name may hold: none that a file system reads as a path or a control."""
 
 
+MISSION_RANGES: dict[str, tuple[float, float, bool]] = {
+    "duration": (0.1, 36000.0, False),
+    "seed": (0, 2**32 - 1, True),
+}
+"""The mission's own ranges, field -> (lo, hi, integer); the configs it nests check theirs."""
+
+
 def _validate(m: Mission, check_reach: bool = True) -> None:
     if not m.name or not isinstance(m.name, str):
         raise MissionError("name", m.name, "must be a non-empty string")
     if len(m.name) > MAX_NAME or not NAME_RE.fullmatch(m.name):
         raise MissionError("name", m.name, f"must be 1 to {MAX_NAME} characters: letters, digits, space, "
                            "and . _ - + ( ) (it names the run's folders)")
-    if not 0.1 <= m.duration <= 36000.0:
-        raise MissionError("duration", m.duration, "must be a duration in [0.1, 36000] s")
-    if not 0 <= m.seed < 2**32:
+    lo, hi, _ = MISSION_RANGES["duration"]
+    if not lo <= m.duration <= hi:
+        raise MissionError("duration", m.duration, f"must be a duration in [{lo:g}, {hi:g}] s")
+    if not MISSION_RANGES["seed"][0] <= m.seed <= MISSION_RANGES["seed"][1]:
         raise MissionError("seed", m.seed, "must be an integer in [0, 2^32)")
     if m.controller.name not in controller_names():
         raise MissionError("controller.name", m.controller.name, f"must be one of {', '.join(controller_names())}")

@@ -39,6 +39,7 @@ from typing import Any, Callable
 import numpy as np
 
 from amc.console.mission.schema import Mission, mission_to_dict, mission_to_toml
+from amc.console.paths import next_free
 from amc.console.record.scene_file import SCENE_HZ
 from amc.console.record.session_files import zip_folder
 from amc.console.record.sinks import InlineSink, ProcessSink
@@ -67,15 +68,10 @@ class RecordingError(RuntimeError):
 
 
 def default_session_folder(mission_name: str, root: Path | str = "recordings", now: datetime | None = None) -> Path:
-    """recordings/<mission>-<YYYYmmdd-HHMMSS> (a suffix -2, -3 ... if it exists)."""
+    """recordings/<mission>-<YYYYmmdd-HHMMSS> (a suffix -2, -3 ... if an earlier output is there)."""
     stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
     safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in mission_name) or "session"
-    base = Path(root) / f"{safe}-{stamp}"
-    p, i = base, 2
-    while p.exists():
-        p = base.with_name(f"{base.name}-{i}")
-        i += 1
-    return p
+    return next_free(Path(root) / f"{safe}-{stamp}")   # the outputs' one policy (console/paths.py)
 
 
 def mission_phase(runner: Runner) -> str:

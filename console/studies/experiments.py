@@ -40,7 +40,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any, Sequence
 
-from amc.console.paths import OutputPathError, prepare_output
+from amc.console.paths import OutputPathError, fresh_output
 from amc.console.studies.figures import fig6_forecast, fig7d_errors, fig8_ellipse
 from amc.console.studies.flight_tables import table6, table6_runs, table7, table7_runs
 from amc.console.studies.paper import TABLES, ExperimentConfig, Log, full_config, quick_config, stderr_log, write_csv
@@ -168,12 +168,13 @@ def main_experiments(which: str = "all", quick: bool = False, out: str | None = 
         print(f"amc: error: --seeds = {seeds!r}: must be an integer in [1, 50]", file=sys.stderr)
         return 2
     cfg = quick_config(seeds) if quick else full_config(seeds)
-    target = Path(out) if out else Path("runs") / ("experiments-quick" if quick else "experiments")
-    try:
-        prepare_output(target, "--out")
+    try:   # an earlier output is never written over (console/paths.py)
+        target, note = fresh_output(out or Path("runs") / ("experiments-quick" if quick else "experiments"))
     except OutputPathError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return 2
+    if note:
+        print(f"amc: {note}", file=sys.stderr)
     run_experiments(TABLES if which == "all" else (which,), cfg, target)
     print((target / "experiments.md").read_text())
     return 0

@@ -32,7 +32,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from amc.console.kernels import kernel_signature
-from amc.console.paths import OutputPathError, prepare_output
+from amc.console.paths import OutputPathError, fresh_output, prepare_output
 from amc.console.progress import phase_progress
 from amc.control.frames import mat_to_euler, quat_to_mat
 from amc.control.predict.base import HoldConfig, HoldPose, Predictor, PredictorContext
@@ -46,20 +46,20 @@ from amc.control.predict.classic import (
     fit_ar,
 )
 from amc.control.predict.esn import (
+    TRAINED_MODEL_FILE,
     ESNConfig,
     ESNHyper,
     ESNModel,
     ESNPredictor,
     ESNRLSConfig,
     ESNRLSPredictor,
-    default_model_path,
     ridge_readout,
 )
 from amc.control.predict.features import N_FEATURES, StateFeatures
 from amc.control.types import Forecast, Measurement
 
 __all__ = ["STAGE_RATES", "TRAIN_RATES", "TEST_RATES", "PLANES", "DEFAULT_STAGE_SECONDS", "EVAL_HORIZONS",
-           "Flight", "collect", "fit_model", "evaluate", "train", "TrainResult", "format_tables"]
+           "Flight", "collect", "fit_model", "evaluate", "train", "TrainResult", "format_tables", "default_train_folder"]
 
 STAGE_RATES = (0.0, 0.2, 0.45, 0.7, 1.0, 1.2, 1.3, 1.5)
 """Angular rate of the circle in each stage [rad/s] (paper Table III)."""
@@ -458,22 +458,36 @@ def train(stage_seconds: float = DEFAULT_STAGE_SECONDS, seed: int = 0, hyper: ES
     return TrainResult(model, scores, flights, {"collect_s": t1 - t0, "fit_s": t2 - t1, "evaluate_s": t3 - t2})
 
 
+def default_train_folder(stage_seconds: float, seed: int) -> Path:
+    """Where `amc train` writes without --out: runs/train-stage<S>-seed<N> under the current folder
+    (never the installed package: the shipped model stays what was shipped)."""
+    return Path("runs") / f"train-stage{stage_seconds:g}-seed{seed}"
+
+
 def main_train(stage_seconds: float = DEFAULT_STAGE_SECONDS, seed: int = 0, out: str | None = None,
                data: str | None = None, quiet: bool = False) -> int:
-    """`amc train`: returns the exit status (0, or 2 for an invalid option)."""
+    """`amc train`: fly, fit and write OUT/model.npz (OUT: --out, or default_train_folder); returns
+    the exit status (0, or 2 for an invalid option)."""
     if not (isinstance(stage_seconds, (int, float)) and math.isfinite(stage_seconds) and 1.0 <= stage_seconds <= 3600.0):
         print(f"amc: error: --stage-seconds = {stage_seconds!r}: must be a number in [1, 3600] s", file=sys.stderr)
         return 2
     if not 0 <= seed < 2**32 - 1:
         print(f"amc: error: --seed = {seed!r}: must be an integer in [0, 2^32 - 1)", file=sys.stderr)
         return 2
+    if out is not None and Path(out).suffix == ".npz":
+        print(f"amc: error: --out = {out!r}: must be a folder (the model is written as FOLDER/{TRAINED_MODEL_FILE})",
+              file=sys.stderr)
+        return 2
     try:    # before two minutes of flying, not after
-        path = prepare_output(out if out is not None else default_model_path(), "--out", kind="file")
         if data is not None and not Path(data).is_file():
             prepare_output(data, "--data", kind="file")
+        folder, note = fresh_output(out if out is not None else default_train_folder(stage_seconds, seed))
     except OutputPathError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return 2
+    if note:
+        print(f"amc: {note}", file=sys.stderr)
+    path = folder / TRAINED_MODEL_FILE
     progress = None if quiet else phase_progress()
     flights = None
     if data is not None and Path(data).is_file():
@@ -487,4 +501,5 @@ def main_train(stage_seconds: float = DEFAULT_STAGE_SECONDS, seed: int = 0, out:
     t = result.timings
     print(f"model -> {path} ({size / 1024:.0f} KiB); collect {t['collect_s']:.0f} s, fit {t['fit_s']:.0f} s, "
           f"evaluate {t['evaluate_s']:.0f} s wall")
+    print(f"fly it: amc run MISSION --predictor esn-rls --set predictor.params.model_path={path}")
     return 0

@@ -4,10 +4,7 @@ fields, types and attribute docstrings, applied as one UpdateMPC."""
 
 from __future__ import annotations
 
-import ast
-import inspect
 import math
-import textwrap
 import types
 import typing
 from dataclasses import fields, replace
@@ -15,6 +12,7 @@ from typing import Any
 
 from amc.console.live.commands import SetPredictorFlag, SwitchController, SwitchPredictor, UpdateMPC
 from amc.console.live.views import Settings
+from amc.console.mission.describe import field_docs
 from amc.console.mission.envelope import ENVELOPE, check_controller_params
 from amc.console.mission.schema import MissionError
 from amc.console.registry import CONTROLLERS, PREDICTORS
@@ -27,21 +25,6 @@ __all__ = ["ControlTab", "RLS_FLAG", "field_docs", "optional_float"]
 
 RLS_FLAG = "rls_enabled"
 """The ESN-RLS predictor's online-learning switch (control/predict/esn.py)."""
-
-
-def field_docs(cls: type) -> dict[str, str]:
-    """Attribute docstrings of a dataclass (the string right after each field), for GUI hints."""
-    try:
-        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    except (OSError, TypeError, SyntaxError):
-        return {}
-    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
-    out: dict[str, str] = {}
-    for a, b in zip(body, body[1:]):
-        if isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name) and isinstance(b, ast.Expr) \
-                and isinstance(getattr(b, "value", None), ast.Constant) and isinstance(b.value.value, str):
-            out[a.target.id] = " ".join(b.value.value.split())
-    return out
 
 
 def optional_float(tp: Any) -> bool:

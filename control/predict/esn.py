@@ -56,10 +56,13 @@ from amc.control.validate import check_number as _check
 
 __all__ = ["ESNHyper", "Reservoir", "ESNModel", "ridge_readout", "RLS", "ESNConfig", "ESNRLSConfig",
            "ESNPredictor", "ESNRLSPredictor", "ModelFileError", "default_model_path", "load_model",
-           "TRAIN_COMMAND"]
+           "TRAIN_COMMAND", "TRAINED_MODEL_FILE"]
 
 TRAIN_COMMAND = "amc train"
 """The command that (re)creates the shipped model file."""
+
+TRAINED_MODEL_FILE = "model.npz"
+"""The model file's name in the folder `amc train --out DIR` writes."""
 
 MODEL_FORMAT = 1
 """Version of the model file layout."""
@@ -310,8 +313,9 @@ def load_model(path: Path | str | None) -> dict[str, np.ndarray]:
     p = default_model_path() if path is None else Path(path)
     if not p.is_file():
         which = "the shipped predictor model" if path is None else "predictor model file"
-        raise ModelFileError(f"{which} {str(p)!r} does not exist; create it with `{TRAIN_COMMAND}"
-                             + ("" if path is None else f" --out {p}") + "`")
+        out = f" --out {p.parent}`" if p.name == TRAINED_MODEL_FILE else f" --out DIR` (it writes DIR/{TRAINED_MODEL_FILE})"
+        raise ModelFileError(f"{which} {str(p)!r} does not exist; "
+                             + ("reinstall the package" if path is None else f"create it with `{TRAIN_COMMAND}{out}"))
     try:
         with np.load(p, allow_pickle=False) as z:
             a = {k: z[k] for k in z.files}

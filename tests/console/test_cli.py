@@ -137,7 +137,7 @@ def test_a_malformed_mission_file_exits_2_with_one_message(tmp_path: Path, capsy
 
 @pytest.mark.parametrize("argv, expected", [
     (["run", "setpoint", "--duration", "1", "--set", "predictor.params.model_path=missing.npz"],
-     "create it with `amc train --out missing.npz`"),
+     "create it with `amc train --out DIR` (it writes DIR/model.npz)"),
     (["analyze", "workspace", "--samples", "-5"], "--samples = -5: must be an integer in [1, 1000000]"),
     (["bench-ui", "--clients", "0"], "--clients = 0: must be an integer in [1, 16]"),
 ])
@@ -180,3 +180,114 @@ def test_recording_repair_from_the_command_line(tmp_path: Path, capsys) -> None:
     assert "complete already" in capsys.readouterr().out
     assert main(["recording", "repair", str(tmp_path / "none")]) == 2
     assert "no telemetry.mcap there" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------- conventions
+def _help(argv: list[str], capsys) -> str:
+    with pytest.raises(SystemExit) as exc:
+        main(argv + ["--help"])
+    assert exc.value.code == 0
+    return capsys.readouterr().out
+
+
+def test_version_is_the_installed_distributions(capsys) -> None:
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"amc {version('aerial-manipulation-console')}"
+
+
+def test_help_lists_the_choices_of_every_closed_set(capsys) -> None:
+    from amc.console.mission.envelope import ENVELOPE
+    from amc.console.registry import controller_names
+    from amc.control.predict.learned import LEARNED_PREDICTORS
+
+    predictors = ["none", "esn", "esn-rls", "ar", "linearized", "oracle", *LEARNED_PREDICTORS]
+    for argv in (["run"], ["bench-ui"]):
+        text = " ".join(_help(argv, capsys).split())        # unwrapped
+        for name in controller_names() + predictors:
+            assert f" {name}," in text or f" {name} " in text or f" {name})" in text, (argv, name)
+    text = " ".join(_help(["analyze"], capsys).split())
+    assert all(path in text for path in ENVELOPE) and "{servo,amplification,workspace,envelope}" in text
+    assert "{table3,table4,table5,table6,table7,all}" in _help(["experiments"], capsys)
+    assert "{schema,docs}" in _help(["mission"], capsys)
+
+
+def test_every_help_text_and_the_missions_list_fit_100_columns(capsys, monkeypatch) -> None:
+    from amc.console.cli import build_parser
+
+    monkeypatch.setenv("COLUMNS", "250")                  # a wide terminal: still 100 at most
+    commands = list(build_parser()._subparsers._group_actions[0].choices)
+    assert {"run", "train", "analyze", "mission", "experiments"} <= set(commands)
+    for argv in [[]] + [[c] for c in commands]:
+        for line in _help(argv, capsys).splitlines():
+            assert len(line) <= 100, (argv, line)
+    assert main(["missions"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) > len(commands) // 2 and all(len(line) <= 100 for line in lines)
+
+
+def test_an_earlier_output_is_never_overwritten(tmp_path: Path, capsys) -> None:
+    """The one policy: a folder that holds an earlier output is left as it is and the output goes
+    into <folder>-2 (then -3), which the command says; an empty folder is used as it is."""
+    args = ["run", "hold", "--duration", "0.2", "--set", "metrics.start=0", "--quiet", "--out", str(tmp_path / "r")]
+    assert main(args) == 0
+    first = (tmp_path / "r" / "metrics.json").read_bytes()
+    capsys.readouterr()
+    assert main(args) == 0
+    out = capsys.readouterr()
+    assert f"--out '{tmp_path / 'r'}' holds an earlier output, left as it is; writing into " \
+           f"'{tmp_path / 'r-2'}'" in out.err and out.out.rstrip().endswith(f"-> {tmp_path / 'r-2'}")
+    assert (tmp_path / "r" / "metrics.json").read_bytes() == first and (tmp_path / "r-2" / "metrics.json").is_file()
+    assert main(args) == 0 and (tmp_path / "r-3" / "metrics.json").is_file()
+
+
+def test_the_default_output_folder_is_suffixed_too(tmp_path: Path, capsys, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    args = ["run", "hold", "--duration", "0.2", "--set", "metrics.start=0", "--quiet"]
+    assert main(args) == 0 and main(args) == 0
+    assert (tmp_path / "runs" / "hold-hold-seed0" / "metrics.json").is_file()
+    assert (tmp_path / "runs" / "hold-hold-seed0-2" / "metrics.json").is_file()
+    assert "holds an earlier output" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["analyze", "amplification", "--out", "plot.png"], "--out = 'plot.png': must be a folder (the output is "
+                                                        "written as FOLDER/amplification.png)"),
+    (["train", "--out", "m.npz"], "--out = 'm.npz': must be a folder (the model is written as FOLDER/model.npz)"),
+    (["mission", "schema", "--out", "s.json"], "must be a folder"),
+])
+def test_out_names_a_folder(argv: list[str], expected: str, capsys) -> None:
+    assert main(argv) == 2
+    assert expected in capsys.readouterr().err
+
+
+def test_train_never_writes_into_the_installed_package(tmp_path: Path, capsys, monkeypatch) -> None:
+    """Without --out the model goes to runs/train-stage<S>-seed<N>/model.npz under the current
+    folder, and the command says how to fly it; the installed assets stay as they were."""
+    import hashlib
+
+    import amc.console.studies.train as train
+    from amc.assets import asset_path
+    from amc.control.predict.esn import ESNModel, default_model_path
+
+    def fake_train(stage_seconds, seed, flights=None, progress=None):   # the fit itself is test_train's
+        return train.TrainResult(ESNModel.load(default_model_path()), {}, [], {"collect_s": 0.0, "fit_s": 0.0,
+                                                                            "evaluate_s": 0.0})
+
+    assets = {p: (p.stat().st_mtime_ns, hashlib.sha256(p.read_bytes()).hexdigest())
+              for p in asset_path("").rglob("*") if p.is_file()}
+    monkeypatch.setattr(train, "train", fake_train)
+    monkeypatch.chdir(tmp_path)
+    assert main(["train", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    model = Path("runs") / "train-stage30-seed0" / "model.npz"
+    assert (tmp_path / model).is_file()
+    assert f"--set predictor.params.model_path={model}" in out
+    after = {p: (p.stat().st_mtime_ns, hashlib.sha256(p.read_bytes()).hexdigest())
+             for p in asset_path("").rglob("*") if p.is_file()}
+    assert after == assets
+    assert main(["run", "hold", "--duration", "0.2", "--quiet", "--predictor", "esn-rls",
+                 "--set", f"predictor.params.model_path={model}"]) == 0

@@ -78,13 +78,13 @@ def test_prepare_output_refuses_with_the_option_and_the_reason(tmp_path) -> None
 
 
 @pytest.mark.parametrize("argv", [
-    ["train", "--stage-seconds", "30", "--out", "{blocked}/m.npz"],
-    ["train", "--stage-seconds", "30", "--out", "{ok}/m.npz", "--data", "{blocked}/flights.npz"],
+    ["train", "--stage-seconds", "30", "--out", "{blocked}/model"],
+    ["train", "--stage-seconds", "30", "--out", "{ok}/model", "--data", "{blocked}/flights.npz"],
     ["run", "setpoint", "--duration", "30", "--out", "{blocked}/run"],
     ["run", "setpoint", "--duration", "30", "--out", "{ok}/run", "--record", "{blocked}/rec"],
     ["run", "peg-in-hole", "--trials", "2", "--out", "{blocked}/trials"],
     ["experiments", "table6", "--out", "{blocked}/exp"],
-    ["analyze", "amplification", "--out", "{blocked}/amp.png"],
+    ["analyze", "amplification", "--out", "{blocked}/amp"],
 ])
 def test_commands_refuse_an_unwritable_output_before_working(tmp_path, capsys, monkeypatch, argv) -> None:
     """A path under a regular file can never be made: each command says so and exits 2 before
@@ -108,6 +108,23 @@ def test_commands_refuse_an_unwritable_output_before_working(tmp_path, capsys, m
 
 
 def test_train_makes_a_missing_output_folder(tmp_path) -> None:
-    out = tmp_path / "missing" / "dir" / "m.npz"
+    out = tmp_path / "missing" / "dir"
     assert main(["train", "--stage-seconds", "1", "--seed", "2", "--out", str(out), "--quiet"]) == 0
-    assert out.is_file()
+    assert (out / "model.npz").is_file()
+
+
+def test_fresh_output_takes_a_new_or_empty_folder_and_suffixes_an_earlier_output(tmp_path) -> None:
+    from amc.console.paths import fresh_output
+
+    assert fresh_output(tmp_path / "a") == (tmp_path / "a", "")
+    assert fresh_output(tmp_path / "a") == (tmp_path / "a", "")        # still empty: taken as it is
+    (tmp_path / "a" / "metrics.json").write_text("{}")
+    folder, note = fresh_output(tmp_path / "a", "--record")
+    assert folder == tmp_path / "a-2" and folder.is_dir()
+    assert note == f"--record {str(tmp_path / 'a')!r} holds an earlier output, left as it is; writing into " \
+                   f"{str(tmp_path / 'a-2')!r}"
+    (folder / "x").write_text("")
+    assert fresh_output(tmp_path / "a")[0] == tmp_path / "a-3"
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(OutputPathError, match=r"--out = .*is a file; give a folder"):
+        fresh_output(tmp_path / "f")

@@ -131,8 +131,8 @@ def test_unattached_oracle_says_how_to_attach() -> None:
 
 @pytest.mark.slow
 def test_amc_train_writes_a_model_and_prints_tables(tmp_path, capsys) -> None:
-    out = tmp_path / "m.npz"
-    assert main(["train", "--stage-seconds", "2", "--seed", "1", "--out", str(out), "--quiet"]) == 0
+    out = tmp_path / "model" / "model.npz"
+    assert main(["train", "--stage-seconds", "2", "--seed", "1", "--out", str(out.parent), "--quiet"]) == 0
     text = capsys.readouterr().out
     for name in ("esn-rls", "esn", "ar", "linearized", "none"):
         assert name in text
@@ -171,13 +171,15 @@ def test_amc_train_reproduces_the_shipped_model(tmp_path) -> None:
     shipped_path = default_model_path()
     shipped = ESNModel.load(shipped_path)
     meta = shipped.meta
-    out = tmp_path / "m.npz"
+    out = tmp_path / "model" / "model.npz"
     cmd = [sys.executable, "-c", "import sys; from amc.console.cli import main; sys.exit(main())", "train",
-           "--stage-seconds", f"{meta['stage_seconds']:g}", "--seed", str(meta["seed"]), "--out", str(out), "--quiet"]
+           "--stage-seconds", f"{meta['stage_seconds']:g}", "--seed", str(meta["seed"]), "--out", str(out.parent),
+           "--quiet"]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-2000:]
     new = ESNModel.load(out)
-    hint = f"assets/esn_default.npz is stale: regenerate it with `{meta['command']}`"
+    hint = (f"assets/esn_default.npz is stale: regenerate it with `{meta['command']} --out DIR` and copy "
+            "DIR/model.npz over it")
     if new.meta["kernels"] == meta.get("kernels"):
         assert _digest(out) == _digest(shipped_path), f"same kernels {meta['kernels']}, other bits: {hint}"
     else:
