@@ -1,11 +1,13 @@
-"""`amc report SESSION`: PNG plots and a Markdown summary of a recorded session.
+"""`amc report SESSION`: plots (PNG and SVG, console/plotting.py) and a Markdown summary of a
+recorded session, written to SESSION/report/ by default:
 
-Plots (Pillow only: matplotlib is not a dependency), written to SESSION/report/ by default:
-
-    errors.png      end-effector error and UAV distance from its hover setpoint over time [mm]
-    histogram.png   distribution of both errors over the metrics window [mm]
-    forecast.png    the predictor's 20-step forecast of the UAV position against the truth [mm]
-    solve_times.png controller wall time and the MPC's QP solve time per tick [us]
+    errors          end-effector error and UAV distance from its hover setpoint over time [mm],
+                    the metrics window shaded, its mean drawn
+    histogram       distribution of both errors over the metrics window [mm]
+    forecast        the predictor's 20-step forecast of the UAV position against the truth, minus
+                    the hover setpoint [mm], and its error [mm]
+    solve_times     QP solve, controller and whole-tick wall time per tick [us] (log scale) and
+                    their distributions
     summary.md      mission, controller, kappa/mu/sigma (paper Table VI's statistics), forecast
                     errors, QP statistics, events, links to the plots
 
@@ -19,146 +21,14 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from amc.console.paths import prepare_output
 from amc.control.metrics import error_stats
 
-__all__ = ["write_report", "line_plot", "histogram_plot"]
-
-_COLOURS = [(30, 90, 220), (220, 40, 40), (20, 150, 60), (230, 140, 0), (120, 60, 170)]
-W, H = 900, 300
-"""Size of one plot panel [px]."""
-
-
-def _nice_ticks(lo: float, hi: float, n: int = 5) -> list[float]:
-    if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
-        return [lo] if math.isfinite(lo) else []
-    raw = (hi - lo) / n
-    mag = 10 ** math.floor(math.log10(raw))
-    step = min((m * mag for m in (1, 2, 2.5, 5, 10) if m * mag >= raw), default=raw)
-    first = math.ceil(lo / step) * step
-    return [first + i * step for i in range(int((hi - first) / step + 1e-9) + 1)]
-
-
-def _fmt(v: float) -> str:
-    return f"{v:.0f}" if abs(v) >= 100 or v == int(v) else f"{v:.3g}"
-
-
-def _panel(draw: Any, box: tuple[int, int, int, int], xr: tuple[float, float], yr: tuple[float, float],
-           xlabel: str, ylabel: str, title: str, font: Any) -> Any:
-    x0, y0, x1, y1 = box
-    draw.rectangle(box, outline="black")
-    for t in _nice_ticks(*xr):
-        gx = x0 + (t - xr[0]) / (xr[1] - xr[0]) * (x1 - x0)
-        draw.line([gx, y0, gx, y1], fill=(230, 230, 230))
-        draw.text((gx - 8, y1 + 4), _fmt(t), fill="black", font=font)
-    for t in _nice_ticks(*yr):
-        gy = y1 - (t - yr[0]) / (yr[1] - yr[0]) * (y1 - y0)
-        draw.line([x0, gy, x1, gy], fill=(230, 230, 230))
-        draw.text((x0 - 44, gy - 6), _fmt(t).rjust(7), fill="black", font=font)
-    draw.text((x0, y0 - 16), title, fill="black", font=font)
-    draw.text(((x0 + x1) / 2 - 3 * len(xlabel), y1 + 18), xlabel, fill="black", font=font)
-    draw.text((x0 + 4, y0 + 4), ylabel, fill="black", font=font)
-
-    def to_px(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return (x0 + (x - xr[0]) / (xr[1] - xr[0]) * (x1 - x0), y1 - (y - yr[0]) / (yr[1] - yr[0]) * (y1 - y0))
-
-    return to_px
-
-
-def _range(vals: Sequence[np.ndarray], pad: float = 0.05, zero: bool = False) -> tuple[float, float]:
-    v = np.concatenate([np.asarray(a, float).ravel() for a in vals]) if vals else np.zeros(0)
-    v = v[np.isfinite(v)]
-    if len(v) == 0:
-        return (0.0, 1.0)
-    lo, hi = float(v.min()), float(v.max())
-    if zero:
-        lo = min(lo, 0.0)
-    if hi - lo < 1e-12:
-        lo, hi = lo - 0.5, hi + 0.5
-    d = hi - lo
-    return (lo - pad * d if not (zero and lo == 0.0) else 0.0, hi + pad * d)
-
-
-def _decimate(x: np.ndarray, y: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """Min/max per pixel column, so spikes survive the decimation."""
-    n = len(x)
-    if n <= 2 * width:
-        return x, y
-    idx = np.linspace(0, n, width + 1).astype(int)
-    xs, ys = [], []
-    for a, b in zip(idx[:-1], idx[1:]):
-        seg = y[a:b]
-        ok = np.isfinite(seg)
-        if not ok.any():
-            continue
-        i, j = a + int(np.nanargmin(seg)), a + int(np.nanargmax(seg))
-        for k in sorted((i, j)):
-            xs.append(x[k])
-            ys.append(y[k])
-    return np.asarray(xs), np.asarray(ys)
-
-
-def line_plot(path: Path, panels: list[dict[str, Any]], title: str) -> Path:
-    """Stacked time-series panels. Each panel: {'series': [(label, x, y)], 'xlabel', 'ylabel',
-    'title', 'zero': bool}."""
-    from PIL import Image, ImageDraw, ImageFont
-
-    pad_l, pad_r, pad_t, gap = 70, 20, 40, 64
-    img = Image.new("RGB", (W + pad_l + pad_r, pad_t + len(panels) * (H + gap)), "white")
-    draw = ImageDraw.Draw(img)
-    font = ImageFont.load_default()
-    draw.text((pad_l, 10), title, fill="black", font=font)
-    for k, p in enumerate(panels):
-        y0 = pad_t + k * (H + gap) + 16
-        box = (pad_l, y0, pad_l + W, y0 + H)
-        series = p["series"]
-        xr = _range([s[1] for s in series], pad=0.0)
-        yr = _range([s[2] for s in series], zero=p.get("zero", False))
-        to_px = _panel(draw, box, xr, yr, p.get("xlabel", ""), p.get("ylabel", ""), p.get("title", ""), font)
-        for c, (label, x, y) in enumerate(series):
-            colour = _COLOURS[c % len(_COLOURS)]
-            xd, yd = _decimate(np.asarray(x, float), np.asarray(y, float), W)
-            ok = np.isfinite(xd) & np.isfinite(yd)
-            px, py = to_px(xd[ok], yd[ok])
-            if len(px) >= 2:
-                draw.line(list(zip(px.tolist(), py.tolist())), fill=colour, width=1)
-            elif len(px) == 1:
-                draw.ellipse([px[0] - 2, py[0] - 2, px[0] + 2, py[0] + 2], fill=colour)
-            draw.text((box[2] - 240, y0 + 6 + 14 * c), label, fill=colour, font=font)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    img.save(path, format="PNG")
-    return path
-
-
-def histogram_plot(path: Path, series: list[tuple[str, np.ndarray]], xlabel: str, title: str, bins: int = 60) -> Path:
-    """Overlaid histograms (outlines) of each series, normalised to fractions."""
-    from PIL import Image, ImageDraw, ImageFont
-
-    pad_l, pad_t = 70, 40
-    img = Image.new("RGB", (W + pad_l + 20, pad_t + H + 70), "white")
-    draw = ImageDraw.Draw(img)
-    font = ImageFont.load_default()
-    draw.text((pad_l, 10), title, fill="black", font=font)
-    vals = [np.asarray(v, float)[np.isfinite(v)] for _, v in series]
-    lo, hi = _range(vals, zero=True)
-    edges = np.linspace(lo, hi, bins + 1)
-    hists = [np.histogram(v, edges)[0] / max(1, len(v)) for v in vals]
-    top = max((float(h.max()) for h in hists if len(h)), default=1.0) * 1.1 or 1.0
-    box = (pad_l, pad_t + 16, pad_l + W, pad_t + 16 + H)
-    to_px = _panel(draw, box, (lo, hi), (0.0, top), xlabel, "fraction of ticks", "", font)
-    for c, ((label, _), h) in enumerate(zip(series, hists)):
-        colour = _COLOURS[c % len(_COLOURS)]
-        xs = np.repeat(edges, 2)[1:-1]
-        ys = np.repeat(h, 2)
-        px, py = to_px(xs, ys)
-        draw.line(list(zip(px.tolist(), py.tolist())), fill=colour, width=2)
-        draw.text((box[2] - 300, box[1] + 6 + 14 * c), label, fill=colour, font=font)
-    img.save(path, format="PNG")
-    return path
+__all__ = ["write_report"]
 
 
 def _stats_line(s: dict[str, float]) -> str:
@@ -230,55 +100,143 @@ def _read_session(folder: Path, mcap: Path) -> _Session:
     return _Session(folder, d, t, metrics, hover, start, end, win, ee_err, uav_err, name)
 
 
-def _plot_errors(s: _Session, out: Path) -> None:
-    """errors.png (both errors over time) and histogram.png (their distribution in the window)."""
+def _plot_errors(s: _Session, out: Path) -> list[Path]:
+    """errors.png/.svg (both errors over time, the metrics window shaded, its mean drawn) and
+    histogram.png/.svg (their distribution in the window). Returns the files written."""
+    from amc.console.plotting import COLOURS, Plot, decimate, label, legend, shade_window
+
     t = s.t
-    line_plot(out / "errors.png", [
-        {"series": [("end-effector error [mm]", t, s.ee_err)], "xlabel": "t [s]", "ylabel": "[mm]", "zero": True,
-         "title": f"end-effector |desired - actual| (metrics window {s.start:g}-{s.end:g} s)"},
-        {"series": [("UAV distance from hover [mm]", t, s.uav_err)], "xlabel": "t [s]", "ylabel": "[mm]",
-         "zero": True, "title": "UAV |position - hover setpoint|"},
-    ], f"{s.name}: errors over time")
-    histogram_plot(out / "histogram.png", [("end-effector error", s.ee_err[s.win]), ("UAV error", s.uav_err[s.win])],
-                   "error [mm]", f"{s.name}: error distribution over the metrics window")
+    with Plot(out / "errors", rows=2, size=(10, 6), sharex=True, title=f"{s.name}: errors over time",
+              note=f"metrics window {s.start:.4g}-{s.end:.4g} s shaded; dashed: the window's mean (mu)") as p:
+        for ax, err, colour, what in ((p.axes[0, 0], s.ee_err, COLOURS["ee"], "end-effector |desired - actual|"),
+                                      (p.axes[1, 0], s.uav_err, COLOURS["uav"], "UAV |position - hover setpoint|")):
+            shade_window(ax, s.start, s.end)
+            ax.plot(*decimate(t, err), color=colour, label=what)
+            w = err[s.win]
+            if len(w):
+                ax.axhline(float(w.mean()), color=colour, linestyle="--", linewidth=1.0,
+                           label=f"window: mu {w.mean():.2f} mm, kappa {w.max():.2f} mm")
+            ax.set_ylim(bottom=0.0)
+            label(ax, ylabel="error [mm]", title=what)
+            legend(ax)
+        label(p.axes[1, 0], xlabel="simulated time t [s]")
+    files = list(p.files)
+    with Plot(out / "histogram", size=(10, 4), title=f"{s.name}: error distribution over the metrics window",
+              note=f"{int(s.win.sum())} control ticks, {s.start:.4g}-{s.end:.4g} s; dashed: mean (mu)") as p:
+        ax = p.axes[0, 0]
+        vals = [(what, err[s.win], colour) for what, err, colour in
+                (("end-effector", s.ee_err, COLOURS["ee"]), ("UAV from hover", s.uav_err, COLOURS["uav"]))]
+        finite = np.concatenate([v[np.isfinite(v)] for _, v, _ in vals])
+        edges = np.linspace(0.0, float(finite.max()) * 1.02 if len(finite) else 1.0, 81)
+        for what, v, colour in vals:
+            v = v[np.isfinite(v)]
+            if not len(v):
+                continue
+            ax.hist(v, bins=edges, weights=np.full(len(v), 1.0 / len(v)), histtype="stepfilled", alpha=0.25,
+                    color=colour)
+            ax.hist(v, bins=edges, weights=np.full(len(v), 1.0 / len(v)), histtype="step", color=colour,
+                    linewidth=1.4, label=f"{what}: mu {v.mean():.2f} mm, sigma {v.std(ddof=1) if len(v) > 1 else 0:.2f} mm")
+            ax.axvline(float(v.mean()), color=colour, linestyle="--", linewidth=1.0)
+        label(ax, "error [mm]", "fraction of ticks")
+        legend(ax)
+    return files + list(p.files)
 
 
-def _plot_forecast(s: _Session, out: Path) -> tuple[int, np.ndarray, bool]:
-    """forecast.png, when the recording has forecasts longer than the longest horizon h.
+def _plot_forecast(s: _Session, out: Path) -> tuple[int, np.ndarray, list[Path]]:
+    """forecast.png/.svg, when the recording has forecasts longer than the longest horizon h.
 
     Returns h [steps], the forecast error at h steps per tick, shape (T,) [mm] (NaN where there
-    is none), and whether forecast.png was written."""
+    is none), and the files written (none without forecasts)."""
+    from amc.console.plotting import COLOURS, Plot, decimate, label, legend, shade_window
+
     d, t = s.d, s.t
     horizons = [int(h) for h in d["metadata"].get("session", {}).get("prediction_horizons", "5,10,15,20").split(",")]
     h = horizons[-1]
     fc = np.asarray(d["forecast_pos"], float)
     fc_err = np.full(len(t), np.nan)
     if not (fc.ndim == 3 and len(t) > h):
-        return h, fc_err, False
+        return h, fc_err, []
     pred = fc[:-h, -1, :]           # made at t, for t + h dt
     truth = d["uav_pos"][h:]
     tt = t[h:]
     fc_err[h:] = np.linalg.norm(pred - truth, axis=1) * 1000.0
-    panels = []
-    for i, ax in enumerate("xyz"):
-        panels.append({"series": [(f"true {ax} [mm]", tt, truth[:, i] * 1000.0),
-                                  (f"forecast {ax}, {h} steps earlier [mm]", tt, pred[:, i] * 1000.0)],
-                       "xlabel": "t [s]", "ylabel": "[mm]", "title": f"UAV {ax}: forecast vs truth"})
-    panels.append({"series": [(f"|forecast - truth| at {h} steps [mm]", tt, fc_err[h:])], "xlabel": "t [s]",
-                   "ylabel": "[mm]", "zero": True, "title": "forecast error"})
-    line_plot(out / "forecast.png", panels, f"{s.name}: predictor {d['predictor'][0] if len(d['predictor']) else ''}")
-    return h, fc_err, True
+    dt_ms = float(np.median(np.diff(t))) * 1000.0 if len(t) > 1 else 2.0
+    predictor = d["predictor"][0] if len(d["predictor"]) else "?"
+    with Plot(out / "forecast", rows=4, size=(10, 9), sharex=True, title=f"{s.name}: predictor {predictor}",
+              note=f"the UAV position forecast {h} steps ({h * dt_ms:g} ms) ahead, drawn at the time it is for, "
+                   f"against the true position; both minus the hover setpoint") as p:
+        for i, axis in enumerate("xyz"):
+            ax = p.axes[i, 0]
+            shade_window(ax, s.start, s.end)
+            ax.plot(*decimate(tt, (truth[:, i] - s.hover[i]) * 1000.0), color=COLOURS["truth"], linewidth=1.4,
+                    label="true")
+            ax.plot(*decimate(tt, (pred[:, i] - s.hover[i]) * 1000.0), color=COLOURS["forecast"],
+                    label=f"forecast made {h} steps earlier")
+            label(ax, ylabel=f"{axis} - hover {axis} [mm]", title=f"UAV {axis}")
+            if i == 0:
+                legend(ax)
+        ax = p.axes[3, 0]
+        shade_window(ax, s.start, s.end)
+        ax.plot(*decimate(tt, fc_err[h:]), color=COLOURS["forecast"], label=f"|forecast - truth| at {h} steps")
+        ax.set_ylim(bottom=0.0)
+        label(ax, "simulated time t [s]", "error [mm]", "forecast error")
+        legend(ax)
+    return h, fc_err, list(p.files)
 
 
-def _plot_timing(s: _Session, out: Path) -> None:
-    """solve_times.png: controller, QP and whole-tick wall time per tick [us]."""
+def _binned(t: np.ndarray, y: np.ndarray, seconds: float) -> tuple[np.ndarray, np.ndarray]:
+    """The median of y in runs of `seconds` of t (NaN ignored): centre times [s] and medians."""
+    ok = np.isfinite(t) & np.isfinite(y)
+    t, y = t[ok], y[ok]
+    if not len(t):
+        return t, y
+    k = np.floor((t - t[0]) / seconds).astype(int)
+    cuts = np.flatnonzero(np.diff(k)) + 1
+    return (np.array([seg.mean() for seg in np.split(t, cuts)]),
+            np.array([np.median(seg) for seg in np.split(y, cuts)]))
+
+
+def _plot_timing(s: _Session, out: Path) -> list[Path]:
+    """solve_times.png/.svg: the QP solve, the controller and the whole tick's wall time per tick
+    [us], on a log axis (the QP takes tens of us, a descheduled tick milliseconds), and their
+    distributions. Returns the files written."""
+    from amc.console.plotting import COLOURS, Plot, decimate, label, legend, log_axis, shade_window
+
     d, t = s.d, s.t
-    line_plot(out / "solve_times.png", [
-        {"series": [("controller wall time [us]", t, d["controller_us"]), ("QP solves [us]", t, d["solve_us"])],
-         "xlabel": "t [s]", "ylabel": "[us]", "zero": True, "title": "controller and QP time per tick"},
-        {"series": [("whole tick [us]", t, d["tick_us"])], "xlabel": "t [s]", "ylabel": "[us]", "zero": True,
-         "title": "control tick wall time"},
-    ], f"{s.name}: timing")
+    series = [(what, np.asarray(d[key], float), COLOURS[c]) for what, key, c in
+              (("QP solve", "solve_us", "qp"), ("controller (QP included)", "controller_us", "controller"),
+               ("whole control tick", "tick_us", "tick"))]
+    series = [(w, v, c) for w, v, c in series if np.isfinite(v).any() and np.nanmax(v) > 0]
+    with Plot(out / "solve_times", rows=2, size=(10, 7.5), title=f"{s.name}: wall time per control tick",
+              note="log scale; thin: every tick (min and max per pixel), thick: the median of each 0.2 s; "
+                   "the spikes are the machine's (scheduling, other processes), the medians the code's",
+              gridspec_kw={"height_ratios": [3, 2]}) as p:
+        ax = p.axes[0, 0]
+        shade_window(ax, s.start, s.end)
+        for what, v, colour in series:
+            pos = np.where(v > 0, v, np.nan)
+            ax.plot(*decimate(t, pos), color=colour, linewidth=0.5, alpha=0.35)
+            ax.plot(*_binned(t, pos, 0.2), color=colour, linewidth=1.6, label=what)
+        log_axis(ax)
+        top = max((float(np.nanmax(v)) for _, v, _ in series), default=1.0)
+        ax.set_ylim(top=top * 12.0)      # room for the legend above the spikes
+        label(ax, "simulated time t [s]", "wall time [us]", "per tick")
+        legend(ax, loc="upper left", ncols=4)
+        ax = p.axes[1, 0]
+        vals = [(w, v[np.isfinite(v) & (v > 0)], c) for w, v, c in series]
+        allv = np.concatenate([v for _, v, _ in vals]) if vals else np.ones(1)
+        edges = np.geomspace(max(float(allv.min()), 1e-3), float(allv.max()) * 1.01 + 1e-3, 100)
+        for what, v, colour in vals:
+            if not len(v):
+                continue
+            med, p99 = np.percentile(v, [50, 99])
+            ax.hist(v, bins=edges, weights=np.full(len(v), 1.0 / len(v)), histtype="step", color=colour,
+                    linewidth=1.4, label=f"{what}: median {med:.0f} us, p99 {p99:.0f} us")
+            ax.axvline(med, color=colour, linestyle="--", linewidth=1.0)
+        log_axis(ax, "x")
+        label(ax, "wall time [us]", "fraction of ticks", "distribution over the whole recording (dashed: median)")
+        legend(ax)
+    return list(p.files)
 
 
 def _summary_head(s: _Session) -> list[str]:
@@ -323,10 +281,10 @@ def _summary_rest(s: _Session, h: int, fc_err: np.ndarray, forecast_png: bool) -
     ev = [e for e in d["events"] if e.get("kind") not in ("start", "stop")]
     if ev:
         lines += ["## Events", ""] + [f"- t = {e['t']:.3f} s, {e['kind']}: {e['text']}" for e in ev] + [""]
-    lines += ["## Plots", "", "![errors](errors.png)", "", "![distribution](histogram.png)", ""]
-    if forecast_png:
-        lines += ["![forecast](forecast.png)", ""]
-    lines += ["![timing](solve_times.png)", ""]
+    plots = [("errors", "errors"), ("distribution", "histogram")] + ([("forecast", "forecast")] if forecast_png else [])
+    lines += ["## Plots", "", "Each as PNG and SVG.", ""]
+    for alt, name in plots + [("timing", "solve_times")]:
+        lines += [f"![{alt}]({name}.png) ([SVG]({name}.svg))", ""]
     return lines
 
 
@@ -340,8 +298,8 @@ def write_report(session: Path | str, out: Path | str | None = None) -> Path:
     out = prepare_output(out if out else folder / "report", "--out")
     s = _read_session(folder, mcap)
     _plot_errors(s, out)
-    h, fc_err, forecast_png = _plot_forecast(s, out)
+    h, fc_err, forecast_files = _plot_forecast(s, out)
     _plot_timing(s, out)
     summary = out / "summary.md"
-    summary.write_text("\n".join(_summary_head(s) + _summary_rest(s, h, fc_err, forecast_png)))
+    summary.write_text("\n".join(_summary_head(s) + _summary_rest(s, h, fc_err, bool(forecast_files))))
     return summary

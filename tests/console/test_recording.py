@@ -31,6 +31,7 @@ from amc.console.record.topics import TOPICS
 from amc.console.run.runner import Runner
 from tests.conftest import mission as shipped
 from tests.console.test_signals import default_stop_signals, warn_if_sigint_changed
+from tests.figure_checks import check_figure
 
 
 def _short(name: str = "setpoint", seconds: float = 1.0, *extra: str):
@@ -245,8 +246,12 @@ def test_cli_record_then_report(tmp_path: Path, capsys: pytest.CaptureFixture) -
     assert (rec / "scene.viser").is_file() and (tmp_path / "out" / "telemetry.npz").is_file()
     assert main(["report", str(rec)]) == 0
     out = rec / "report"
-    for name in ("errors.png", "histogram.png", "forecast.png", "solve_times.png"):
-        assert (out / name).stat().st_size > 2000, name
+    check_figure(out / "errors", "simulated time t [s]", "error [mm]", "end-effector |desired - actual|",
+                 "UAV |position - hover setpoint|", "metrics window")
+    check_figure(out / "histogram", "error [mm]", "fraction of ticks")
+    check_figure(out / "forecast", "x - hover x [mm]", "z - hover z [mm]", "forecast made 20 steps earlier",
+                 "simulated time t [s]")
+    check_figure(out / "solve_times", "wall time [us]", "QP solve", "whole control tick", "metrics window")
     text = (out / "summary.md").read_text()
     metrics = json.loads((rec / "metrics.json").read_text())
     assert f"| end-effector | {metrics['ee_mm']['kappa']:.2f} | {metrics['ee_mm']['mu']:.2f}" in text
