@@ -310,8 +310,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
             return EXIT_INVALID
         res = amplification(n=args.samples)
         print(res.table())
-        write_amplification_plot(res, out)
-        print(f"plot: {out}")
+        print("plot: " + ", ".join(str(f) for f in write_amplification_plot(res, out)))
         return EXIT_OK
     if args.what == "workspace":
         from amc.console.mission.workspace import compute_workspace, workspace_summary

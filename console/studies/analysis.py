@@ -4,7 +4,7 @@ floating base. (The reachable workspace of III-B is `amc.console.mission.workspa
 - `amplification`: end-effector deviation, paper eq. (7), when the UAV is off its setpoint by up
   to +-3 cm in position and +-5 deg in roll, pitch and yaw with the arm held in its "L" pose;
   `AmplificationResult.table()` prints it beside the paper's ranges, `write_amplification_plot`
-  draws it (PNG, with Pillow).
+  draws it (PNG and SVG).
 """
 
 from __future__ import annotations
@@ -130,50 +130,37 @@ def amplification(n: int = 20000, seed: int = 0, pos_range: float = 0.03, att_ra
         pos_range=float(pos_range), att_range=att_range, q=q.copy())
 
 
-def write_amplification_plot(result: AmplificationResult, path: Path | str, max_points: int = 6000) -> Path:
+def write_amplification_plot(result: AmplificationResult, path: Path | str, max_points: int = 6000) -> tuple[Path, Path]:
     """Draw the deviation cloud in the x-y, x-z and y-z planes (paper axes, cm) with the sampled
-    range (blue box) and the paper's (red box), as a PNG. Returns the path written."""
-    from PIL import Image, ImageDraw, ImageFont  # Pillow comes with viser (through imageio)
+    range, the worst corners' range and the paper's range (Section III-C), as `<path>.png` and
+    `<path>.svg` (a .png or .svg suffix of `path` is replaced). Returns the PNG and the SVG."""
+    from amc.console.plotting import COLOURS, PAPER, Plot, label
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    panel, pad, top = 340, 46, 52
-    img = Image.new("RGB", (3 * panel + 4 * pad, panel + top + pad + 24), "white")
-    draw = ImageDraw.Draw(img)
-    font = ImageFont.load_default()
-    draw.text((pad, 10), "End-effector deviation from UAV pose errors (paper Sec. III-C, Fig. 4), "
-              f"+-{100 * result.pos_range:g} cm / +-{math.degrees(result.att_range):g} deg, "
-              f"{result.deviation.shape[0]} samples", fill="black", font=font)
-    draw.text((pad, 26), "blue: sampled range   red: paper's range   axes: paper frame (z down) [cm]",
-              fill="black", font=font)
     dev = 100.0 * result.deviation
     if dev.shape[0] > max_points:
         dev = dev[np.linspace(0, dev.shape[0] - 1, max_points).astype(int)]
-    span = float(max(np.abs(PAPER_AMPLIFICATION_CM).max(), np.abs(result.range_cm()).max())) * 1.15
-    span = math.ceil(span)
-    rng_cm, paper = result.range_cm(), PAPER_AMPLIFICATION_CM
-    for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
-        x0, y0 = pad + k * (panel + pad), top
-
-        def px(u: np.ndarray | float, v: np.ndarray | float) -> tuple:
-            return (x0 + (np.asarray(u) + span) / (2 * span) * panel, y0 + (span - np.asarray(v)) / (2 * span) * panel)
-
-        draw.rectangle([x0, y0, x0 + panel, y0 + panel], outline="black")
-        for t in range(-span + span % 2, span + 1, 2):
-            gx, gy = px(t, t)
-            draw.line([gx, y0, gx, y0 + panel], fill=(225, 225, 225))
-            draw.line([x0, gy, x0 + panel, gy], fill=(225, 225, 225))
-            draw.text((gx - 6, y0 + panel + 3), f"{t}", fill="black", font=font)
-            draw.text((x0 - 22, gy - 6), f"{t}", fill="black", font=font)
-        us, vs = px(dev[:, i], dev[:, j])
-        for u, v in zip(us, vs):
-            draw.point((float(u), float(v)), fill=(60, 60, 60))
-        for box, colour in ((rng_cm, (30, 90, 220)), (paper, (220, 40, 40))):
-            (a, b), (c, d) = px(box[i, 0], box[j, 1]), px(box[i, 1], box[j, 0])
-            draw.rectangle([float(a), float(b), float(c), float(d)], outline=colour, width=2)
+    span = math.ceil(float(max(np.abs(PAPER_AMPLIFICATION_CM).max(), np.abs(result.corner_range_cm()).max())) * 1.1)
+    boxes = ((result.range_cm(), {"color": COLOURS["sampled"], "linewidth": 1.5}, "sampled range"),
+             (result.corner_range_cm(), {"color": COLOURS["truth"], "linestyle": ":", "linewidth": 1.2},
+              "worst corner (every bound at its limit)"),
+             (PAPER_AMPLIFICATION_CM, PAPER, "paper's range (Sec. III-C)"))
+    with Plot(path, cols=3, size=(12.0, 4.6),
+              title="End-effector deviation from UAV pose errors (paper Sec. III-C, Fig. 4)",
+              note=f"UAV off by up to \u00b1{100 * result.pos_range:g} cm in position and "
+                   f"\u00b1{math.degrees(result.att_range):g} deg in roll, pitch and yaw, arm held at "
+                   f"q = {np.round(result.q, 3).tolist()} rad; {result.deviation.shape[0]} samples "
+                   f"({len(dev)} drawn); the paper's axes (x forward, y right, z down) [cm]") as p:
         names = "xyz"
-        draw.text((x0 + panel / 2 - 20, y0 + panel + 18), f"{names[i]} [cm]  ({names[i]}-{names[j]})", fill="black",
-                  font=font)
-        draw.text((x0 + 4, y0 + 4), f"{names[j]} [cm]", fill="black", font=font)
-    img.save(path, format="PNG")
-    return path
+        for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+            ax = p.axes[0, k]
+            ax.scatter(dev[:, i], dev[:, j], s=1.5, color="#555555", alpha=0.35, linewidths=0, rasterized=True,
+                       label="samples")
+            for box, style, what in boxes:
+                (a, b), (c, d) = box[i], box[j]
+                ax.plot([a, b, b, a, a], [c, c, d, d, c], label=what, **style)
+            ax.set_xlim(-span, span)
+            ax.set_ylim(-span, span)
+            ax.set_aspect("equal")
+            label(ax, f"{names[i]} [cm]", f"{names[j]} [cm]", f"{names[i]}-{names[j]} plane")
+        p.legend_below(p.axes[0, 0], markerscale=6)
+    return p.files

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from PIL import Image
 
 import amc.console.mission.workspace as workspace_module
 import amc.console.studies.analysis as analysis
@@ -12,6 +11,7 @@ from amc.assets import ROBOT_XML
 from amc.console.mission.workspace import cache_dir, compute_workspace, workspace_summary
 from amc.console.studies.analysis import PAPER_AMPLIFICATION_CM, AnalysisError, amplification, write_amplification_plot
 from amc.control.arm.workspace import D0, SETPOINT, distance_to_border, operating_points
+from tests.figure_checks import check_figure
 
 
 @pytest.fixture(scope="module")
@@ -80,13 +80,13 @@ def test_amplification_validation(kwargs: dict, message: str) -> None:
 
 
 def test_amplification_plot(tmp_path, amp: analysis.AmplificationResult) -> None:
-    path = write_amplification_plot(amp, tmp_path / "plots" / "amplification.png")
-    with Image.open(path) as img:
-        assert img.format == "PNG"
-        assert img.size[0] > 3 * img.size[1] / 2
-        # something was drawn in the three panels: the deviation cloud (grey points)
-        grey = np.all(np.asarray(img.convert("RGB")) == (60, 60, 60), axis=-1)
-        assert grey.sum() > 1000
+    files = write_amplification_plot(amp, tmp_path / "plots" / "amplification.png")
+    assert files == (tmp_path / "plots" / "amplification.png", tmp_path / "plots" / "amplification.svg")
+    texts = check_figure(files[0], "x [cm]", "y [cm]", "z [cm]", "x-y plane", "sampled range",
+                         "paper's range (Sec. III-C)")
+    assert "worst corner" in texts
+    # a path without a suffix gets both (`--out plot` wrote a PNG named `plot`)
+    assert write_amplification_plot(amp, tmp_path / "plot")[1] == tmp_path / "plot.svg"
 
 
 # ----------------------------------------------------------------------------- workspace
