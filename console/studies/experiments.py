@@ -1,5 +1,6 @@
 """`amc experiments`: the paper's Tables III-VII regenerated in simulation, each beside the
-paper's figures (Markdown + CSV), and the figures 6, 7(d) and 8 as PNG.
+paper's figures (Markdown + CSV), and the figures 6, 7(d), 8 and 9(c) as PNG and SVG
+(console/studies/figures.py).
 
 What each table is here:
 
@@ -94,13 +95,13 @@ def _table6_and_figures(res: _Results, cfg: ExperimentConfig, log: Log) -> None:
     res.emit("table6", table6(t6, cfg))
     tel = t6["telemetry"]
     if "setpoint" in tel and "proposed" in tel["setpoint"]:
-        res.files.append(fig6_forecast(tel["setpoint"]["proposed"], out / "fig6_forecast.png", cfg.figure_seconds))
+        res.files.extend(fig6_forecast(tel["setpoint"]["proposed"], out / "fig6_forecast", cfg.figure_seconds))
     if "setpoint" in tel:
-        res.files.append(fig7d_errors(tel["setpoint"], out / "fig7d_errors.png", "Experiment I (setpoint)"))
+        res.files.extend(fig7d_errors(tel["setpoint"], out / "fig7d_errors", "setpoint", "Experiment I (setpoint)"))
     if "wind" in tel:
-        res.files.append(fig7d_errors(tel["wind"], out / "fig9c_errors_wind.png", "Experiment II (wind)"))
+        res.files.extend(fig7d_errors(tel["wind"], out / "fig9c_errors_wind", "wind", "Experiment II (wind)"))
     if "ellipse" in tel:
-        res.files.append(fig8_ellipse(tel["ellipse"], out / "fig8_ellipse.png", cfg.figure_seconds))
+        res.files.extend(fig8_ellipse(tel["ellipse"], out / "fig8_ellipse", cfg.figure_seconds))
 
 
 def _experiments_head(res: _Results, which: list[str], cfg: ExperimentConfig, wall: float) -> str:
@@ -120,7 +121,8 @@ def _experiments_head(res: _Results, which: list[str], cfg: ExperimentConfig, wa
         f"Wall time {wall:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in data['timings_s'].items() if k != 'total')}).",
         *extra,
         "",
-        "Figures: " + (", ".join(f"[{f}]({f})" for f in figs) if figs else "none (they come with table6)"),
+        "Figures (PNG, and SVG beside each): " + (", ".join(f"[{f}]({f}) ([SVG]({Path(f).stem}.svg))" for f in figs)
+                                                  if figs else "none (they come with table6)"),
     ])
 
 

@@ -1,4 +1,11 @@
-"""Figures 6, 7(d) and 8 of the paper from the experiments' telemetry (PNG)."""
+"""Figures 6, 7(d) (and 9(c)) and 8 of the paper from the experiments' telemetry, each as PNG and
+SVG (console/plotting.py), with the paper's numbers drawn beside ours where the paper gives them.
+
+The paper's panels are photographs of plots, not data, so what is drawn "next to the paper" is its
+numbers: Table V's forecast errors at i = 10 for Fig. 6 (they are of a circle-flight stage, said
+so in the figure), Table VI's end-effector kappa and mu per method for Figs. 7(d), 9(c) and 8, and
+Table VII's phase I (the nominal hover) for the UAV in Fig. 7(d).
+"""
 
 from __future__ import annotations
 
@@ -6,14 +13,35 @@ from pathlib import Path
 
 import numpy as np
 
-from amc.console.studies.paper import HORIZONS, T6_ROWS
+from amc.console.studies.paper import HORIZONS, PAPER_TABLE5, PAPER_TABLE6_CM, PAPER_TABLE7_CM, T6_ROWS
+
+__all__ = ["fig6_forecast", "fig7d_errors", "fig8_ellipse"]
+
+SHORT = {"proposed": "Proposed", "baseline1": "Baseline I", "baseline2": "Baseline II", "mpc-none": "MPC + none",
+         "mpc-oracle": "MPC + oracle*"}
+"""Short names of the T6_ROWS methods, for axes and legends."""
 
 
-# ---------------------------------------------------------------------------- figures
-def fig6_forecast(tel: dict[str, np.ndarray], path: Path, seconds: float) -> Path:
-    """UAV position forecast 10 ticks ahead vs the true position, x/y/z, over `seconds` of the
-    setpoint mission (paper Fig. 6)."""
-    from amc.console.studies.plots import COLOURS, Canvas, auto_limits
+def _window(tel: dict[str, np.ndarray]) -> np.ndarray:
+    """The ticks of the metrics window, bool shape (T,)."""
+    return (tel["t"] >= tel["window"][0]) & (tel["t"] <= tel["window"][1] + 1e-9)
+
+
+def _ee_error_mm(tel: dict[str, np.ndarray]) -> np.ndarray:
+    """||desired - actual|| of the end-effector per tick [mm], shape (T,)."""
+    return np.linalg.norm(tel["ee_ref"] - tel["ee_pos"], axis=1) * 1000.0
+
+
+def _uav_error_mm(tel: dict[str, np.ndarray]) -> np.ndarray:
+    """||position - hover setpoint|| of the UAV per tick [mm], shape (T,)."""
+    return np.linalg.norm(tel["uav_pos"] - tel["hover"], axis=1) * 1000.0
+
+
+def fig6_forecast(tel: dict[str, np.ndarray], path: Path, seconds: float) -> tuple[Path, Path]:
+    """UAV position forecast 10 ticks ahead vs the true position, x/y/z, over `seconds` from the
+    start of the metrics window of the setpoint mission (paper Fig. 6), and the forecast error;
+    the held pose (predictor `none`) for comparison. Writes `path` as .png and .svg; returns both."""
+    from amc.console.plotting import COLOURS, PAPER, Plot, label
 
     h, j = 10, HORIZONS.index(10)
     t, pos, fc = tel["t"], tel["uav_pos"], tel["forecast_pos"][:, 3 * j: 3 * j + 3]
@@ -26,88 +54,126 @@ def fig6_forecast(tel: dict[str, np.ndarray], path: Path, seconds: float) -> Pat
     held = (pos[sel - h] - hover) * 1000.0  # what 'none' would have said
     err = np.linalg.norm(pred - truth, axis=1)
     err_hold = np.linalg.norm(held - truth, axis=1)
-    cv = Canvas(1000, 700, "Fig. 6: online prediction of the UAV motion at i = 10 ahead, Experiment I (setpoint), "
-                "MPC + ESN-RLS",
-                f"true UAV position vs the forecast made 10 ticks (20 ms) earlier, minus the hover setpoint; mean "
-                f"|error| over the window: ESN-RLS {err.mean():.3f} mm, pose held (none) {err_hold.mean():.3f} mm")
-    xlim = (float(t[sel[0]]), float(t[sel[-1]]))
-    for k, axis in enumerate("xyz"):
-        p = cv.panel(70, 60 + k * 165, 900, 130, ylabel=f"{axis} [mm]")
-        p.xlim = xlim
-        p.ylim = auto_limits([truth[:, k], pred[:, k]], 0.08)
-        p.frame()
-        p.line(t[sel], held[:, k], COLOURS["grey"], 1, "held pose (none)", dashed=True)
-        p.line(t[sel], truth[:, k], COLOURS["black"], 2, "truth")
-        p.line(t[sel], pred[:, k], COLOURS["orange"], 1, "ESN-RLS forecast")
-        if k == 0:
-            p.draw_legend()
-    p = cv.panel(70, 60 + 3 * 165, 900, 110, ylabel="||forecast - truth|| [mm]", xlabel="t [s]")
-    p.xlim = xlim
-    p.ylim = (0.0, float(max(np.percentile(err_hold, 99), np.percentile(err, 99))) * 1.1)
-    p.frame()
-    p.line(t[sel], err_hold, COLOURS["grey"], 1, "held pose (none)")
-    p.line(t[sel], err, COLOURS["orange"], 1, "ESN-RLS")
-    p.draw_legend()
-    return cv.save(path)
+    paper = PAPER_TABLE5[h]
+    with Plot(path, rows=4, size=(10.0, 8.5), sharex=True,
+              gridspec_kw={"height_ratios": [1, 1, 1, 0.9]},
+              title="Fig. 6: online prediction of the UAV motion at i = 10 ahead, Experiment I (setpoint), "
+                    "MPC + ESN-RLS",
+              note=f"the true UAV position and the ESN-RLS forecast made 10 ticks (20 ms) earlier, both minus "
+                   f"the hover setpoint; {seconds:g} s from the start of the metrics window. Beside each axis its "
+                   f"mean absolute forecast error here and the paper's Table V at i = 10 (measured on its "
+                   f"1.5 rad/s circle stage, not on this hover: the nearest number the paper gives)") as p:
+        for k, axis in enumerate("xyz"):
+            ax = p.axes[k, 0]
+            ax.plot(t[sel], held[:, k], color=COLOURS["held"], linestyle="--", label="held pose (predictor none)")
+            ax.plot(t[sel], truth[:, k], color=COLOURS["truth"], linewidth=1.8, label="truth")
+            ax.plot(t[sel], pred[:, k], color=COLOURS["forecast"], linewidth=1.2, label="ESN-RLS forecast")
+            mae = float(np.mean(np.abs(pred[:, k] - truth[:, k])))
+            label(ax, ylabel=f"{axis} - hover {axis} [mm]",
+                  title=f"UAV {axis}: forecast MAE {mae:.3f} mm here; paper (Table V, i = 10) {paper[k]:.2f} mm")
+        p.axes[0, 0].legend(loc="upper right")
+        ax = p.axes[3, 0]
+        ax.plot(t[sel], err_hold, color=COLOURS["held"], label=f"held pose (none): mean {err_hold.mean():.3f} mm")
+        ax.plot(t[sel], err, color=COLOURS["forecast"], label=f"ESN-RLS: mean {err.mean():.3f} mm")
+        ax.axhline(float(np.linalg.norm(paper[:3])), label=f"paper's per-axis MAE as a norm, "
+                   f"{np.linalg.norm(paper[:3]):.2f} mm (Table V, i = 10)", **PAPER)
+        ax.set_ylim(0.0, max(float(np.percentile(err_hold, 99)), float(np.linalg.norm(paper[:3]))) * 1.15)
+        label(ax, "simulated time t [s]", "||forecast - truth|| [mm]", "forecast error")
+        ax.legend(loc="upper right")
+    return p.files
 
 
-def fig7d_errors(tels: dict[str, dict[str, np.ndarray]], path: Path, mission_title: str) -> Path:
-    """Violin plots of the EE and UAV error norms per controller over the metrics window (Fig. 7(d))."""
-    from amc.console.studies.plots import COLOURS, Canvas
+def fig7d_errors(tels: dict[str, dict[str, np.ndarray]], path: Path, mission: str,
+                 mission_title: str) -> tuple[Path, Path]:
+    """Violin plots of the UAV and end-effector error norms per method over the metrics window,
+    first seed (paper Fig. 7(d); Fig. 9(c) for the wind), with the paper's kappa and mu where it
+    gives them: Table VI for the end-effector of `mission` ("setpoint", "wind"), Table VII phase I
+    for the UAV of the proposed scheme on the setpoint. Writes `path` as .png and .svg."""
+    from amc.console.plotting import COLOURS, PAPER, Plot, label
 
-    order = [(k, lab) for k, lab, *_ in T6_ROWS if k in tels]
-    short = {"proposed": "Proposed", "baseline1": "Baseline I", "baseline2": "Baseline II", "mpc-none": "MPC+none",
-             "mpc-oracle": "MPC+oracle*"}
-    colours = [COLOURS[c] for c in ("orange", "blue", "green", "purple", "grey")]
-    ee, uav = [], []
-    for k, _ in order:
-        tel = tels[k]
-        w = (tel["t"] >= tel["window"][0]) & (tel["t"] <= tel["window"][1] + 1e-9)
-        ee.append(np.linalg.norm(tel["ee_ref"][w] - tel["ee_pos"][w], axis=1) * 1000.0)
-        uav.append(np.linalg.norm(tel["uav_pos"][w] - tel["hover"], axis=1) * 1000.0)
-    cv = Canvas(1100, 520, f"Fig. 7(d): tracking error distributions, {mission_title}, first seed",
-                "violin: kernel density of ||error|| over the metrics window; box: quartiles; line: 1st-99th "
-                "percentile; dot and number: median [mm]. *oracle: non-causal")
-    for i, (title, data) in enumerate((("UAV platform: distance from the hover setpoint [mm]", uav),
-                                       ("end-effector: distance from its reference [mm]", ee))):
-        p = cv.panel(70 + i * 530, 70, 480, 400, title=title)
-        top = max(float(np.percentile(d, 99.5)) for d in data) if data else 1.0
-        p.ylim = (0.0, top * 1.05)
-        p.xlim = (0.0, float(max(1, len(data))))
-        p.frame(xticks=False)
-        p.violins(data, [short[k] for k, _ in order], colours[: len(order)])
-    return cv.save(path)
+    order = [k for k, *_ in T6_ROWS if k in tels]
+    ee = [_ee_error_mm(tels[k])[_window(tels[k])] for k in order]
+    uav = [_uav_error_mm(tels[k])[_window(tels[k])] for k in order]
+    paper_ee = {k: (10.0 * v[0], 10.0 * v[1]) for k, v in PAPER_TABLE6_CM.get(mission, {}).items()}
+    paper_uav = ({"proposed": (10.0 * PAPER_TABLE7_CM["I"][0][0], 10.0 * PAPER_TABLE7_CM["I"][0][1])}
+                 if mission == "setpoint" else {})
+    with Plot(path, cols=2, size=(12.0, 5.2), title=f"Fig. {'9(c)' if mission == 'wind' else '7(d)'}: "
+              f"tracking error distributions, {mission_title}, first seed",
+              note="violin: the distribution of ||error|| over the metrics window (kernel density), bar: median, "
+                   "ends: extremes; the number: our mu (mean). Red: the paper's mu (diamond) and kappa (triangle) "
+                   "where it prints them (end-effector: Table VI" + ("; UAV: Table VII phase I, the nominal hover, "
+                                                                     "for the proposed scheme" if paper_uav else "")
+                   + "). *oracle: non-causal") as p:
+        for ax, data, paper, what in ((p.axes[0, 0], uav, paper_uav, "UAV platform: distance from the hover setpoint"),
+                                      (p.axes[0, 1], ee, paper_ee, "end-effector: distance from its reference")):
+            pos = np.arange(1, len(order) + 1)
+            ok = [i for i, d in enumerate(data) if len(d) > 1]
+            if ok:
+                parts = ax.violinplot([data[i] for i in ok], positions=pos[ok], widths=0.8, showmedians=True,
+                                      showextrema=True)
+                for i, body in zip(ok, parts["bodies"]):
+                    body.set_facecolor(COLOURS[order[i]])
+                    body.set_edgecolor(COLOURS[order[i]])
+                    body.set_alpha(0.45)
+                for key in ("cmedians", "cmins", "cmaxes", "cbars"):
+                    parts[key].set_color("#333333")
+                    parts[key].set_linewidth(1.0)
+            for i, d in enumerate(data):
+                if len(d):
+                    ax.plot(pos[i], d.mean(), marker="o", color="white", markeredgecolor="#333333", markersize=5,
+                            label="our mu" if i == 0 else None)
+                    ax.annotate(f"{d.mean():.1f}", (pos[i] + 0.12, d.mean()), fontsize=8, va="center")
+            first = True
+            for i, k in enumerate(order):
+                if k in paper:
+                    kappa, mu = paper[k]
+                    ax.plot(pos[i] - 0.3, mu, marker="D", color=PAPER["color"], markersize=5, linestyle="none",
+                            label="paper mu" if first else None)
+                    ax.plot(pos[i] - 0.3, kappa, marker="v", color=PAPER["color"], markersize=6, linestyle="none",
+                            label="paper kappa" if first else None)
+                    first = False
+            ax.set_xticks(pos, [SHORT[k] for k in order])
+            ax.set_xlim(0.4, len(order) + 0.6)
+            ax.set_ylim(bottom=0.0)
+            ax.grid(axis="x", visible=False)
+            label(ax, ylabel="||error|| [mm]", title=what)
+        p.legend_below(p.axes[0, 1])
+    return p.files
 
 
-def fig8_ellipse(tels: dict[str, dict[str, np.ndarray]], path: Path, seconds: float) -> Path:
-    """Ellipse mission: desired vs actual EE per axis and the UAV's motion, for the three methods
-    (Fig. 8)."""
-    from amc.console.studies.plots import COLOURS, Canvas, auto_limits
+def fig8_ellipse(tels: dict[str, dict[str, np.ndarray]], path: Path, seconds: float) -> tuple[Path, Path]:
+    """Ellipse mission, last `seconds` of the run, first seed (paper Fig. 8): the end-effector's
+    desired and actual position per axis, its error per axis and the UAV's displacement from its
+    hover setpoint, for the three methods of the paper; the legend gives each method's mu over the
+    metrics window beside the paper's (Table VI). Writes `path` as .png and .svg."""
+    from amc.console.plotting import COLOURS, Plot, label
 
-    order = [(k, lab, c) for (k, lab, *_), c in zip(T6_ROWS[:3], ("orange", "blue", "green")) if k in tels]
-    ref_tel = tels[order[0][0]]
+    order = [k for k, *_ in T6_ROWS[:3] if k in tels]
+    ref_tel = tels[order[0]]
     t = ref_tel["t"]
     end = float(ref_tel["window"][1])
     sel = (t >= end - seconds - 1e-9) & (t <= end + 1e-9)
-    cv = Canvas(1200, 620, "Fig. 8: tracking performance on the ellipse (Experiment I), first seed",
-                f"top: end-effector desired (black) vs actual per method [mm]; bottom: the UAV's displacement from "
-                f"its hover setpoint [mm]; last {seconds:g} s of the run")
-    for k, axis in enumerate("xyz"):
-        top = cv.panel(70 + k * 380, 60, 330, 230, title=f"end-effector {axis}", xlabel="t [s]")
-        bot = cv.panel(70 + k * 380, 360, 330, 230, title=f"UAV {axis}", xlabel="t [s]")
-        series_ee = [ref_tel["ee_ref"][sel, k] * 1000.0] + [tels[key]["ee_pos"][sel, k] * 1000.0 for key, *_ in order]
-        series_uav = [(tels[key]["uav_pos"][sel, k] - tels[key]["hover"][k]) * 1000.0 for key, *_ in order]
-        for p, series in ((top, series_ee), (bot, series_uav)):
-            p.xlim = (float(t[sel][0]), float(t[sel][-1]))
-            p.ylim = auto_limits(series, 0.08)
-            p.frame()
-        top.line(t[sel], series_ee[0], COLOURS["black"], 2, "desired")
-        for (key, lab, c), s_ee, s_uav in zip(order, series_ee[1:], series_uav):
-            top.line(t[sel], s_ee, COLOURS[c], 1, lab)
-            bot.line(t[sel], s_uav, COLOURS[c], 1, lab)
-        if k == 0:
-            top.draw_legend()
-            bot.draw_legend()
-    return cv.save(path)
-
-
+    paper = PAPER_TABLE6_CM["ellipse"]
+    with Plot(path, rows=3, cols=3, size=(13.0, 8.5), sharex=True,
+              title="Fig. 8: tracking performance on the ellipse (Experiment I), first seed",
+              note=f"last {seconds:g} s of the run. Top: the end-effector's desired (black) and actual position, "
+                   "world frame [mm]; middle: actual - desired [mm]; bottom: the UAV's displacement from its hover "
+                   "setpoint [mm]. The legend: mu over the metrics window here and the paper's (Table VI, its "
+                   "ellipse of the same R = 0.06 m and 1.5 rad/s, centred 3 cm further ahead and 3 cm lower)") as p:
+        tt = t[sel]
+        for k, axis in enumerate("xyz"):
+            top, mid, bot = p.axes[0, k], p.axes[1, k], p.axes[2, k]
+            top.plot(tt, ref_tel["ee_ref"][sel, k] * 1000.0, color=COLOURS["truth"], linewidth=2.2, label="desired")
+            for key in order:
+                tel = tels[key]
+                mu = float(_ee_error_mm(tel)[_window(tel)].mean())
+                what = f"{SHORT[key]}: mu {mu:.1f} mm (paper {10.0 * paper[key][1]:.1f} mm)" if key in paper else key
+                top.plot(tt, tel["ee_pos"][sel, k] * 1000.0, color=COLOURS[key], label=what)
+                mid.plot(tt, (tel["ee_pos"][sel, k] - tel["ee_ref"][sel, k]) * 1000.0, color=COLOURS[key])
+                bot.plot(tt, (tel["uav_pos"][sel, k] - tel["hover"][k]) * 1000.0, color=COLOURS[key])
+            mid.axhline(0.0, color=COLOURS["truth"], linewidth=0.8)
+            label(top, ylabel=f"end-effector {axis} [mm]", title=f"end-effector {axis}")
+            label(mid, ylabel=f"error {axis} [mm]", title=f"end-effector error in {axis}")
+            label(bot, "simulated time t [s]", f"UAV {axis} - hover {axis} [mm]", f"UAV {axis}")
+        p.legend_below(p.axes[0, 0])
+    return p.files

@@ -12,8 +12,8 @@ import pytest
 from amc.console.cli import main
 from amc.console.studies.experiments import main_experiments, run_experiments, smoke_config
 from amc.console.studies.paper import PAPER_TABLE3, TABLES, improvement
-from amc.console.studies.plots import nice_ticks
 from amc.console.studies.prediction_tables import paired_mae_difference
+from tests.figure_checks import check_figure
 
 
 def test_improvement_as_the_paper_prints_it() -> None:
@@ -46,12 +46,6 @@ def test_the_paired_difference_and_its_interval() -> None:
     assert np.all(wide[..., 2] - wide[..., 1] > 3.0 * (narrow[..., 2] - narrow[..., 1]))
 
 
-def test_nice_ticks() -> None:
-    assert nice_ticks(0.0, 10.0, 5) == [0.0, 2.0, 4.0, 6.0, 8.0, 10.0]
-    t = nice_ticks(-0.037, 0.041, 4)
-    assert t[0] >= -0.037 and t[-1] <= 0.041 and len(t) >= 3
-
-
 def test_invalid_choices_exit_2(tmp_path, capsys) -> None:
     assert main_experiments("table9", out=str(tmp_path)) == 2
     assert main_experiments("table3", seeds=0, out=str(tmp_path)) == 2
@@ -69,8 +63,13 @@ def test_smoke_run_writes_every_table_and_keeps_the_ordering(tmp_path) -> None:
         with open(tmp_path / f"{name}.csv") as fh:
             rows = list(csv.reader(fh))
         assert len(rows) > 2 and any("paper" in h for h in rows[0])
-    for fig in ("fig6_forecast.png", "fig7d_errors.png", "fig8_ellipse.png"):
-        assert (tmp_path / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    check_figure(tmp_path / "fig6_forecast", "x - hover x [mm]", "||forecast - truth|| [mm]", "simulated time t [s]",
+                 "ESN-RLS forecast", "truth", "paper (Table V, i = 10) 0.63 mm")
+    check_figure(tmp_path / "fig7d_errors", "||error|| [mm]", "Proposed", "Baseline I", "Baseline II",
+                 "paper mu", "paper kappa", "end-effector: distance from its reference")
+    check_figure(tmp_path / "fig9c_errors_wind", "||error|| [mm]", "paper mu")
+    check_figure(tmp_path / "fig8_ellipse", "end-effector x [mm]", "error z [mm]", "UAV y - hover y [mm]",
+                 "simulated time t [s]", "desired", "(paper 11.0 mm)")
     summary = (tmp_path / "experiments.md").read_text()
     assert all(f"## Table {n}" in summary for n in ("III", "IV", "V", "VI", "VII"))
     assert "mean Euclidean error" in summary
