@@ -1,10 +1,11 @@
 """Figures 6, 7(d) (and 9(c)) and 8 of the paper from the experiments' telemetry, each as PNG and
 SVG (console/plotting.py), with the paper's numbers drawn beside ours where the paper gives them.
 
-The paper's panels are photographs of plots, not data, so what is drawn "next to the paper" is its
-numbers: Table V's forecast errors at i = 10 for Fig. 6 (they are of a circle-flight stage, said
-so in the figure), Table VI's end-effector kappa and mu per method for Figs. 7(d), 9(c) and 8, and
-Table VII's phase I (the nominal hover) for the UAV in Fig. 7(d).
+The paper's panels are images this project does not have (its text holds only their captions), so
+what is drawn "next to the paper" is its numbers: Table V's forecast errors at i = 10 for Fig. 6
+(they are of a circle-flight stage, said so in the figure), Table VI's end-effector kappa and mu
+per method for Figs. 7(d), 9(c) and 8, and Table VII's phase I (the nominal hover) for the UAV in
+Fig. 7(d).
 """
 
 from __future__ import annotations
