@@ -366,7 +366,9 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         return EXIT_OK
     if args.what == "envelope":
         return _analyze_envelope(args)
-    print(f"amc: error: analyze {args.what!r}: must be one of servo, amplification, workspace, envelope",
+    if args.what == "loop":
+        return _analyze_loop(args)
+    print(f"amc: error: analyze {args.what!r}: must be one of servo, amplification, workspace, envelope, loop",
           file=sys.stderr)
     return EXIT_INVALID
 
@@ -405,6 +407,43 @@ def _analyze_envelope(args: argparse.Namespace) -> int:
     write(results, out)
     print(format_table(results))
     print(f"envelope: {out / 'envelope.md'}, {out / 'envelope.json'}")
+    return EXIT_OK
+
+
+def _analyze_loop(args: argparse.Namespace) -> int:
+    """`amc analyze loop`: measure the eq. 28 correction loop in flight and print its critical gain."""
+    import json
+
+    from amc.console.paths import atomic_file
+    from amc.console.studies.loop import format_loop, identify
+    from amc.console.studies.trials import WORKERS
+
+    mission = args.mission or "setpoint"
+    refused = _not_a_file(args.out, "--out", "loop.json")
+    if refused:
+        print(f"amc: error: {refused}", file=sys.stderr)
+        return EXIT_INVALID
+    try:
+        load_mission(resolve_mission(mission), [*(args.set or []), "envelope=false"])
+        out = _claim(args.out) if args.out else None
+    except (MissionError, OutputPathError) as exc:
+        print(f"amc: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    try:
+        res = identify(mission, overrides=args.set or [], workers=args.workers or WORKERS)
+    except RuntimeError as exc:
+        print(f"amc: {exc}", file=sys.stderr)
+        return EXIT_ABORTED
+    print(format_loop(res))
+    if out is not None:
+        doc = {"mission": mission, "overrides": args.set or [], "freqs_hz": res.freqs.tolist(),
+               "P_real": res.P.real.tolist(), "P_imag": res.P.imag.tolist(), "dt": res.dt,
+               "correction_lead_s": res.lead, "critical_varsigma": res.critical_varsigma,
+               "critical_hz": res.critical_hz, "critical_joint": res.critical_joint + 1,
+               "plain_critical_varsigma": res.plain_varsigma, "plain_critical_hz": res.plain_hz}
+        with atomic_file(out / "loop.json") as f:
+            f.write((json.dumps(doc, indent=1) + "\n").encode())
+        print(f"loop: {out / 'loop.json'}")
     return EXIT_OK
 
 
@@ -587,27 +626,31 @@ def _add_recording_parser(sub: Any) -> None:
 
 def _envelope_fields() -> str:
     """The fields `amc analyze envelope` sweeps, for its help text."""
-    from amc.console.mission.envelope import ENVELOPE
+    from amc.console.studies.envelope import FIELDS
 
-    return ", ".join(ENVELOPE)
+    return ", ".join(dict.fromkeys(f.path for f in FIELDS))
 
 
 def _add_analyze_parser(sub: Any) -> None:
     """The sub-command parser of `amc analyze`."""
     a = sub.add_parser("analyze", help="analyses of the model")
-    a.add_argument("what", choices=["servo", "amplification", "workspace", "envelope"],
+    a.add_argument("what", choices=["servo", "amplification", "workspace", "envelope", "loop"],
                    help="servo: position-loop bandwidth; amplification: Section III-C error ranges (+ PNG); "
                         "workspace: reachable workspace and the MPC's safe region; envelope: the operator "
-                        "fields' stable ranges, by flying the shipped missions over a grid of each")
+                        "fields' stable ranges, by flying the shipped missions over a grid of each; loop: the "
+                        "eq. 28 correction loop measured in flight (4 injection flights) and its critical gain")
     a.add_argument("--samples", type=int, default=20000, help="samples for amplification / workspace")
     a.add_argument("--out", metavar="DIR", help="output folder: amplification.png (default runs/amplification), "
-                                                "envelope.md and envelope.json (default runs/envelope)")
+                                                "envelope.md and envelope.json (default runs/envelope), loop.json (default: "
+                                                "none)")
     a.add_argument("--field", action="append", metavar="NAME",
                    help=f"envelope: sweep only this field, one of {_envelope_fields()} (repeatable; the last part "
                         "of its path is enough: varsigma)")
     a.add_argument("--duration", type=float, default=20.0, help="envelope: seconds per flight (default 20)")
     a.add_argument("--workers", type=int, default=None, help="envelope: worker processes (default: the trials')")
     a.add_argument("--quiet", action="store_true", help="envelope: no progress bar")
+    a.add_argument("--mission", help="loop: the mission flown (default setpoint)")
+    a.add_argument("--set", action="append", metavar="PATH=VALUE", help="loop: a mission override (repeatable)")
     a.set_defaults(func=_cmd_analyze)
 
 

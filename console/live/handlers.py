@@ -43,7 +43,7 @@ from amc.console.live.handover import (
     switch_predictor,
 )
 from amc.console.live.targets import move_task_object, place_target, targets
-from amc.console.mission.envelope import check_controller_params, check_fan_speed
+from amc.console.mission.envelope import check_controller_params, check_fan_speed, check_field, check_gain_scale
 from amc.console.mission.schema import MissionError
 from amc.control.reference.sequencer import PegInHoleRef
 from amc.control.reference.trajectories import SetpointRef
@@ -113,6 +113,9 @@ def _recording(s: Any, cmd: SetRecording) -> None:
 
 
 def _gain_scale(s: Any, cmd: SetGainScale) -> None:
+    refused = check_gain_scale(cmd.translational, cmd.rotational) if s.mission.envelope else None
+    if refused is not None:
+        raise MissionError(*refused)
     s.runner.lab.set_gain_scale(cmd.translational, cmd.rotational)
     s.gain_scale = (cmd.translational, cmd.rotational)
 
@@ -174,6 +177,9 @@ def _fan(s: Any, cmd: SetFan) -> None:
 
 
 def _rotor_noise(s: Any, cmd: SetRotorNoise) -> None:
+    refused = check_field("rotor_noise.relative_std", cmd.relative_std) if s.mission.envelope else None
+    if refused is not None:
+        raise MissionError(*refused)
     s.set_mission(set_rotor_noise(s.runner, s.mission, cmd))
 
 

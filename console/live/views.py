@@ -115,6 +115,8 @@ class Status:
     predictor: str
     reason: str = ""
     """Why the run ended, if it was aborted."""
+    arm_held: bool = False
+    """The supervisor holds the arm (the operator may resume it)."""
 
 
 @dataclass(frozen=True)
@@ -275,6 +277,7 @@ def make_status(r: Any, m: Mission, state: str, reason: str, rtf: float, missed_
         uav_stats=uav_stats, qp_status=str(getattr(ctrl, "last_status", "-")),
         solve_us=float(getattr(ctrl, "last_solve_us", math.nan)), pred_err_mm=pred_err,
         controller=r.controller_name, predictor=r.predictor_name, reason=reason,
+        arm_held=getattr(getattr(r, "supervisor", None), "mode", "fly") == "hold",
     )
 
 def solve_ring(dt: float) -> np.ndarray:

@@ -28,7 +28,7 @@ from dataclasses import MISSING, dataclass, fields, is_dataclass
 from typing import Any, Iterator, Union
 
 from amc.console.mission import schema as mission_schema
-from amc.console.mission.envelope import ENVELOPE
+from amc.console.mission.envelope import CONTROLLER_RANGES, ENVELOPE, FIELD_RANGES
 from amc.console.registry import CONTROLLERS, PREDICTORS
 from amc.control import validate as control_validate
 from amc.control.predict.learned import LEARNED_PREDICTORS, LearnedConfig
@@ -260,7 +260,7 @@ def _class_fields(cls: type, prefix: str, ranges: dict[str, list[Range]] | None 
 
 
 def _stable(path: str) -> tuple[float, float] | None:
-    key = path.replace("wind.fans[].", "wind.fans.N.").replace(" (mpc)", "")
+    key = path.replace("[].", ".N.").replace(" (mpc)", "")
     rng = ENVELOPE.get(key)
     return None if rng is None else (rng.lo, rng.hi)
 
@@ -432,21 +432,25 @@ class _Builder:
 
 def _envelope_else() -> dict[str, Any]:
     """The flight envelope's stable ranges, as constraints on top of the validators'."""
-    mpc: dict[str, Any] = {}
-    fans: dict[str, Any] = {}
-    for path, rng in ENVELOPE.items():
-        bound = {"minimum": _num(rng.lo), "maximum": _num(rng.hi)}
-        if path.startswith("controller.params."):
-            mpc[path.rsplit(".", 1)[1]] = bound
-        elif path.startswith("wind.fans.N."):
-            fans[path.rsplit(".", 1)[1]] = bound
-        else:       # pragma: no cover - a new kind of envelope field needs its place here
-            raise ValueError(f"envelope field {path!r} has no place in the mission schema")
-    return {"properties": {
-        "controller": {"if": {"properties": {"name": {"const": "mpc"}}, "required": ["name"]},
-                       "then": {"properties": {"params": {"properties": mpc}}}},
-        "wind": {"properties": {"fans": {"items": {"properties": fans}}}},
-    }}
+    props: dict[str, Any] = {}
+    for path, rng in FIELD_RANGES.items():          # wind.fans.N.speed -> wind.fans[*].speed
+        node = props
+        *parents, leaf = path.split(".")
+        for part in parents:
+            if part == "N":
+                node = node.setdefault("items", {}).setdefault("properties", {})
+            else:
+                node = node.setdefault(part, {})
+                if parents[parents.index(part) + 1:][:1] != ["N"]:
+                    node = node.setdefault("properties", {})
+        node[leaf] = {"minimum": _num(rng.lo), "maximum": _num(rng.hi)}
+    branches = []
+    for name, ranges in CONTROLLER_RANGES.items():
+        bounds = {k: {"minimum": _num(r.lo), "maximum": _num(r.hi)} for k, r in ranges.items()}
+        branches.append({"if": {"properties": {"name": {"const": name}}, "required": ["name"]},
+                         "then": {"properties": {"params": {"properties": bounds}}}})
+    props["controller"] = {"allOf": branches} if len(branches) > 1 else branches[0]
+    return {"properties": props}
 
 
 def json_schema() -> dict[str, Any]:

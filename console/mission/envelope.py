@@ -1,12 +1,14 @@
 """The flight envelope: the stable range of each field an operator can type, enforced where a
 mission is loaded (`amc run --set`, a mission file, the console's upload) and where the console
-changes a flying mission (MPC weights, fans, gain scales).
+changes a flying mission (MPC weights, fans, rotor noise, autopilot gain scales).
 
 The ranges are what `amc analyze envelope` found by flying the shipped missions over a grid of
 each field (console/studies/envelope.py; the README's "Flight envelope" table has every figure):
 inside them the coupled arm and UAV stayed stable, beyond them they crashed or lost millimetre
-tracking. They are narrower than what each configuration class accepts (`MPCConfig` takes
-varsigma up to 100), which is what the classes' code can compute, not what flies. A mission that
+tracking; where `amc analyze loop` measured the eq. 28 loop, a range also stays below the gain
+at which it measured that loop go unstable. They are narrower than what each configuration class
+accepts (`MPCConfig` takes varsigma up to 100), which is what the classes' code can compute, not
+what flies. A mission that
 must go beyond them on purpose (an experiment on the instability itself) sets
 `envelope = false`; the supervisor then still catches the flight.
 """
@@ -16,8 +18,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ENVELOPE", "StableRange", "envelope_violation", "check_controller_params", "check_fan_speed",
-           "check_mission_envelope"]
+__all__ = ["CONTROLLER_RANGES", "ENVELOPE", "FIELD_RANGES", "MPC_RANGES", "PREDICTOR_RANGES", "StableRange",
+           "envelope_violation", "check_controller_params", "check_fan_speed", "check_field", "check_gain_scale",
+           "check_mission_envelope", "check_predictor_params"]
 
 
 @dataclass(frozen=True)
@@ -40,17 +43,45 @@ class StableRange:
                 f"({self.beyond}); envelope = false flies beyond it on purpose")
 
 
-ENVELOPE: dict[str, StableRange] = {
-    "controller.params.varsigma": StableRange(0.0, 12.0, "1/s", "15 crashed: 78 deg tilt in setpoint and wind"),
-    "controller.params.horizon": StableRange(10, 30, "steps", "8 tilted 39 deg in setpoint and crashed in wind"),
-    "controller.params.track_weight": StableRange(1e5, 1e12, "1/m^2", "1e4 crashed: 79 deg tilt in setpoint"),
-    "controller.params.smooth_weight": StableRange(1e-9, 5.0, "s^4/m^2", "50 crashed: 79 deg tilt in setpoint"),
-    "controller.params.u_max": StableRange(10.0, 200.0, "m/s^2", "5 gave 144 mm end-effector error in setpoint"),
-    "controller.params.d0": StableRange(0.0, 0.05, "m", "0.1 gave 60 mm end-effector error in setpoint"),
-    "controller.params.pitch_rate_weight": StableRange(0.0, 3.0, "", "10 tilted the UAV 18 deg in setpoint"),
-    "wind.fans.N.speed": StableRange(0.0, 8.0, "m/s", "10 gave 59 mm end-effector error in wind, 15 a 46 deg tilt"),
+MPC_RANGES: dict[str, StableRange] = {
+    "varsigma": StableRange(0.0, 15.0, "1/s", "flown stable to 70 in setpoint and wind, 100 tilted 54 deg in "
+                            "wind; kept below the 17-27 that `amc analyze loop` measured at 0.39 m reach"),
+    "correction_lead": StableRange(0.0, 0.1, "s", "flown stable to 0.5 in setpoint and wind; beyond 0.1 the loop "
+                                   "crosses over above the 20 Hz that `amc analyze loop` measures"),
+    "horizon": StableRange(10, 30, "steps", "8 gave 8.5 mm, 5 tilted the UAV 37 deg in setpoint"),
+    "track_weight": StableRange(1e5, 1e12, "1/m^2", "1e4 crashed: 79 deg tilt in setpoint (swept without the "
+                                "correction's lead)"),
+    "smooth_weight": StableRange(1e-9, 5.0, "s^4/m^2", "50 crashed: 79 deg tilt in setpoint (swept without the "
+                                 "correction's lead)"),
+    "u_max": StableRange(10.0, 200.0, "m/s^2", "5 gave 144 mm end-effector error in setpoint (swept without the "
+                         "correction's lead)"),
+    "d0": StableRange(0.0, 0.05, "m", "0.1 gave 60 mm end-effector error in setpoint (swept without the "
+                      "correction's lead)"),
+    "pitch_rate_weight": StableRange(0.0, 3.0, "", "10 tilted the UAV 18 deg in setpoint (swept without the "
+                                     "correction's lead)"),
 }
-"""Stable range by `--set` path. Controller parameters apply to the MPC (`controller.name = "mpc"`)."""
+"""The MPC's parameters (`controller.params.*` with `controller.name = "mpc"`)."""
+
+CONTROLLER_RANGES: dict[str, dict[str, StableRange]] = {"mpc": MPC_RANGES}
+"""Stable ranges of each controller's parameters, by controller name."""
+
+PREDICTOR_RANGES: dict[str, dict[str, StableRange]] = {}
+"""Stable ranges of each predictor's parameters (`predictor.params.*`), by predictor name."""
+
+FIELD_RANGES: dict[str, StableRange] = {
+    "wind.fans.N.speed": StableRange(0.0, 8.0, "m/s", "one fan at 10 gave 59 mm end-effector error in wind, 15 a "
+                                     "46 deg tilt; both at 8 peaked at 45 mm (mu 4.5 mm), both at 10 at 83 mm"),
+    "gain_schedule.N.translational": StableRange(0.7, 2.0, "", "0.5 gave 82 mm end-effector error in wind, 0.3 "
+                                                 "85 mm and 20 deg tilt in setpoint"),
+    "gain_schedule.N.rotational": StableRange(0.5, 1.5, "", "the validator's range: 0.5 gave 4.1 mm and 9 deg tilt "
+                                              "in setpoint"),
+    "rotor_noise.relative_std": StableRange(0.0, 0.1, "x hover thrust", "0.2 gave 77 mm end-effector error and 14 "
+                                            "deg tilt in wind, 0.3 crashed"),
+}
+"""Stable ranges of the mission's other operator fields, by `--set` path (N: any index)."""
+
+ENVELOPE: dict[str, StableRange] = {f"controller.params.{k}": v for k, v in MPC_RANGES.items()} | FIELD_RANGES
+"""Every range by `--set` path (the MPC's parameters as `controller.params.*`)."""
 
 
 def envelope_violation(path: str, value: Any) -> str | None:
@@ -61,31 +92,56 @@ def envelope_violation(path: str, value: Any) -> str | None:
     return rng.allowed()
 
 
-def check_controller_params(controller: str, params: dict[str, Any]) -> tuple[str, Any, str] | None:
-    """(field, value, allowed) of the first MPC parameter outside the envelope, else None."""
-    if controller != "mpc":
-        return None
+def _check_params(section: str, ranges: dict[str, StableRange], params: dict[str, Any]) -> tuple[str, Any, str] | None:
     for name, value in params.items():
-        path = f"controller.params.{name}"
-        why = envelope_violation(path, value)
-        if why is not None:
-            return path, value, why
+        rng = ranges.get(name)
+        if rng is not None and not rng.holds(value):
+            return f"{section}.params.{name}", value, rng.allowed()
     return None
+
+
+def check_controller_params(controller: str, params: dict[str, Any]) -> tuple[str, Any, str] | None:
+    """(field, value, allowed) of the first parameter of `controller` outside the envelope, else None."""
+    return _check_params("controller", CONTROLLER_RANGES.get(controller, {}), params)
+
+
+def check_predictor_params(predictor: str, params: dict[str, Any]) -> tuple[str, Any, str] | None:
+    """(field, value, allowed) of the first parameter of `predictor` outside the envelope, else None."""
+    return _check_params("predictor", PREDICTOR_RANGES.get(predictor, {}), params)
+
+
+def check_field(path: str, value: Any, pattern: str | None = None) -> tuple[str, Any, str] | None:
+    """(path, value, allowed) if field `path` (FIELD_RANGES key `pattern`, default `path`) is
+    outside the envelope, else None."""
+    rng = FIELD_RANGES.get(pattern or path)
+    if rng is None or rng.holds(value):
+        return None
+    return path, value, rng.allowed()
 
 
 def check_fan_speed(index: int, speed: Any) -> tuple[str, Any, str] | None:
     """(field, value, allowed) if fan `index`'s speed [m/s] is outside the envelope, else None."""
-    why = envelope_violation("wind.fans.N.speed", speed)
-    return None if why is None else (f"wind.fans.{index}.speed", speed, why)
+    return check_field(f"wind.fans.{index}.speed", speed, "wind.fans.N.speed")
+
+
+def check_gain_scale(translational: Any, rotational: Any, index: int | None = None) -> tuple[str, Any, str] | None:
+    """(field, value, allowed) if an autopilot gain scale is outside the envelope, else None;
+    `index`: the gain-schedule phase (None: the console's live scale)."""
+    where = "gain_schedule.N" if index is None else f"gain_schedule.{index}"
+    return (check_field(f"{where}.translational", translational, "gain_schedule.N.translational")
+            or check_field(f"{where}.rotational", rotational, "gain_schedule.N.rotational"))
 
 
 def check_mission_envelope(mission: Any) -> tuple[str, Any, str] | None:
     """(field, value, allowed) of the first field of `mission` outside the envelope, else None."""
-    refused = check_controller_params(mission.controller.name, mission.controller.params)
-    if refused is not None:
-        return refused
-    for i, fan in enumerate(mission.wind.fans):
-        refused = check_fan_speed(i, fan.speed)
+    checks = [lambda: check_controller_params(mission.controller.name, mission.controller.params),
+              lambda: check_predictor_params(mission.predictor.name, mission.predictor.params)]
+    checks += [lambda i=i, fan=fan: check_fan_speed(i, fan.speed) for i, fan in enumerate(mission.wind.fans)]
+    checks += [lambda i=i, ph=ph: check_gain_scale(ph.translational, ph.rotational, i)
+               for i, ph in enumerate(mission.gain_schedule)]
+    checks += [lambda: check_field("rotor_noise.relative_std", mission.rotor_noise.relative_std)]
+    for check in checks:
+        refused = check()
         if refused is not None:
             return refused
     return None

@@ -2,7 +2,7 @@
 
 For each field, the shipped missions are flown with the field set to each value of a grid that
 spans the range its validator accepts (everything else at the mission's values, the supervisor
-off: this measures the bare coupled vehicle). A flight is stable when it ends without an abort,
+and the enforced envelope off: this measures the bare coupled vehicle). A flight is stable when it ends without an abort,
 the UAV tilts less than `TILT_LIMIT_DEG`, the end-effector error over the metrics window stays
 under `EE_LIMIT_MM` and the UAV's distance from its hover point under `UAV_LIMIT_MM`. A field's
 stable range is the longest run of grid values around its default where every mission flew
@@ -42,16 +42,27 @@ class EnvelopeField:
     extra: tuple[str, ...] = ()
     """Other overrides the field needs (e.g. the controller it belongs to)."""
     integer: bool = False
+    duration: float | None = None
+    """Seconds per flight, where the field needs the whole mission (the peg-in-hole task's 40 s);
+    None: the sweep's."""
+    sets: tuple[str, ...] = ()
+    """The overrides as `--set` texts with `{v}` for the value, where `path=value` cannot say it
+    (a gain-schedule phase, both fans at once); empty: `path=value`."""
 
-    def override(self, value: float) -> str:
+    def override(self, value: float) -> list[str]:
         v = int(value) if self.integer else float(value)
-        return f"{self.path}={v!r}"
+        return [t.format(v=repr(v)) for t in self.sets] if self.sets else [f"{self.path}={v!r}"]
 
 
 MPC = "controller.params"
+B1 = ('controller.name="baseline1"', "controller.params={}")
+B2 = ('controller.name="baseline2"', "controller.params={}")
+PRED = "predictor.params"
 FIELDS: tuple[EnvelopeField, ...] = (
     EnvelopeField(f"{MPC}.varsigma", "eq. 28 correction gain varsigma [1/s]", 10.0,
-                  (0.0, 2.0, 5.0, 8.0, 10.0, 12.0, 15.0, 20.0, 50.0, 100.0)),
+                  (0.0, 5.0, 10.0, 20.0, 30.0, 50.0, 70.0, 100.0)),
+    EnvelopeField(f"{MPC}.correction_lead", "eq. 28 correction lead tau [s]", 0.04,
+                  (0.0, 0.01, 0.02, 0.04, 0.06, 0.1, 0.2, 0.5)),
     EnvelopeField(f"{MPC}.horizon", "MPC horizon N [steps]", 15, (1, 3, 5, 8, 10, 15, 20, 25, 30), integer=True),
     EnvelopeField(f"{MPC}.track_weight", "tracking weight Lambda1 [1/m^2]", 1e6,
                   (1e-6, 1e2, 1e4, 1e5, 3e5, 1e6, 3e6, 1e7, 1e8, 1e10, 1e12)),
@@ -62,9 +73,41 @@ FIELDS: tuple[EnvelopeField, ...] = (
     EnvelopeField(f"{MPC}.pitch_rate_weight", "pitch-rate weight w [-]", 0.0, (0.0, 1.0, 3.0, 10.0, 30.0, 100.0, 1e3, 1e6)),
     EnvelopeField(f"{MPC}.lead_steps", "reference lead [steps]", 0, (0, 2, 5, 10, 15, 20), integer=True,
                   missions=("setpoint",)),
-    EnvelopeField(f"{MPC}.tool_pitch_gain", "tool-pitch task rate k [1/s]", 5.0, (0.0, 1.0, 5.0, 10.0, 20.0, 50.0, 100.0),
-                  missions=("setpoint",), extra=(f"{MPC}.tool_pitch=-1.5707963",)),
+    EnvelopeField(f"{MPC}.tool_pitch_gain", "tool-pitch task rate k [1/s]", 5.0, (0.0, 1.0, 5.0, 20.0, 100.0),
+                  missions=("peg-in-hole",), duration=40.0),
+    EnvelopeField(f"{MPC}.beta", "Baseline I gain beta [rad/(m^2 s)]", 200.0,
+                  (0.0, 50.0, 200.0, 1000.0, 1e4), extra=B1),
+    EnvelopeField(f"{MPC}.k", "Baseline II feedback k [m/s]", 0.2, (0.0, 0.1, 0.2, 0.5, 2.0, 10.0),
+                  extra=B2),
+    EnvelopeField(f"{MPC}.a", "Baseline II saturation slope a [1/m]", 100.0,
+                  (1.0, 30.0, 100.0, 300.0, 1e4, 1e6), extra=B2),
+    EnvelopeField(f"{MPC}.kp", "Baseline II potential Kp [1/m^2L]", 1e6, (0.0, 1e6, 1e8, 1e15),
+                  extra=B2),
+    EnvelopeField(f"{MPC}.alpha", "Baseline II potential gain alpha [rad^2/s]", 1.0,
+                  (0.0, 1.0, 10.0, 1e4), extra=B2),
+    EnvelopeField(f"{MPC}.zeta", "Baseline II dead zone zeta [m^2]", 1e-4, (0.0, 1e-4, 1e-2, 1.0),
+                  extra=B2),
+    EnvelopeField(f"{MPC}.L", "Baseline II exponent L [-]", 3, (3, 5, 10), integer=True, extra=B2),
+    EnvelopeField(f"{PRED}.forgetting", "ESN-RLS forgetting factor [-]", 0.9999,
+                  (0.9, 0.99, 0.999, 0.9999, 1.0)),
+    EnvelopeField(f"{PRED}.combine_forgetting", "ESN-RLS combination forgetting [-]", 0.998,
+                  (0.9, 0.99, 0.998, 1.0)),
+    EnvelopeField(f"{PRED}.trace_bound", "ESN-RLS covariance trace bound [-]", 100.0,
+                  (1.0, 100.0, 1e5, 1e9)),
+    EnvelopeField("gain_schedule.N.translational", "autopilot translational gain scale [-]", 1.0,
+                  (0.3, 0.5, 0.7, 1.0, 1.3, 1.6, 2.0),
+                  sets=("gain_schedule=[{{start = 5.0, translational = {v}}}]",)),
+    EnvelopeField("gain_schedule.N.rotational", "autopilot rotational gain scale [-]", 1.0,
+                  (0.5, 0.7, 1.0, 1.3, 1.5),
+                  sets=("gain_schedule=[{{start = 5.0, rotational = {v}}}]",)),
+    EnvelopeField("rotor_noise.relative_std", "rotor thrust noise [x hover thrust]", 0.05,
+                  (0.0, 0.05, 0.1, 0.2, 0.3)),
+    EnvelopeField("sensors.mocap_pos_noise", "motion-capture position noise [m]", 2e-4,
+                  (0.0, 2e-4, 3e-3, 0.05)),
+    EnvelopeField("sensors.gyro_noise", "gyro noise [rad/s]", 3e-3, (0.0, 3e-3, 0.03, 0.3, 1.0)),
     EnvelopeField("wind.fans.0.speed", "fan 1 speed [m/s]", 6.0, (0.0, 3.0, 6.0, 8.0, 10.0, 12.0, 15.0), missions=("wind",)),
+    EnvelopeField("wind.fans.N.speed", "both fans' speed [m/s]", 6.0, (0.0, 6.0, 7.0, 8.0, 10.0),
+                  missions=("wind",), sets=("wind.fans.0.speed={v}", "wind.fans.1.speed={v}")),
 )
 """The fields swept by default (`--field` picks some)."""
 
@@ -115,28 +158,31 @@ def _fly(job: tuple[str, list[str]]) -> dict[str, Any]:
     return {k: m[k] for k in keep if k in m}
 
 
-def sweep(fields: Sequence[EnvelopeField], duration: float = 20.0, seed: int = 0, workers: int = 2,
-          base: Sequence[str] = (), progress: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
-    """Fly every (field, value, mission); one dict per field with its runs and stable range."""
-    from amc.console.studies.trials import in_workers
+Job = tuple[str, list[str]]
 
-    start = min(10.0, 0.25 * duration)
+
+def plan(fields: Sequence[EnvelopeField], duration: float = 20.0, seed: int = 0,
+         base: Sequence[str] = ()) -> tuple[list[Job], list[tuple[int, int, int]]]:
+    """Every flight of a sweep: (mission, overrides) and where it belongs (field, value, mission)."""
     jobs, where = [], []
     for fi, f in enumerate(fields):
+        secs = f.duration or duration
+        start = min(10.0, 0.25 * secs)
         for vi, v in enumerate(f.values):
             for mi, name in enumerate(f.missions):
-                ov = [f"duration={duration}", f"seed={seed}", f"metrics.start={start}", "supervisor.enabled=false",
-                      *base, *f.extra, f.override(v)]
+                ov = [f"duration={secs}", f"seed={seed}", f"metrics.start={start}", "supervisor.enabled=false",
+                      "envelope=false", *base, *f.extra, *f.override(v)]
                 jobs.append((name, ov))
                 where.append((fi, vi, mi))
-    runs: list[list[list[dict[str, Any] | None]]] = [[[None] * len(f.missions) for _ in f.values] for f in fields]
-    done = 0
-    for i, m in in_workers(_fly, jobs, workers):
-        fi, vi, mi = where[i]
+    return jobs, where
+
+
+def summarize(fields: Sequence[EnvelopeField], flights: Sequence[dict[str, Any]],
+              where: Sequence[tuple[int, int, int]]) -> list[dict[str, Any]]:
+    """One dict per field with its runs and stable range, from the flights' metrics (plan's order)."""
+    runs: list[list[list[dict[str, Any]]]] = [[[{}] * len(f.missions) for _ in f.values] for f in fields]
+    for (fi, vi, mi), m in zip(where, flights):
         runs[fi][vi][mi] = m
-        done += 1
-        if progress is not None:
-            progress(done, len(jobs))
     out = []
     for f, rows in zip(fields, runs):
         per_value = []
@@ -147,8 +193,29 @@ def sweep(fields: Sequence[EnvelopeField], duration: float = 20.0, seed: int = 0
                               "missions": dict(zip(f.missions, ms))})
         rng = stable_range(f, [p["stable"] for p in per_value])
         out.append({"field": f.path, "label": f.label, "default": f.default, "missions": list(f.missions),
-                    "stable_range": list(rng) if rng else None, "values": per_value})
+                    "controller": _controller(f), "stable_range": list(rng) if rng else None, "values": per_value})
     return out
+
+
+def _controller(f: EnvelopeField) -> str:
+    for ov in f.extra:
+        if ov.startswith("controller.name="):
+            return ov.split("=", 1)[1].strip('"')
+    return "mpc"
+
+
+def sweep(fields: Sequence[EnvelopeField], duration: float = 20.0, seed: int = 0, workers: int = 2,
+          base: Sequence[str] = (), progress: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
+    """Fly every (field, value, mission); one dict per field with its runs and stable range."""
+    from amc.console.studies.trials import in_workers
+
+    jobs, where = plan(fields, duration, seed, base)
+    flights: list[dict[str, Any]] = [{}] * len(jobs)
+    for done, (i, m) in enumerate(in_workers(_fly, jobs, workers), 1):
+        flights[i] = m
+        if progress is not None:
+            progress(done, len(jobs))
+    return summarize(fields, flights, where)
 
 
 def format_table(results: Sequence[dict[str, Any]]) -> str:

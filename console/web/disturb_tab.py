@@ -7,7 +7,7 @@ from typing import Any
 
 from amc.console.live.commands import SetFan, SetGainScale, SetRotorNoise, SetSensorNoise
 from amc.console.live.views import Settings
-from amc.console.mission.envelope import ENVELOPE
+from amc.console.mission.envelope import ENVELOPE, FIELD_RANGES
 from amc.console.web.context import PanelContext
 
 __all__ = ["DisturbTab", "FAN_SPEED_MAX"]
@@ -35,13 +35,19 @@ class DisturbTab:
         m = st.mission
         with gui.add_folder("Rotor and sensor noise"):
             h["rotor_noise"] = gui.add_checkbox("Rotor thrust noise", initial_value=m.rotor_noise.enabled)
-            h["rotor_std"] = gui.add_slider("Rotor noise (x hover thrust)", min=0.0, max=0.3, step=0.005,
-                                            initial_value=m.rotor_noise.relative_std)
+            noise = FIELD_RANGES["rotor_noise.relative_std"]
+            h["rotor_std"] = gui.add_slider("Rotor noise (x hover thrust)", min=0.0,
+                                            max=max(noise.hi, m.rotor_noise.relative_std), step=0.005,
+                                            initial_value=m.rotor_noise.relative_std,
+                                            hint=f"the flight envelope's stable range: 0 to {noise.hi:g}")
             h["sensor_noise"] = gui.add_checkbox("Sensor noise", initial_value=m.sensors.enabled,
                                                  hint="off: exact sensors (analysis only)")
         with gui.add_folder("Autopilot gains"):
-            h["gain_t"] = gui.add_slider("Translational x", min=0.3, max=2.0, step=0.01, initial_value=1.0)
-            h["gain_r"] = gui.add_slider("Rotational x", min=0.5, max=1.5, step=0.01, initial_value=1.0)
+            gt, gr = FIELD_RANGES["gain_schedule.N.translational"], FIELD_RANGES["gain_schedule.N.rotational"]
+            h["gain_t"] = gui.add_slider("Translational x", min=gt.lo, max=gt.hi, step=0.01, initial_value=1.0,
+                                         hint=f"position-loop gains times this; stable range {gt.lo:g} to {gt.hi:g}")
+            h["gain_r"] = gui.add_slider("Rotational x", min=gr.lo, max=gr.hi, step=0.01, initial_value=1.0,
+                                         hint=f"attitude-loop gains times this; stable range {gr.lo:g} to {gr.hi:g}")
             h["gain_nominal"] = gui.add_button("Nominal gains")
 
         def rotor(ev: Any) -> None:

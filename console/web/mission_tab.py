@@ -59,9 +59,9 @@ class MissionTab:
         h["pause"] = gui.add_button("Pause")
         h["step"] = gui.add_button("Step 10 ms", hint="5 control ticks, then paused")
         h["reset"] = gui.add_button("Reset", color="red", hint="restart this mission (with your edits) from t = 0")
-        h["resume_arm"] = gui.add_button("Resume arm", color="yellow",
-                                         hint="after the supervisor took the arm into its hold: give it back to "
-                                              "the controller (change the setting that caused the trip first)")
+        h["resume_arm"] = gui.add_button("Resume arm", color="yellow", visible=False,
+                                         hint="the supervisor took the arm into its hold: give it back to the "
+                                              "controller (change the setting that caused the trip first)")
         h["speed"] = gui.add_slider("Speed", min=SPEED_RANGE[0], max=SPEED_RANGE[1], step=0.05,
                                     initial_value=st.speed, hint="simulated seconds per wall second")
         self._connect()

@@ -65,6 +65,9 @@ class StatusPanel:
         if s.reason:
             text += f"  \n**{s.reason}**"
         self.ctx.handles["status"].content = text
+        resume = self.ctx.handles.get("resume_arm")     # shown only while there is an arm to resume
+        if resume is not None and resume.visible != s.arm_held:
+            resume.visible = s.arm_held
 
     def update_plots(self) -> None:
         """Refresh the live plots."""

@@ -200,8 +200,8 @@ def test_version_is_the_installed_distributions(capsys) -> None:
 
 
 def test_help_lists_the_choices_of_every_closed_set(capsys) -> None:
-    from amc.console.mission.envelope import ENVELOPE
     from amc.console.registry import controller_names
+    from amc.console.studies.envelope import FIELDS
     from amc.control.predict.learned import LEARNED_PREDICTORS
 
     predictors = ["none", "esn", "esn-rls", "ar", "linearized", "oracle", *LEARNED_PREDICTORS]
@@ -210,7 +210,7 @@ def test_help_lists_the_choices_of_every_closed_set(capsys) -> None:
         for name in controller_names() + predictors:
             assert f" {name}," in text or f" {name} " in text or f" {name})" in text, (argv, name)
     text = " ".join(_help(["analyze"], capsys).split())
-    assert all(path in text for path in ENVELOPE) and "{servo,amplification,workspace,envelope}" in text
+    assert all(f.path in text for f in FIELDS) and "{servo,amplification,workspace,envelope,loop}" in text
     assert "{table3,table4,table5,table6,table7,all}" in _help(["experiments"], capsys)
     assert "{schema,docs}" in _help(["mission"], capsys)
 

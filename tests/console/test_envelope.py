@@ -56,30 +56,45 @@ def test_a_mission_outside_the_envelope_is_refused_naming_the_stable_range(capsy
     from amc.console.mission.schema import MissionError, load_mission, resolve_mission
 
     path = resolve_mission("setpoint")
-    with pytest.raises(MissionError, match=r"controller.params.varsigma = 15: must be in \[0, 12\] 1/s, the stable"):
-        load_mission(path, ["controller.params.varsigma=15"])
+    with pytest.raises(MissionError, match=r"controller.params.varsigma = 20: must be in \[0, 15\] 1/s, the stable"):
+        load_mission(path, ["controller.params.varsigma=20"])
     with pytest.raises(MissionError, match=r"controller.params.horizon = 8: must be in \[10, 30\] steps"):
         load_mission(path, ["controller.params.horizon=8"])
-    assert load_mission(path, ["controller.params.varsigma=12"]).controller.params["varsigma"] == 12
-    assert load_mission(path, ["controller.params.varsigma=15", "envelope=false"]).envelope is False
+    with pytest.raises(MissionError, match=r"controller.params.correction_lead = 0.2: must be in \[0, 0.1\] s"):
+        load_mission(path, ["controller.params.correction_lead=0.2"])
+    with pytest.raises(MissionError, match=r"gain_schedule.0.translational = 0.5: must be in \[0.7, 2\]"):
+        load_mission(path, ["gain_schedule=[{start = 5.0, translational = 0.5}]"])
+    with pytest.raises(MissionError, match=r"rotor_noise.relative_std = 0.2: must be in \[0, 0.1\] x hover"):
+        load_mission(path, ["rotor_noise.relative_std=0.2"])
+    assert load_mission(path, ["controller.params.varsigma=15"]).controller.params["varsigma"] == 15
+    assert load_mission(path, ["controller.params.varsigma=20", "envelope=false"]).envelope is False
     # a baseline's parameters are not the MPC's
     assert load_mission(path, ['controller.name="baseline1"', "controller.params={}"]).controller.name == "baseline1"
+    assert load_mission(resolve_mission("gain-schedule")).gain_schedule      # the shipped phases fly inside
     assert main(["run", "setpoint", "--duration", "1", "--set", "controller.params.varsigma=20"]) == 2
     assert "stable range" in capsys.readouterr().err
 
 
-def test_the_console_refuses_a_live_mpc_change_outside_the_envelope():
-    from amc.console.live.commands import UpdateMPC
+def test_the_console_refuses_live_changes_outside_the_envelope():
+    from amc.console.live.commands import SetGainScale, SetRotorNoise, UpdateMPC
     from amc.console.live.session import Session
     from amc.console.mission.schema import load_mission, resolve_mission
     from amc.console.mission.workspace import compute_workspace
 
     s = Session(load_mission(resolve_mission("setpoint")), safe_region=compute_workspace().region, paced=False)
-    s.submit(UpdateMPC((("varsigma", 15.0),), None))
+    s.submit(UpdateMPC((("varsigma", 20.0),), None))
+    s.submit(SetGainScale(0.5, 1.0))
+    s.submit(SetRotorNoise(True, 0.3))
     s.advance(0)
     notes = [n.text for n in s.notices if n.level == "error"]
-    assert any("varsigma = 15" in t and "stable range" in t for t in notes), notes
-    assert s.mpc_config.varsigma == 10.0
-    s.submit(UpdateMPC((("varsigma", 12.0),), None))
+    assert any("varsigma = 20" in t and "stable range" in t for t in notes), notes
+    assert any("gain_schedule.N.translational = 0.5" in t and "[0.7, 2]" in t for t in notes), notes
+    assert any("rotor_noise.relative_std = 0.3" in t and "[0, 0.1]" in t for t in notes), notes
+    assert s.mpc_config.varsigma == 10.0 and s.gain_scale == (1.0, 1.0)
+    assert s.mission.rotor_noise.relative_std == 0.05
+    s.submit(UpdateMPC((("varsigma", 15.0),), None))
+    s.submit(SetGainScale(0.7, 1.5))
+    s.submit(SetRotorNoise(True, 0.1))
     s.advance(0)
-    assert s.mpc_config.varsigma == 12.0
+    assert s.mpc_config.varsigma == 15.0 and s.gain_scale == (0.7, 1.5)
+    assert s.mission.rotor_noise.relative_std == 0.1

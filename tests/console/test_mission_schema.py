@@ -70,7 +70,8 @@ def _set(data: dict, dotted: str, value) -> dict:
     ("reference.radius", 0.05),                          # a key of another kind
     ("controller.name", "pid"),                          # an unknown controller
     ("controller.params.beta", 1.0),                     # a baseline's parameter on the MPC
-    ("controller.params.varsigma", 15.0),                # outside the flight envelope
+    ("controller.params.varsigma", 20.0),                # outside the flight envelope
+    ("rotor_noise.relative_std", 0.2),                   # outside it too (a mission field, not a parameter)
     ("servo.bus_latency_ticks", 11),                     # a range checked by hand, not by check_range
     ("reference.waypoints", []),
 ])
@@ -86,7 +87,7 @@ def test_the_schema_refuses_what_the_loader_refuses(dotted: str, value, tmp_path
 
 
 def test_beyond_the_envelope_on_purpose_passes_both() -> None:
-    data = _set(_set(_setpoint(), "controller.params.varsigma", 15.0), "envelope", False)
+    data = _set(_set(_setpoint(), "controller.params.varsigma", 20.0), "envelope", False)
     assert not list(VALIDATOR.iter_errors(data))
     data = _set(_set(_setpoint(), "controller.params.varsigma", 101.0), "envelope", False)
     assert list(VALIDATOR.iter_errors(data))            # beyond what the MPC itself accepts

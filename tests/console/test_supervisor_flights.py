@@ -41,15 +41,20 @@ def max_tilt(runner: Runner) -> float:
     return float(tilt_deg(runner.telemetry.trimmed()["uav_quat"]).max())
 
 
+PLAIN = "controller.params.correction_lead=0.0"
+"""The paper's eq. 28 without the lead: unstable from varsigma = 13 (`amc analyze loop`)."""
+
 # Each case: the mission and its --set overrides (flown with envelope=false: the flight envelope
-# refuses them), the seconds to fly past the trip, a limit, and the checks the trip may come from. Without the supervisor every one of them crashes (79 deg) or ends
-# far off (763 mm, 47 deg tilt) within 20 s (the far reach within 60 s, the fans within 21 s).
+# refuses them), the seconds to fly past the trip, a limit, and the checks the trip may come from.
+# Without the supervisor every one of them crashes (79 deg) or ends far off (763 mm, 47 deg tilt)
+# within 20 s (the far reach within 60 s, the fans within 21 s). The varsigma and far-reach cases
+# fly the paper's plain eq. 28 (PLAIN): with the correction's lead they hold.
 UNSTABLE = {
-    "varsigma 15": (("setpoint", "controller.params.varsigma=15"), 4.0, 20.0, {"joint_rate", "oscillation"}),
-    "varsigma 20": (("setpoint", "controller.params.varsigma=20"), 4.0, 20.0, {"joint_rate", "oscillation"}),
+    "varsigma 15": (("setpoint", "controller.params.varsigma=15", PLAIN), 4.0, 20.0, {"joint_rate", "oscillation"}),
+    "varsigma 20": (("setpoint", "controller.params.varsigma=20", PLAIN), 4.0, 20.0, {"joint_rate", "oscillation"}),
     "horizon 1": (("setpoint", "controller.params.horizon=1"), 4.0, 20.0, {"ee_error", "joint_rate"}),
     "far reach 0.39 m": (("setpoint", "controller.name=mpc", "predictor.name=none", "seed=1",
-                          "reference.position=[0.39, 0.0, 0.73]"), 4.0, 40.0, {"oscillation"}),
+                          "reference.position=[0.39, 0.0, 0.73]", PLAIN), 4.0, 40.0, {"oscillation"}),
     "fans 12 m/s": (("wind", "wind.fans.0.speed=12", "wind.fans.1.speed=12"), 18.0, 24.0,
                     {"joint_rate", "oscillation", "geofence", "tilt"}),
 }
@@ -78,7 +83,7 @@ def test_unstable_settings_are_caught_and_the_vehicle_stays_up(case: str, region
 
 @pytest.mark.slow
 def test_varsigma_100_is_caught_and_the_operator_resumes_with_a_sane_value(region) -> None:
-    r = Runner(mission("setpoint", "controller.params.varsigma=100", "duration=20", "metrics.start=0.0",
+    r = Runner(mission("setpoint", "controller.params.varsigma=100", PLAIN, "duration=20", "metrics.start=0.0",
                        "envelope=false"), safe_region=region)
     fly_until(r, 3.0, 20.0)
     (trip,) = r.supervisor.trips
@@ -195,11 +200,13 @@ def test_the_operator_resumes_the_arm_from_the_console(region) -> None:
     s.submit(ResumeArm())
     s.advance(0)
     assert any("not holding the arm" in n.text for n in s.notices if n.level == "error")
+    assert not s.status.arm_held
     s.submit(Start())
     while s.runner.supervisor.mode != "hold" and s.runner.tick():
         pass
     s.advance(1)
     assert "ARM HELD by the supervisor" in s.status.phase and "geofence" in s.status.phase
+    assert s.status.arm_held           # the console shows Resume arm only now
     s.submit(ResumeArm())
     s.advance(1)
     assert s.runner.supervisor.mode in ("return", "fly", "hold")    # a tiny geofence may trip again
