@@ -11,6 +11,15 @@ machine. Sections:
 - `loop`: the real-time factor of the full loop (physics, autopilot, sensors, MPC, predictor
   `none`), of the proposed stack (MPC + ESN-RLS) and of the lab alone (`hold`), headless and
   unpaced;
+- `stacks`: the same three runs (`lab`, `mpc`, `proposed`) as ratios to the physics: the tick's
+  wall time (`tick_us`, the runner's whole tick: measurement, supervisor, predictor, controller,
+  telemetry row, lab step) beside `physics_us`, the bare `mj_step(model, data, substeps)` of the
+  same model timed in the same run (every `PHYSICS_EVERY` ticks, `PHYSICS_STEPS` steps of a
+  scratch copy of the flying vehicle's state, outside the loop's timing), their ratio
+  `tick_over_physics` (medians), and the predictor's and the controller's share of the tick
+  (sums of their telemetry columns over the sum of `tick_us`; the controller's column includes
+  the supervisor's check);
+- `targets`: the issue's budgets as ratios to `physics_us` and whether this run met them;
 - `predictor`: per tick, in the proposed stack's run, the wall time of ESN-RLS's update + forecast
   (the N = 20 poses) beside the MPC's step, median and p99 [us]. (Table IV's timing per 1 s of
   prediction for every predictor is `amc experiments table4`.)
@@ -21,6 +30,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from amc.console.mission.schema import load_mission, resolve_mission
@@ -35,7 +45,19 @@ from amc.control.mpc.qp import (
     benchmark_backends,
 )
 
-__all__ = ["record_problems", "run_bench", "format_bench"]
+__all__ = ["record_problems", "run_bench", "format_bench", "STACKS", "TARGETS", "PHYSICS_EVERY", "PHYSICS_STEPS"]
+
+STACKS = {"lab": ("hold", "hold", "none"), "mpc": ("ellipse", "mpc", "none"), "proposed": ("ellipse", "mpc", "esn-rls")}
+"""The timed stacks: name -> (mission, controller, predictor)."""
+
+TARGETS = {"lab_tick": 3.0, "proposed_tick": 10.0, "esn_rls": 2.5, "piqp_speedup": 2.0}
+"""Budgets (issue 14): the lab's and the proposed stack's tick and ESN-RLS's update + forecast at most
+these multiples of `physics_us`; our PIQP path at least this many times faster than qpsolvers'."""
+
+PHYSICS_EVERY = 50
+"""Ticks between two samples of the bare physics step [-]."""
+PHYSICS_STEPS = 10
+"""Bare physics steps timed per sample [-]."""
 
 
 def record_problems(seconds: float = 4.0, mission: str = "ellipse", seed: int = 0) -> list[QPProblem]:
@@ -54,20 +76,51 @@ def record_problems(seconds: float = 4.0, mission: str = "ellipse", seed: int = 
     return ctrl.recorder
 
 
-def _loop_rtf(mission: str, controller: str, seconds: float, predictor: str = "none") -> float:
-    return _loop(mission, controller, seconds, predictor)[0]
-
-
-def _loop(mission: str, controller: str, seconds: float, predictor: str = "none") -> tuple[float, Runner]:
-    """(real-time factor, the runner after the run) of `seconds` of the mission, unpaced."""
+def _loop(mission: str, controller: str, seconds: float, predictor: str = "none") -> tuple[float, Runner, np.ndarray]:
+    """(real-time factor, the runner after the run, bare physics step times [us]) of `seconds` of
+    the mission, unpaced. The physics samples step a scratch MjData copied from the flying lab
+    (same model, same substeps) between ticks, outside the real-time factor's clock."""
     m = load_mission(resolve_mission(mission), [f"duration={seconds}", "metrics.start=0",
                                                  f'controller.name="{controller}"', "controller.params={}",
                                                  f'predictor.name="{predictor}"', "predictor.params={}"])
     runner = Runner(m)
-    t0 = time.perf_counter()
-    while runner.tick():
-        pass
-    return seconds / (time.perf_counter() - t0), runner
+    lab = runner.lab
+    model, scratch, substeps = lab.model, mujoco.MjData(lab.model), lab.cfg.substeps
+    physics: list[int] = []
+    wall = 0
+    going = True
+    while going:
+        t0 = time.perf_counter_ns()
+        for _ in range(PHYSICS_EVERY):
+            going = runner.tick()
+            if not going:
+                break
+        wall += time.perf_counter_ns() - t0
+        if going:
+            mujoco.mj_copyData(scratch, model, lab.data)
+            for _ in range(PHYSICS_STEPS):
+                p0 = time.perf_counter_ns()
+                mujoco.mj_step(model, scratch, substeps)
+                physics.append(time.perf_counter_ns() - p0)
+    return seconds / (wall * 1e-9), runner, np.array(physics, float) * 1e-3
+
+
+def _stack(name: str, seconds: float) -> tuple[dict[str, Any], Runner]:
+    """One stack's `stacks` entry and its runner."""
+    mission, controller, predictor = STACKS[name]
+    rtf, runner, physics = _loop(mission, controller, seconds, predictor)
+    tel = runner.telemetry.trimmed()
+    tick = tel["tick_us"]
+    phys = _us(physics) if len(physics) else {"median_us": float("nan"), "p99_us": float("nan")}
+    total = float(np.sum(tick))
+    out = {
+        "mission": mission, "controller": controller, "predictor": predictor, "ticks": int(len(tick)),
+        "realtime_factor": rtf, "tick_us": _us(tick), "physics_us": phys,
+        "tick_over_physics": float(np.median(tick)) / phys["median_us"],
+        "predictor_share": float(np.sum(tel["predictor_us"])) / total,
+        "controller_share": float(np.sum(tel["controller_us"])) / total,
+    }
+    return out, runner
 
 
 def _us(x: np.ndarray) -> dict[str, float]:
@@ -102,17 +155,32 @@ def run_bench(seconds: float = 4.0, loop_seconds: float = 10.0) -> dict[str, Any
     mpc["qpsolvers_piqp_our_tuning"] = {"median_us": t["median_us"], "p99_us": t["p99_us"], "failures": t["failures"],
                                         "max_abs_diff": t["max_abs_diff"]}
     mpc["speedup_vs_qpsolvers_our_tuning"] = t["median_us"] / tuned["piqp"]["median_us"]
-    proposed_rtf, proposed = _loop("ellipse", "mpc", loop_seconds, "esn-rls")
+    stacks: dict[str, Any] = {}
+    runners: dict[str, Runner] = {}
+    for name in STACKS:
+        stacks[name], runners[name] = _stack(name, loop_seconds)
     loop = {
-        "realtime_factor": _loop_rtf("ellipse", "mpc", loop_seconds),
-        "proposed_realtime_factor": proposed_rtf,
-        "lab_realtime_factor": _loop_rtf("hold", "hold", loop_seconds),
+        "realtime_factor": stacks["mpc"]["realtime_factor"],
+        "proposed_realtime_factor": stacks["proposed"]["realtime_factor"],
+        "lab_realtime_factor": stacks["lab"]["realtime_factor"],
         "sim_seconds": loop_seconds,
     }
-    tel = proposed.telemetry.trimmed()
+    tel = runners["proposed"].telemetry.trimmed()
     predictor = {"esn-rls": _us(tel["predictor_us"]), "mpc_step": _us(tel["controller_us"]),
                  "horizon": 20, "ticks": int(len(tel["predictor_us"]))}
-    return {"mpc": mpc, "loop": loop, "predictor": predictor}
+    phys = stacks["proposed"]["physics_us"]["median_us"]
+    predictor["esn-rls_over_physics"] = predictor["esn-rls"]["median_us"] / phys
+    speedup = mpc.get("speedup_vs_qpsolvers", float("nan"))
+    targets = {
+        "lab_tick_over_physics": {"value": stacks["lab"]["tick_over_physics"], "max": TARGETS["lab_tick"]},
+        "proposed_tick_over_physics": {"value": stacks["proposed"]["tick_over_physics"],
+                                       "max": TARGETS["proposed_tick"]},
+        "esn_rls_over_physics": {"value": predictor["esn-rls_over_physics"], "max": TARGETS["esn_rls"]},
+        "piqp_speedup_vs_qpsolvers": {"value": speedup, "min": TARGETS["piqp_speedup"]},
+    }
+    for t in targets.values():
+        t["met"] = bool(t["value"] <= t["max"]) if "max" in t else bool(t["value"] >= t["min"])
+    return {"mpc": mpc, "loop": loop, "stacks": stacks, "predictor": predictor, "targets": targets}
 
 
 def format_bench(b: dict[str, Any]) -> str:
@@ -140,4 +208,12 @@ def format_bench(b: dict[str, Any]) -> str:
     lines.append(f"per tick in the proposed run: esn-rls update + forecast (N = {pr['horizon']}) "
                  f"{e['median_us']:.0f} us median, {e['p99_us']:.0f} us p99; mpc step {c['median_us']:.0f} / "
                  f"{c['p99_us']:.0f} us")
+    lines.append(f"{'stack':9s} {'tick us':>8s} {'p99 us':>8s} {'physics':>8s} {'ratio':>6s} {'pred':>5s} {'ctrl':>5s}")
+    for name, s in b["stacks"].items():
+        lines.append(f"{name:9s} {s['tick_us']['median_us']:8.1f} {s['tick_us']['p99_us']:8.1f} "
+                     f"{s['physics_us']['median_us']:8.1f} {s['tick_over_physics']:6.2f} "
+                     f"{100 * s['predictor_share']:4.0f}% {100 * s['controller_share']:4.0f}%")
+    for key, t in b["targets"].items():
+        bound = f"<= {t['max']:g}" if "max" in t else f">= {t['min']:g}"
+        lines.append(f"target {key}: {t['value']:.2f} ({bound}) {'met' if t['met'] else 'NOT met'}")
     return "\n".join(lines)
