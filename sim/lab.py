@@ -81,6 +81,14 @@ class ModelIndex:
         )
 
 
+def _view(a: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """a[ids] as a view of a (ids must be consecutive: the lab's actuators are)."""
+    lo = int(ids[0])
+    if list(ids) != list(range(lo, lo + len(ids))):
+        raise ValueError(f"actuators must be consecutive in the model, got ids {list(ids)}")
+    return a[lo: lo + len(ids)]
+
+
 def _contiguous(addresses: list[int]) -> slice:
     if list(addresses) != list(range(addresses[0], addresses[0] + len(addresses))):
         raise ValueError(f"arm joints must be contiguous in the model, got addresses {addresses}")
@@ -183,10 +191,21 @@ class Lab:
         self._gyro = d.sensordata[idx.gyro_adr: idx.gyro_adr + 3]
         self._accel = d.sensordata[idx.accel_adr: idx.accel_adr + 3]
         self._fingers = d.qpos[idx.qpos_fingers[0]: idx.qpos_fingers[0] + 2]
+        self._q = d.qpos[idx.qpos_arm]
+        self._qd = d.qvel[idx.dof_arm]
+        self._uav_pos = d.xpos[idx.uav]
+        self._uav_quat = d.xquat[idx.uav]
+        self._uav_vel = d.qvel[0:3]
+        self._ee_pos = d.site_xpos[idx.ee_site]
+        self._ctrl_rotors = _view(d.ctrl, idx.act_rotors)
+        self._ctrl_servos = _view(d.ctrl, idx.act_servos)
+        self._ctrl_fingers = _view(d.ctrl, idx.act_fingers)
+        self._drag_applied = d.xfrc_applied[idx.uav, 0:3]
 
     _STATIC = frozenset({"model", "idx", "cfg", "nominal", "dt"})
     """Attributes that never change after construction: a clone shares them."""
-    _VIEWS = frozenset({"data", "_bad", "_gyro", "_accel", "_fingers"})
+    _VIEWS = frozenset({"data", "_bad", "_gyro", "_accel", "_fingers", "_q", "_qd", "_uav_pos", "_uav_quat",
+                        "_uav_vel", "_ee_pos", "_ctrl_rotors", "_ctrl_servos", "_ctrl_fingers", "_drag_applied"})
     """MjData and the views into it: copied with mj_copyData and re-bound."""
 
     def clone(self) -> "Lab":
@@ -211,22 +230,22 @@ class Lab:
     @property
     def uav_pos(self) -> np.ndarray:
         """True position of the UAV reference point in the world frame [m], shape (3,) (a view)."""
-        return self.data.xpos[self.idx.uav]
+        return self._uav_pos
 
     @property
     def uav_quat(self) -> np.ndarray:
         """True world-from-body quaternion (w, x, y, z), shape (4,) (a view)."""
-        return self.data.xquat[self.idx.uav]
+        return self._uav_quat
 
     @property
     def uav_vel(self) -> np.ndarray:
-        """True linear velocity of the UAV reference point, world frame [m/s], shape (3,)."""
-        return self.data.qvel[0:3]
+        """True linear velocity of the UAV reference point, world frame [m/s], shape (3,) (a view)."""
+        return self._uav_vel
 
     @property
     def ee_pos(self) -> np.ndarray:
         """True end-effector position in the world frame [m], shape (3,) (a view)."""
-        return self.data.site_xpos[self.idx.ee_site]
+        return self._ee_pos
 
     def tool_point(self, offset: "tuple[float, float, float] | np.ndarray") -> np.ndarray:
         """True world position [m], shape (3,), of the point `offset` [m] from the end-effector in the
@@ -236,13 +255,13 @@ class Lab:
 
     @property
     def q(self) -> np.ndarray:
-        """True joint positions [rad], shape (4,)."""
-        return self.data.qpos[self.idx.qpos_arm]
+        """True joint positions [rad], shape (4,) (a view)."""
+        return self._q
 
     @property
     def qd(self) -> np.ndarray:
-        """True joint velocities [rad/s], shape (4,)."""
-        return self.data.qvel[self.idx.dof_arm]
+        """True joint velocities [rad/s], shape (4,) (a view)."""
+        return self._qd
 
     @property
     def servo_target(self) -> np.ndarray:
@@ -252,12 +271,11 @@ class Lab:
     @property
     def gripper_opening(self) -> float:
         """Finger-to-finger opening [m]."""
-        f = self.data.qpos[self.idx.qpos_fingers]
-        return float(f[0] + f[1])
+        return self._gripper_fast()
 
     def _gripper_fast(self) -> float:
-        f = self._fingers
-        return float(f[0] + f[1])
+        a, b = self._fingers.tolist()
+        return a + b
 
     # ------------------------------------------------------------------ stepping
     def set_rotor_noise(self, cfg: RotorNoiseConfig) -> None:
@@ -273,9 +291,8 @@ class Lab:
         self.autopilot.set_gain_scale(translational, rotational)
 
     def _measure(self) -> Readings:
-        d, idx = self.data, self.idx
-        return self.sensors.sample(self.t, d.xpos[idx.uav], d.xquat[idx.uav], self._gyro, self._accel,
-                                   d.qpos[idx.qpos_arm], d.qvel[idx.dof_arm], self._gripper_fast())
+        return self.sensors.sample(self.t, self._uav_pos, self._uav_quat, self._gyro, self._accel, self._q, self._qd,
+                                   self._gripper_fast())
 
     def step(self, q_cmd: np.ndarray, gripper_cmd: float = 0.02) -> Readings:
         """Advance one control tick.
@@ -286,7 +303,7 @@ class Lab:
         Returns:
             The sensor readings at the end of the tick.
         """
-        m, d, idx = self.model, self.data, self.idx
+        d, idx = self.data, self.idx
         # scheduled retunes (paper Experiment III)
         if self.schedule.phases:
             ts, rs, k = self.schedule.at(self.t)
@@ -294,20 +311,20 @@ class Lab:
                 self.gain_phase = k
                 self.autopilot.set_gain_scale(ts, rs)
         r = self.readings
-        thrust = self.autopilot.tick((float(r.mocap_pos[0]), float(r.mocap_pos[1]), float(r.mocap_pos[2])),
-                                     r.roll, r.pitch, r.mocap_yaw,
-                                     (float(r.gyro[0]), float(r.gyro[1]), float(r.gyro[2])))
-        self.rotor_thrust_cmd[:] = thrust
-        noisy = self.rotor_thrust_cmd + self.rotor_noise.step()
-        np.minimum(np.maximum(noisy, 0.0, out=noisy), idx.rotor_max, out=noisy)  # np.clip's wrapper costs more
-        d.ctrl[idx.act_rotors] = noisy
-        d.ctrl[idx.act_servos] = self.servos.step(q_cmd, self.q)
+        thrust = self.autopilot.tick(tuple(r.mocap_pos.tolist()), r.roll, r.pitch, r.mocap_yaw, tuple(r.gyro.tolist()))
+        cmd = self.rotor_thrust_cmd
+        cmd[:] = thrust
+        # noisy thrust, clamped to [0, rotor_max], straight into MjData.ctrl
+        # (np.minimum/np.maximum: np.clip's wrapper costs more)
+        noisy = np.add(cmd, self.rotor_noise.step(), out=self._ctrl_rotors)
+        np.minimum(np.maximum(noisy, 0.0, out=noisy), idx.rotor_max, out=noisy)
+        self.servos.step(q_cmd, self._q, out=self._ctrl_servos)
         half = 0.5 * min(max(float(gripper_cmd), 0.0), 0.05)
-        d.ctrl[idx.act_fingers] = half
+        self._ctrl_fingers[:] = half
         # aerodynamic drag of the airframe from the local wind
-        self.drag_force = self.wind.drag(self.uav_pos, self.uav_vel)
-        d.xfrc_applied[idx.uav, 0:3] = self.drag_force
-        mujoco.mj_step(m, d, self.cfg.substeps)
+        self.drag_force = self.wind.drag(self._uav_pos, self._uav_vel)
+        self._drag_applied[:] = self.drag_force
+        mujoco.mj_step(self.model, d, self.cfg.substeps)
         self.ticks += 1
         self.t = self.ticks * self.dt
         self._check()
@@ -324,7 +341,7 @@ class Lab:
         elif z < 0.3:
             self.diverged = f"vehicle below the floor clearance: UAV height {z:.3f} m < 0.3 m"
         else:
-            w, x, y, _ = self.uav_quat
+            _, x, y, _ = self._uav_quat.tolist()
             cos_tilt = 1.0 - 2.0 * (x * x + y * y)
             if cos_tilt < 0.2:
                 self.diverged = f"vehicle tilted {math.degrees(math.acos(max(-1.0, cos_tilt))):.0f} deg (crash)"

@@ -64,7 +64,10 @@ def _quantise(v: np.ndarray, step: float) -> np.ndarray:
     """A new array: v rounded to multiples of step (a copy of v for step 0)."""
     if step <= 0.0:
         return v.copy()
-    return np.rint(v * (1.0 / step)) * step
+    out = v * (1.0 / step)
+    np.rint(out, out=out)
+    out *= step
+    return out
 
 
 class SensorSuite:
@@ -88,6 +91,8 @@ class SensorSuite:
         )
         self.gyro_bias = on * rng.normal(0.0, cfg.gyro_bias, 3) if cfg.gyro_bias > 0 else np.zeros(3)
         self._alpha = cfg.complementary_tau / (cfg.complementary_tau + dt)
+        self._q_step = cfg.encoder_resolution if cfg.enabled else 0.0
+        self._qd_step = cfg.encoder_velocity_resolution if cfg.enabled else 0.0
         self._block = np.empty((0, self._CHANNELS))
         self._k = 0
         self.roll = 0.0
@@ -118,18 +123,19 @@ class SensorSuite:
         n = self._noise()
         g = gyro + self.gyro_bias + n[6:9]
         a = accel + n[9:12]
-        ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+        ax, ay, az = a.tolist()
         roll_acc = math.atan2(ay, az)
         pitch_acc = math.atan2(-ax, math.hypot(ay, az))
+        w, x, y, z = quat.tolist()
         if not self.cfg.enabled:
-            self.roll, self.pitch, _ = quat_to_euler(float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3]))
+            self.roll, self.pitch, _ = quat_to_euler(w, x, y, z)
         elif not self._initialised:
             # levelled on the ground before take-off: the filter starts from the averaged gravity
-            a0 = accel
-            self.roll = math.atan2(float(a0[1]), float(a0[2]))
-            self.pitch = math.atan2(-float(a0[0]), math.hypot(float(a0[1]), float(a0[2])))
+            a0, a1, a2 = accel.tolist()
+            self.roll = math.atan2(a1, a2)
+            self.pitch = math.atan2(-a0, math.hypot(a1, a2))
         else:
-            p, qr, r = float(g[0]), float(g[1]), float(g[2])
+            p, qr, r = g.tolist()
             sr, cr = math.sin(self.roll), math.cos(self.roll)
             tp = math.tan(self.pitch)
             roll_rate = p + (sr * qr + cr * r) * tp
@@ -139,8 +145,8 @@ class SensorSuite:
             self.pitch = al * (self.pitch + pitch_rate * self.dt) + (1.0 - al) * pitch_acc
         self._initialised = True
         # attitude noise as a small body-frame rotation: q (x) (1, n/2)
-        w, x, y, z = float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3])
-        hx, hy, hz = 0.5 * float(n[3]), 0.5 * float(n[4]), 0.5 * float(n[5])
+        _, _, _, n3, n4, n5 = n[:6].tolist()
+        hx, hy, hz = 0.5 * n3, 0.5 * n4, 0.5 * n5
         qw, qx = w - x * hx - y * hy - z * hz, w * hx + x + y * hz - z * hy
         qy, qz = w * hy - x * hz + y + z * hx, w * hz + x * hy - y * hx + z
         inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
@@ -156,7 +162,7 @@ class SensorSuite:
             pitch=self.pitch,
             gyro=g,
             accel=a,
-            q=_quantise(q, self.cfg.encoder_resolution if self.cfg.enabled else 0.0),
-            qd=_quantise(qd, self.cfg.encoder_velocity_resolution if self.cfg.enabled else 0.0),
+            q=_quantise(q, self._q_step),
+            qd=_quantise(qd, self._qd_step),
             gripper=gripper,
         )

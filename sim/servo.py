@@ -8,7 +8,6 @@ limit are the MJCF's position actuators (class "servo"), so MuJoCo integrates th
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 
@@ -31,26 +30,38 @@ class ServoBus:
 
     def __init__(self, cfg: ServoConfig, q0: np.ndarray, dt: float) -> None:
         q0 = np.array(q0, float)
-        self._queue: deque[np.ndarray] = deque([q0.copy() for _ in range(cfg.bus_latency_ticks)])
+        self._ring = np.tile(q0, (cfg.bus_latency_ticks, 1))
+        """Commands on the bus, the oldest at `_slot` (it arrives next) [rad], shape (latency, n)."""
+        self._slot = 0
         self.target = q0.copy()
         """Where the profile generator currently is [rad]."""
         self.integral = np.zeros_like(q0)
         """The firmware integrator's offset on the target [rad]."""
         self._max_step = cfg.profile_velocity * dt
         self._ki_dt = cfg.integral_rate * dt
+        self._step = np.empty_like(q0)
+        self._enc = np.empty_like(q0)
 
-    def step(self, q_cmd: np.ndarray, q_true: np.ndarray) -> np.ndarray:
+    def step(self, q_cmd: np.ndarray, q_true: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Send q_cmd [rad]; return the actuator targets [rad] for this tick given the true
-        joint positions q_true [rad] (read through the servo's own encoder)."""
-        if self._queue:
-            self._queue.append(np.array(q_cmd, float))
-            arrived = self._queue.popleft()
+        joint positions q_true [rad] (read through the servo's own encoder), written into `out`
+        when given (e.g. MjData.ctrl's servo entries), else a new array."""
+        step = self._step
+        ring = self._ring
+        if len(ring):
+            k = self._slot
+            np.subtract(ring[k], self.target, out=step)     # the command sent `latency` ticks ago
+            ring[k] = q_cmd
+            self._slot = (k + 1) % len(ring)
         else:
-            arrived = np.asarray(q_cmd, float)
+            np.subtract(q_cmd, self.target, out=step)
         # (np.minimum/np.maximum: np.clip's Python wrapper costs more than the work on 4 numbers)
-        step = arrived - self.target
         self.target += np.minimum(np.maximum(step, -self._max_step, out=step), self._max_step, out=step)
-        enc = np.rint(q_true * COUNTS_PER_RAD) * (1.0 / COUNTS_PER_RAD)
-        self.integral += self._ki_dt * (self.target - enc)
+        enc = np.multiply(q_true, COUNTS_PER_RAD, out=self._enc)
+        np.rint(enc, out=enc)
+        enc *= 1.0 / COUNTS_PER_RAD
+        np.subtract(self.target, enc, out=enc)
+        enc *= self._ki_dt
+        self.integral += enc
         np.minimum(np.maximum(self.integral, -0.3, out=self.integral), 0.3, out=self.integral)
-        return self.target + self.integral
+        return np.add(self.target, self.integral, out=out)
