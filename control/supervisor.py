@@ -33,9 +33,12 @@ from typing import Any, Callable
 import numpy as np
 
 from amc.control.arm.kinematics import ARM, ArmModel, IKError, twist_exp
-from amc.control.frames import P_DELTA_FLU, R_DELTA_FLU, arm_base_pose, euler_to_mat, world_to_arm_base
+from amc.control.frames import P_DELTA_FLU, R_DELTA_FLU, euler_to_mat, world_to_arm_base
 from amc.control.types import ArmCommand, Measurement, ReferenceWindow
 from amc.control.validate import ControlConfigError, check_number
+
+_S_DIAG = np.diag(R_DELTA_FLU).copy()
+"""R_Delta^FLU's diagonal (it is diagonal)."""
 
 __all__ = ["SupervisorConfig", "SupervisorEvent", "SupervisorSignals", "Supervisor", "LINK_COM", "arm_com",
            "HOLD_POSE", "UAV_AXIS_DELTA"]
@@ -202,25 +205,29 @@ class _OscillationDetector:
         self.reset(None)
 
     def reset(self, x: np.ndarray | None) -> None:
-        self._x = None if x is None else np.array(x, float)
-        self._hp = np.zeros(3)
-        self._hp2 = np.zeros(3)
-        self._y = np.zeros(3)
+        self._x = None if x is None else [float(v) for v in x]
+        self._hp = [0.0, 0.0, 0.0]
+        self._hp2 = [0.0, 0.0, 0.0]
+        self._y = [0.0, 0.0, 0.0]
         self._ms = 0.0
         self._ms_rate = 0.0
 
     def update(self, x: np.ndarray) -> tuple[float, float]:
-        """(RMS of the band-passed x [x's unit], its frequency [Hz], 0 before any energy)."""
-        if self._x is None:
-            self._x = np.array(x, float)
-        hp = self.a_hp * (self._hp + x - self._x)
-        self._hp2 = self.a_hp * (self._hp2 + hp - self._hp)
-        self._hp = hp
-        self._x = np.array(x, float)
-        y = self._y + self.a_lp * (self._hp2 - self._y)
-        rate = (y - self._y) / self.dt
-        self._y = y
-        self._ms += self.a_ms * (float(y @ y) - self._ms)
+        """(RMS of the band-passed x [x's unit], its frequency [Hz], 0 before any energy).
+
+        The filters in scalar Python (element-wise, the same operations as on arrays); the two
+        mean squares through numpy's dot, as they always were."""
+        xs = x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
+        xp = xs if self._x is None else self._x
+        a_hp, a_lp, dt = self.a_hp, self.a_lp, self.dt
+        hp0, hp20, y0 = self._hp, self._hp2, self._y
+        hp = [a_hp * (hp0[i] + xs[i] - xp[i]) for i in range(3)]
+        hp2 = [a_hp * (hp20[i] + hp[i] - hp0[i]) for i in range(3)]
+        y = [y0[i] + a_lp * (hp2[i] - y0[i]) for i in range(3)]
+        yv = np.array(y)
+        rate = np.array([(y[i] - y0[i]) / dt for i in range(3)])
+        self._x, self._hp, self._hp2, self._y = xs, hp, hp2, y
+        self._ms += self.a_ms * (float(yv @ yv) - self._ms)
         self._ms_rate += self.a_ms * (float(rate @ rate) - self._ms_rate)
         hz = math.sqrt(self._ms_rate / self._ms) / (2.0 * math.pi) if self._ms > 0.0 else 0.0
         return math.sqrt(self._ms), hz
@@ -326,10 +333,18 @@ class Supervisor:
     # -- the signals -------------------------------------------------------------------------------
     def signals(self, meas: Measurement, ref: ReferenceWindow) -> tuple[SupervisorSignals, np.ndarray]:
         """This tick's signals and the end-effector error vector P_e - P_e^d (world) [m], shape (3,)."""
-        p, _ = self._tool_arm(ref).position_and_jacobian(meas.q)
-        origin, rot = arm_base_pose(meas.uav_pos, meas.uav_rot)
-        err = origin + rot @ p - ref.pos[0]
-        rate, j = max((abs(float(v)), i) for i, v in enumerate(meas.qd))
+        p = self._tool_arm(ref).point(meas.q)
+        # arm_base_pose's origin + R_Delta^W p with R_Delta^W p = R (S p) (S = diag(1, -1, -1): sign flips
+        # are exact, so these are the bits of (R S) p)
+        rot = meas.uav_rot
+        p *= _S_DIAG
+        err = meas.uav_pos + rot @ P_DELTA_FLU
+        err += rot @ p
+        err -= ref.pos[0]
+        rate, j = -1.0, 0
+        for i, v in enumerate(meas.qd.tolist()):     # the largest |rate|, the last joint of equal ones
+            if abs(v) >= rate:
+                rate, j = abs(v), i
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(meas.uav_rot[2, 2])))))
         d = meas.uav_pos - self.hover_pos
         rms, hz = self._osc.update(err)

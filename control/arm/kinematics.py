@@ -179,29 +179,7 @@ class ArmModel:
         before it: the linear part of the space Jacobian (eqs. 5-6) taken at the end-effector point.
         Scalar Python on purpose: on 3-vectors it is about twice as fast as numpy here.
         """
-        c: _Cached = self._fast  # type: ignore[attr-defined]
-        r = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-        px = py = pz = 0.0
-        axes = []
-        pts = []
-        for i in range(4):
-            wx, wy, wz = c.omegas_t[i]
-            rx, ry, rz = c.points_t[i]
-            axes.append(_mv(r, wx, wy, wz))
-            ax, ay, az = _mv(r, rx, ry, rz)
-            pts.append((ax + px, ay + py, az + pz))
-            th = float(q[i])
-            sn, cs = math.sin(th), math.cos(th)
-            cc = 1.0 - cs
-            ri = ((cs + wx * wx * cc, wx * wy * cc - wz * sn, wx * wz * cc + wy * sn),
-                  (wy * wx * cc + wz * sn, cs + wy * wy * cc, wy * wz * cc - wx * sn),
-                  (wz * wx * cc - wy * sn, wz * wy * cc + wx * sn, cs + wz * wz * cc))
-            tx, ty, tz = _mv(ri, rx, ry, rz)
-            dx, dy, dz = _mv(r, rx - tx, ry - ty, rz - tz)
-            px, py, pz = px + dx, py + dy, pz + dz
-            r = _mm(r, ri)
-        ex, ey, ez = _mv(r, *c.t0_t)
-        ex, ey, ez = ex + px, ey + py, ez + pz
+        (ex, ey, ez), axes, pts = self._poe(q, True)
         jv = np.empty((3, 4))
         for i in range(4):
             a0, a1, a2 = axes[i]
@@ -210,6 +188,43 @@ class ArmModel:
             jv[1, i] = a2 * d0 - a0 * d2
             jv[2, i] = a0 * d1 - a1 * d0
         return np.array((ex, ey, ez)), jv
+
+    def point(self, q: np.ndarray) -> np.ndarray:
+        """The controlled point's position in F_Delta [m], shape (3,): `position_and_jacobian`'s
+        position, the same bits, without the Jacobian (the supervisor's path)."""
+        return np.array(self._poe(q, False)[0])
+
+    def _poe(self, q: np.ndarray, moved_axes: bool) -> tuple[tuple[float, float, float], list, list]:
+        """(the controlled point, the moved joint axes omega_i*, points on them r_i*) in F_Delta
+        [m] at q [rad] (`position_and_jacobian`); the axes and points only if `moved_axes`."""
+        c: _Cached = self._fast  # type: ignore[attr-defined]
+        r = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        px = py = pz = 0.0
+        axes: list[tuple[float, float, float]] = []
+        pts: list[tuple[float, float, float]] = []
+        for i, th in enumerate(q.tolist() if isinstance(q, np.ndarray) else q):
+            wx, wy, wz = c.omegas_t[i]
+            rx, ry, rz = c.points_t[i]
+            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r     # _mv(r, .) written out
+            if moved_axes:
+                axes.append((r00 * wx + r01 * wy + r02 * wz, r10 * wx + r11 * wy + r12 * wz,
+                             r20 * wx + r21 * wy + r22 * wz))
+                pts.append((r00 * rx + r01 * ry + r02 * rz + px, r10 * rx + r11 * ry + r12 * rz + py,
+                            r20 * rx + r21 * ry + r22 * rz + pz))
+            th = float(th)
+            sn, cs = math.sin(th), math.cos(th)
+            cc = 1.0 - cs
+            ri = ((cs + wx * wx * cc, wx * wy * cc - wz * sn, wx * wz * cc + wy * sn),
+                  (wy * wx * cc + wz * sn, cs + wy * wy * cc, wy * wz * cc - wx * sn),
+                  (wz * wx * cc - wy * sn, wz * wy * cc + wx * sn, cs + wz * wz * cc))
+            tx, ty, tz = _mv(ri, rx, ry, rz)
+            ux, uy, uz = rx - tx, ry - ty, rz - tz
+            px += r00 * ux + r01 * uy + r02 * uz
+            py += r10 * ux + r11 * uy + r12 * uz
+            pz += r20 * ux + r21 * uy + r22 * uz
+            r = _mm(r, ri)
+        ex, ey, ez = _mv(r, *c.t0_t)
+        return (ex + px, ey + py, ez + pz), axes, pts
 
     def tool_pitch(self, q: np.ndarray) -> float:
         """Angle of the tool axis about y of F_Delta [rad]: q2 + q3 + q4 (0: horizontal forward,
