@@ -61,7 +61,7 @@ R_DELTA_FLU = S_FLIP.copy()
 
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
     """Rotation matrix, shape (3, 3), of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],

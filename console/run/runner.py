@@ -126,7 +126,10 @@ class Runner:
         attach = getattr(self.predictor, "attach", None)
         if attach is not None:  # analysis predictors that read the simulator (oracle): non-causal
             attach(self)
-        self._fc_rows = np.array(PREDICTION_HORIZONS) - 1
+        steps = np.diff(PREDICTION_HORIZONS)
+        # the forecast rows telemetry keeps: a strided slice (a view) when the horizons are evenly spaced
+        self._fc_rows: slice | np.ndarray = (slice(PREDICTION_HORIZONS[0] - 1, PREDICTION_HORIZONS[-1], int(steps[0]))
+                                             if len(set(steps.tolist())) == 1 else np.array(PREDICTION_HORIZONS) - 1)
         self.on_tick: list[Callable[["Runner"], None]] = []
         """Called after every recorded tick (recorders, live views); must be quick."""
         self.adapter = MeasurementAdapter(self.dt)

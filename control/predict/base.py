@@ -9,8 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, Protocol
 
-import numpy as np
-
 from amc.control.types import Forecast, Measurement
 from amc.control.validate import ControlConfigError
 
@@ -74,8 +72,8 @@ class HoldPose:
         m = self._meas
         if m is None:
             raise RuntimeError("forecast before the first update")
-        return Forecast(t0=m.t, dt=self.dt, pos=np.repeat(m.uav_pos[None], n, axis=0),
-                        rot=np.repeat(m.uav_rot[None], n, axis=0))
+        return Forecast(t0=m.t, dt=self.dt, pos=m.uav_pos[None].repeat(n, axis=0),
+                        rot=m.uav_rot[None].repeat(n, axis=0))
 
     def stats(self) -> dict[str, Any]:
         return {}
