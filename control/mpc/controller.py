@@ -56,6 +56,9 @@ from amc.control.validate import ControlConfigError, check_number
 
 __all__ = ["MPCConfig", "MPCQP", "MPCController", "pitch_task_rate"]
 
+_max = np.maximum.reduce
+"""np.max without its Python wrapper (the arrays here have 4 entries)."""
+
 _HISTORY = 100_000
 """Per-solve statistics kept (the most recent ones) [-]."""
 
@@ -426,12 +429,12 @@ class MPCController:
         # at their limits, and the nominal velocity then the one the joints really take, so that
         # nothing winds up near a singularity or against a blocked arm (a pen wedged in the bore
         # would otherwise integrate the command without bound)
-        peak = float(np.abs(qdot).max())
+        peak = float(_max(np.abs(qdot)))
         if peak > QDOT_MAX:
             qdot *= QDOT_MAX / peak
         q_next = q_nom + dt * qdot
         lo, hi = self.arm.q_min, self.arm.q_max
-        if peak > QDOT_MAX or bool(np.any(q_next < lo)) or bool(np.any(q_next > hi)):
+        if peak > QDOT_MAX or (q_next < lo).any() or (q_next > hi).any():
             np.clip(q_next, lo, hi, out=q_next)
             qdot = (q_next - q_nom) / dt
             v = jv @ qdot
@@ -439,7 +442,8 @@ class MPCController:
         self._v = v
         self._q_nom = q_next
         qdot -= st.dq_corr
-        self._q_cmd = np.clip(self._q_cmd + dt * qdot, lo, hi)
+        q_cmd = self._q_cmd + dt * qdot       # clipped to [lo, hi] (np.minimum/np.maximum: np.clip's wrapper costs more)
+        self._q_cmd = np.minimum(np.maximum(q_cmd, lo, out=q_cmd), hi, out=q_cmd)
         self._u_prev = u0.copy()
         self.last_status = status
         return ArmCommand(q=self._q_cmd.copy(), gripper=ref.gripper)

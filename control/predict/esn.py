@@ -237,7 +237,7 @@ class RLS:
         if self.updates % self.symmetrise_every == 0:
             phi += phi.T
             phi *= 0.5
-        tr = s * float(np.trace(phi))
+        tr = s * float(phi.trace())
         if tr > self.trace_max:
             s *= self.trace_max / tr
             self.clamps += 1
@@ -475,7 +475,8 @@ class ESNRLSPredictor(ESNPredictor):
         """W_out(s) Xi(s): the adapted readout's forecast made at tick s (after that tick's update)."""
         self._count = 0
         self._target = np.empty((h, 6))
-        self._steps = np.arange(1, h + 1)
+        self._after = (np.arange(h + 1)[:, None] + np.arange(1, h + 1)[None, :]) % (h + 1)
+        """Ring slots of the H ticks after each slot, oldest first, shape (H + 1, H)."""
         self._num = np.full(6, _MIX_SEED)
         """Exponentially weighted sum of e0 (e0 - e1) per axis (e0, e1: errors of the offline and
         the adapted forecast against the observed increments) [m^2] or [rad^2]."""
@@ -502,9 +503,8 @@ class ESNRLSPredictor(ESNPredictor):
         self._count += 1
         if self._count > h and self.rls_enabled:
             old = self._count % (h + 1)  # slot of tick t - H
-            idx = (old + self._steps) % (h + 1)
             y = self._target
-            np.subtract(self._pose_ring[idx], self._pose_ring[old], out=y)
+            np.subtract(self._pose_ring[self._after[old]], self._pose_ring[old], out=y)
             yaw = y[:, 5]
             yaw += math.pi
             np.mod(yaw, 2.0 * math.pi, out=yaw)
@@ -532,8 +532,8 @@ class ESNRLSPredictor(ESNPredictor):
         self._num += sums[0]
         self._den *= beta
         self._den += sums[1]
-        np.divide(self._num, self._den, out=self.mix)
-        np.clip(self.mix, 0.0, 1.0, out=self.mix)
+        mix = np.divide(self._num, self._den, out=self.mix)
+        np.minimum(np.maximum(mix, 0.0, out=mix), 1.0, out=mix)   # clipped to [0, 1] (np.clip's wrapper costs more)
 
     def increments(self, n: int) -> np.ndarray:
         """Predicted pose increments at steps 1..n, shape (n, 6): W0 Xi + lambda (W_out - W0) Xi
