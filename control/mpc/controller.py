@@ -56,8 +56,8 @@ from amc.control.validate import ControlConfigError, check_number
 
 __all__ = ["MPCConfig", "MPCQP", "MPCController", "pitch_task_rate"]
 
-_max = np.maximum.reduce
-"""np.max without its Python wrapper (the arrays here have 4 entries)."""
+_max, _any = np.maximum.reduce, np.logical_or.reduce
+"""np.max and np.any without their Python wrappers (the arrays here have 4 entries)."""
 
 _HISTORY = 100_000
 """Per-solve statistics kept (the most recent ones) [-]."""
@@ -434,7 +434,7 @@ class MPCController:
             qdot *= QDOT_MAX / peak
         q_next = q_nom + dt * qdot
         lo, hi = self.arm.q_min, self.arm.q_max
-        if peak > QDOT_MAX or (q_next < lo).any() or (q_next > hi).any():
+        if peak > QDOT_MAX or _any(q_next < lo) or _any(q_next > hi):
             np.clip(q_next, lo, hi, out=q_next)
             qdot = (q_next - q_nom) / dt
             v = jv @ qdot

@@ -526,7 +526,7 @@ class ESNRLSPredictor(ESNPredictor):
         np.subtract(y, f0, out=prod[0])  # e0
         np.subtract(self._adapted_ring[old].reshape(h, 6), f0, out=prod[1])  # e0 - e1 = f1 - f0
         prod *= prod[1]  # [e0 (e0 - e1), (e0 - e1)^2]
-        sums = prod.sum(axis=1)
+        sums = np.add.reduce(prod, axis=1)      # prod.sum(axis=1) without its Python wrapper
         beta = self.rls_cfg.combine_forgetting
         self._num *= beta
         self._num += sums[0]

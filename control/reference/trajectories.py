@@ -98,7 +98,8 @@ class _Ellipse:
         self.bx = np.array([0.0, -1.0 / math.sqrt(5.0), 1.0])  # cos term
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        s, c = np.sin(self.w * t)[:, None], np.cos(self.w * t)[:, None]
+        wt = self.w * t
+        s, c = np.sin(wt)[:, None], np.cos(wt)[:, None]
         pos = self.c + self.r * (s * self.ax + c * self.bx)
         vel = self.r * self.w * (c * self.ax - s * self.bx)
         return pos, vel
