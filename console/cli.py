@@ -4,7 +4,7 @@
     amc run MISSION [options]         fly one mission headless, write metrics.json + telemetry.npz
     amc run peg-in-hole --trials K --seed S   K peg-in-hole trials on two workers, summary.json
     amc analyze servo|amplification|workspace|envelope
-    amc bench [--json]                speed of the MPC's QP path and of the full loop
+    amc bench [--json]                speed of the MPC's QP path, each stack's tick against the physics
     amc serve [MISSION] [--host H] [--port P]   the web mission console (viser)
     amc bench-ui [MISSION] [--clients N] [--seconds S]   console load test with headless browsers
     amc replay SESSION [--port P]     play a recorded session (viser's player on 127.0.0.1)
@@ -509,7 +509,7 @@ def _add_analyze_parser(sub: Any) -> None:
 
 def _add_bench_parser(sub: Any) -> None:
     """The sub-command parser of `amc bench`."""
-    b = sub.add_parser("bench", help="speed: MPC QP backends on logged problems, full-loop real-time factor")
+    b = sub.add_parser("bench", help="speed: MPC QP backends on logged problems, each stack's tick / physics ratio")
     b.add_argument("--seconds", type=float, default=4.0, help="seconds of the ellipse run to log problems from")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(func=_cmd_bench)
