@@ -475,7 +475,7 @@ BACKENDS: dict[str, Callable[[], QPBackend]] = {
 }
 """Backend factories by name."""
 if _proxqp_available():
-    BACKENDS["proxqp"] = lambda: QpsolversBackend("proxqp")
+    BACKENDS["proxqp"] = lambda: QpsolversBackend("proxqp", eps_abs=1e-9, eps_rel=0.0)   # PIQP's accuracy
 
 
 def backend_names() -> list[str]:
