@@ -203,9 +203,10 @@ class FieldInfo:
     choices: tuple[str, ...] = ()
 
 
-OPEN_SETS = {("MPCConfig", "backend")}
-"""String fields whose choices depend on what is installed (the QP backends: proxqp with proxsuite):
-not enforced by the schema, so that the shipped file does not depend on the machine."""
+OPEN_SETS = {("MPCConfig", "backend"): ("proxqp",)}
+"""String fields whose choices depend on what is installed (the QP backends: proxqp with proxsuite),
+with their optional choices: not enforced by the schema, and the docs list the optional ones as
+such, so that neither shipped file depends on the machine."""
 
 _UNIT = re.compile(r"\[([^\[\],]{1,24})\]")
 
@@ -214,6 +215,15 @@ PROBES: dict[type, dict[str, Any]] = {
     REFERENCE_KINDS["peg-in-hole"]: {"pick": (0.33, 0.06, 0.77), "hole": (0.33, -0.06, 0.638)},   # peg-in-hole.toml
 }
 """Required values of a probe instance where a zero would not pass the class's own checks."""
+
+
+def _choices(cls: type, name: str, choices: dict[str, list[str]]) -> tuple[str, ...]:
+    """A field's choices as the docs list them: an open set's optional ones marked, installed or not."""
+    optional = OPEN_SETS.get((cls.__name__, name))
+    found = tuple(choices.get(name, ()))
+    if optional is None:
+        return found
+    return tuple(c for c in found if c not in optional) + tuple(f"{c} (if installed)" for c in optional)
 
 
 def _unit(doc: str) -> str:
@@ -256,7 +266,7 @@ def _class_fields(cls: type, prefix: str, ranges: dict[str, list[Range]] | None 
         else:
             doc = docs.get(f.name, "")
             yield FieldInfo(path, _type_text(tp), _unit(doc), default, tuple(ranges.get(f.name, ())),
-                            _stable(path), doc, tuple(choices.get(f.name, ())))
+                            _stable(path), doc, _choices(cls, f.name, choices))
 
 
 def _stable(path: str) -> tuple[float, float] | None:

@@ -49,24 +49,32 @@ MPC_RANGES: dict[str, StableRange] = {
     "correction_lead": StableRange(0.0, 0.1, "s", "flown stable to 0.5 in setpoint and wind; beyond 0.1 the loop "
                                    "crosses over above the 20 Hz that `amc analyze loop` measures"),
     "horizon": StableRange(10, 30, "steps", "8 gave 8.5 mm, 5 tilted the UAV 37 deg in setpoint"),
-    "track_weight": StableRange(1e5, 1e12, "1/m^2", "1e4 crashed: 79 deg tilt in setpoint (swept without the "
-                                "correction's lead)"),
-    "smooth_weight": StableRange(1e-9, 5.0, "s^4/m^2", "50 crashed: 79 deg tilt in setpoint (swept without the "
-                                 "correction's lead)"),
-    "u_max": StableRange(10.0, 200.0, "m/s^2", "5 gave 144 mm end-effector error in setpoint (swept without the "
-                         "correction's lead)"),
-    "d0": StableRange(0.0, 0.05, "m", "0.1 gave 60 mm end-effector error in setpoint (swept without the "
-                      "correction's lead)"),
-    "pitch_rate_weight": StableRange(0.0, 3.0, "", "10 tilted the UAV 18 deg in setpoint (swept without the "
-                                     "correction's lead)"),
+    "track_weight": StableRange(1e5, 1e12, "1/m^2", "1e4 tilted the UAV 45 deg in setpoint and crashed in wind"),
+    "smooth_weight": StableRange(1e-9, 5.0, "s^4/m^2", "50 crashed in setpoint and wind: 79 deg tilt"),
+    "u_max": StableRange(10.0, 200.0, "m/s^2", "5 gave 177 mm end-effector error in wind"),
+    "d0": StableRange(0.0, 0.05, "m", "0.1 gave 60 mm end-effector error in setpoint, 97 in wind"),
+    "pitch_rate_weight": StableRange(0.0, 3.0, "", "10 flew (mu 1.4-2.1 mm); without the correction's lead 10 tilted the "
+                                     "UAV 18 deg in setpoint and 1000 crashed"),
 }
 """The MPC's parameters (`controller.params.*` with `controller.name = "mpc"`)."""
 
-CONTROLLER_RANGES: dict[str, dict[str, StableRange]] = {"mpc": MPC_RANGES}
+BASELINE1_RANGES: dict[str, StableRange] = {
+    "beta": StableRange(0.0, 500.0, "rad/(m^2 s)", "1000 crashed in setpoint: 78 deg tilt"),
+}
+BASELINE2_RANGES: dict[str, StableRange] = {
+    "k": StableRange(0.0, 1.0, "m/s", "2 crashed in setpoint and wind: 79 deg tilt"),
+    "a": StableRange(1.0, 1e6, "1/m", "the grid's ends: 1 gave 62 mm in wind"),
+    "kp": StableRange(0.0, 1e8, "1/m^(2L)", "1e10 crashed in setpoint and wind: 79 deg tilt"),
+    "alpha": StableRange(0.0, 100.0, "rad^2/s", "1e4 crashed in setpoint and wind: 79 deg tilt"),
+}
+CONTROLLER_RANGES: dict[str, dict[str, StableRange]] = {"mpc": MPC_RANGES, "baseline1": BASELINE1_RANGES,
+                                                        "baseline2": BASELINE2_RANGES}
 """Stable ranges of each controller's parameters, by controller name."""
 
 PREDICTOR_RANGES: dict[str, dict[str, StableRange]] = {}
-"""Stable ranges of each predictor's parameters (`predictor.params.*`), by predictor name."""
+"""Stable ranges of each predictor's parameters (`predictor.params.*`), by predictor name. None
+narrower than the validators': ESN-RLS flew stable over each one's whole range (forgetting and
+combine_forgetting 0.9-1, trace_bound 1-1e9)."""
 
 FIELD_RANGES: dict[str, StableRange] = {
     "wind.fans.N.speed": StableRange(0.0, 8.0, "m/s", "one fan at 10 gave 59 mm end-effector error in wind, 15 a "
@@ -77,6 +85,8 @@ FIELD_RANGES: dict[str, StableRange] = {
                                               "in setpoint"),
     "rotor_noise.relative_std": StableRange(0.0, 0.1, "x hover thrust", "0.2 gave 77 mm end-effector error and 14 "
                                             "deg tilt in wind, 0.3 crashed"),
+    "sensors.mocap_pos_noise": StableRange(0.0, 0.003, "m", "0.05 crashed in setpoint and wind: 79 deg tilt"),
+    "sensors.gyro_noise": StableRange(0.0, 0.3, "rad/s", "1 crashed in setpoint and wind: 79 deg tilt"),
 }
 """Stable ranges of the mission's other operator fields, by `--set` path (N: any index)."""
 
@@ -140,6 +150,8 @@ def check_mission_envelope(mission: Any) -> tuple[str, Any, str] | None:
     checks += [lambda i=i, ph=ph: check_gain_scale(ph.translational, ph.rotational, i)
                for i, ph in enumerate(mission.gain_schedule)]
     checks += [lambda: check_field("rotor_noise.relative_std", mission.rotor_noise.relative_std)]
+    checks += [lambda name=name: check_field(f"sensors.{name}", getattr(mission.sensors, name))
+               for name in ("mocap_pos_noise", "gyro_noise")]
     for check in checks:
         refused = check()
         if refused is not None:

@@ -16,13 +16,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-__all__ = ["EE_LIMIT_MM", "FIELDS", "EnvelopeField", "TILT_LIMIT_DEG", "UAV_LIMIT_MM", "classify",
+__all__ = ["BASELINE_EE_LIMIT_MM", "EE_LIMIT_MM", "FIELDS", "EnvelopeField", "TILT_LIMIT_DEG", "UAV_LIMIT_MM", "classify",
            "stable_range", "sweep", "format_table"]
 
 TILT_LIMIT_DEG = 15.0
 """A stable flight's largest UAV tilt [deg] (hover with the arm working: 1-4 deg)."""
 EE_LIMIT_MM = 50.0
 """A stable flight's largest end-effector error in the metrics window [mm] (Table VI: 10-40)."""
+BASELINE_EE_LIMIT_MM = 150.0
+"""The baselines' largest end-effector error for a stable flight [mm] (over twice their own)."""
 UAV_LIMIT_MM = 300.0
 """A stable flight's largest UAV distance from the hover point in the metrics window [mm]."""
 
@@ -45,6 +47,9 @@ class EnvelopeField:
     duration: float | None = None
     """Seconds per flight, where the field needs the whole mission (the peg-in-hole task's 40 s);
     None: the sweep's."""
+    ee_limit: float = EE_LIMIT_MM
+    """A stable flight's largest end-effector error [mm]: the baselines' own error in the wind is
+    50-65 mm at their defaults (Table VI), so theirs is `BASELINE_EE_LIMIT_MM`."""
     sets: tuple[str, ...] = ()
     """The overrides as `--set` texts with `{v}` for the value, where `path=value` cannot say it
     (a gain-schedule phase, both fans at once); empty: `path=value`."""
@@ -76,18 +81,18 @@ FIELDS: tuple[EnvelopeField, ...] = (
     EnvelopeField(f"{MPC}.tool_pitch_gain", "tool-pitch task rate k [1/s]", 5.0, (0.0, 1.0, 5.0, 20.0, 100.0),
                   missions=("peg-in-hole",), duration=40.0),
     EnvelopeField(f"{MPC}.beta", "Baseline I gain beta [rad/(m^2 s)]", 200.0,
-                  (0.0, 50.0, 200.0, 1000.0, 1e4), extra=B1),
-    EnvelopeField(f"{MPC}.k", "Baseline II feedback k [m/s]", 0.2, (0.0, 0.1, 0.2, 0.5, 2.0, 10.0),
-                  extra=B2),
+                  (0.0, 50.0, 200.0, 500.0, 1000.0, 1e4), extra=B1, ee_limit=BASELINE_EE_LIMIT_MM),
+    EnvelopeField(f"{MPC}.k", "Baseline II feedback k [m/s]", 0.2, (0.0, 0.1, 0.2, 0.5, 1.0, 2.0, 10.0),
+                  extra=B2, ee_limit=BASELINE_EE_LIMIT_MM),
     EnvelopeField(f"{MPC}.a", "Baseline II saturation slope a [1/m]", 100.0,
-                  (1.0, 30.0, 100.0, 300.0, 1e4, 1e6), extra=B2),
-    EnvelopeField(f"{MPC}.kp", "Baseline II potential Kp [1/m^2L]", 1e6, (0.0, 1e6, 1e8, 1e15),
-                  extra=B2),
+                  (1.0, 30.0, 100.0, 300.0, 1e4, 1e6), extra=B2, ee_limit=BASELINE_EE_LIMIT_MM),
+    EnvelopeField(f"{MPC}.kp", "Baseline II potential Kp [1/m^2L]", 1e6, (0.0, 1e6, 1e8, 1e10, 1e15),
+                  extra=B2, ee_limit=BASELINE_EE_LIMIT_MM),
     EnvelopeField(f"{MPC}.alpha", "Baseline II potential gain alpha [rad^2/s]", 1.0,
-                  (0.0, 1.0, 10.0, 1e4), extra=B2),
+                  (0.0, 1.0, 10.0, 100.0, 1e4), extra=B2, ee_limit=BASELINE_EE_LIMIT_MM),
     EnvelopeField(f"{MPC}.zeta", "Baseline II dead zone zeta [m^2]", 1e-4, (0.0, 1e-4, 1e-2, 1.0),
-                  extra=B2),
-    EnvelopeField(f"{MPC}.L", "Baseline II exponent L [-]", 3, (3, 5, 10), integer=True, extra=B2),
+                  extra=B2, ee_limit=BASELINE_EE_LIMIT_MM),
+    EnvelopeField(f"{MPC}.L", "Baseline II exponent L [-]", 3, (3, 5, 10), integer=True, extra=B2, ee_limit=BASELINE_EE_LIMIT_MM),
     EnvelopeField(f"{PRED}.forgetting", "ESN-RLS forgetting factor [-]", 0.9999,
                   (0.9, 0.99, 0.999, 0.9999, 1.0)),
     EnvelopeField(f"{PRED}.combine_forgetting", "ESN-RLS combination forgetting [-]", 0.998,
@@ -112,8 +117,8 @@ FIELDS: tuple[EnvelopeField, ...] = (
 """The fields swept by default (`--field` picks some)."""
 
 
-def classify(metrics: dict[str, Any]) -> tuple[bool, str]:
-    """(stable, why not) of one flight's metrics.json."""
+def classify(metrics: dict[str, Any], ee_limit: float = EE_LIMIT_MM) -> tuple[bool, str]:
+    """(stable, why not) of one flight's metrics.json; `ee_limit` the largest end-effector error [mm]."""
     if metrics.get("status") == "aborted":
         return False, f"aborted: {metrics.get('reason', '')}"
     tilt = metrics.get("uav_tilt_deg", {}).get("max", math.nan)
@@ -121,7 +126,7 @@ def classify(metrics: dict[str, Any]) -> tuple[bool, str]:
     uav = metrics.get("uav_mm", {}).get("kappa", math.nan)
     if not tilt < TILT_LIMIT_DEG:
         return False, f"tilt {tilt:.0f} deg"
-    if not ee < EE_LIMIT_MM:
+    if not ee < ee_limit:
         return False, f"end-effector error {ee:.0f} mm"
     if not uav < UAV_LIMIT_MM:
         return False, f"UAV {uav:.0f} mm from hover"
@@ -187,7 +192,7 @@ def summarize(fields: Sequence[EnvelopeField], flights: Sequence[dict[str, Any]]
     for f, rows in zip(fields, runs):
         per_value = []
         for v, ms in zip(f.values, rows):
-            verdicts = [classify(m) if m.get("status") != "refused" else (False, "refused") for m in ms]
+            verdicts = [classify(m, f.ee_limit) if m.get("status") != "refused" else (False, "refused") for m in ms]
             per_value.append({"value": v, "stable": all(ok for ok, _ in verdicts),
                               "why": "; ".join(f"{name}: {why}" for name, (ok, why) in zip(f.missions, verdicts) if not ok),
                               "missions": dict(zip(f.missions, ms))})

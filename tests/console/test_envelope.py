@@ -66,6 +66,10 @@ def test_a_mission_outside_the_envelope_is_refused_naming_the_stable_range(capsy
         load_mission(path, ["gain_schedule=[{start = 5.0, translational = 0.5}]"])
     with pytest.raises(MissionError, match=r"rotor_noise.relative_std = 0.2: must be in \[0, 0.1\] x hover"):
         load_mission(path, ["rotor_noise.relative_std=0.2"])
+    with pytest.raises(MissionError, match=r"controller.params.k = 2.0: must be in \[0, 1\] m/s"):
+        load_mission(path, ['controller.name="baseline2"', "controller.params={k = 2.0}"])
+    with pytest.raises(MissionError, match=r"sensors.gyro_noise = 1.0: must be in \[0, 0.3\] rad/s"):
+        load_mission(path, ["sensors.gyro_noise=1.0"])
     assert load_mission(path, ["controller.params.varsigma=15"]).controller.params["varsigma"] == 15
     assert load_mission(path, ["controller.params.varsigma=20", "envelope=false"]).envelope is False
     # a baseline's parameters are not the MPC's
