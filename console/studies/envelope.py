@@ -2,11 +2,12 @@
 
 For each field, the shipped missions are flown with the field set to each value of a grid that
 spans the range its validator accepts (everything else at the mission's values, the supervisor
-and the enforced envelope off: this measures the bare coupled vehicle). A flight is stable when it ends without an abort,
-the UAV tilts less than `TILT_LIMIT_DEG`, the end-effector error over the metrics window stays
-under `EE_LIMIT_MM` and the UAV's distance from its hover point under `UAV_LIMIT_MM`. A field's
-stable range is the longest run of grid values around its default where every mission flew
-stable; its ends are the first values that did not.
+and the enforced envelope off: this measures the bare coupled vehicle). A flight is stable when
+it ends without an abort, the UAV tilts less than `TILT_LIMIT_DEG`, the end-effector error over
+the metrics window stays under the field's limit (`EE_LIMIT_MM`; the baselines'
+`BASELINE_EE_LIMIT_MM`) and the UAV's distance from its hover point under `UAV_LIMIT_MM`. A
+field's stable range is the longest run of grid values around its default where every mission
+flew stable; its ends are the first values that did not.
 """
 
 from __future__ import annotations
