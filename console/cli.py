@@ -394,16 +394,29 @@ def _analyze_envelope(args: argparse.Namespace) -> int:
         print(f"amc: error: {refused}", file=sys.stderr)
         return EXIT_INVALID
     try:
-        out = _claim(args.out or Path("runs") / "envelope")
-    except OutputPathError as exc:
+        folder = Path(args.out or Path("runs") / "envelope")
+        if args.resume:             # the folder of an interrupted sweep: its flights.jsonl is kept
+            if folder.exists() and not folder.is_dir():
+                raise OutputPathError(f"--out {str(folder)!r}: is a file, not a folder")
+            folder.mkdir(parents=True, exist_ok=True)
+            out = folder
+        else:
+            out = _claim(folder)
+    except (OutputPathError, OSError) as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
     if args.workers is not None and not 1 <= args.workers <= 64:
         print(f"amc: error: --workers = {args.workers}: must be an integer in [1, 64]", file=sys.stderr)
         return EXIT_INVALID
     bar = Progress("envelope", 1, "flights", items=True, quiet=args.quiet)
-    with bar:
-        results = sweep(fields, duration=args.duration, workers=args.workers or WORKERS, progress=bar)
+    try:
+        with bar:
+            results = sweep(fields, duration=args.duration, workers=args.workers or WORKERS, progress=bar,
+                            log=out / "flights.jsonl")
+    except KeyboardInterrupt as exc:        # Ctrl-C, SIGTERM, SIGHUP: the flights so far are in the log
+        print(f"amc: {_stop_reason(exc)}; the flights so far are in {out / 'flights.jsonl'}: "
+              f"`amc analyze envelope ... --out {out} --resume` continues", file=sys.stderr)
+        return EXIT_ABORTED
     write(results, out)
     print(format_table(results))
     print(f"envelope: {out / 'envelope.md'}, {out / 'envelope.json'}")
@@ -641,14 +654,17 @@ def _add_analyze_parser(sub: Any) -> None:
                         "eq. 28 correction loop measured in flight (4 injection flights) and its critical gain")
     a.add_argument("--samples", type=int, default=20000, help="samples for amplification / workspace")
     a.add_argument("--out", metavar="DIR", help="output folder: amplification.png (default runs/amplification), "
-                                                "envelope.md and envelope.json (default runs/envelope), loop.json (default: "
-                                                "none)")
+                                                "envelope.md, envelope.json and flights.jsonl (default runs/envelope), "
+                                                "loop.json (default: none)")
     a.add_argument("--field", action="append", metavar="NAME",
                    help=f"envelope: sweep only this field, one of {_envelope_fields()} (repeatable; the last part "
                         "of its path is enough: varsigma)")
     a.add_argument("--duration", type=float, default=20.0, help="envelope: seconds per flight (default 20)")
     a.add_argument("--workers", type=int, default=None, help="envelope: worker processes (default: the trials')")
     a.add_argument("--quiet", action="store_true", help="envelope: no progress bar")
+    a.add_argument("--resume", action="store_true",
+                   help="envelope: continue the sweep in --out (its flights.jsonl: flights already flown are "
+                        "not flown again)")
     a.add_argument("--mission", help="loop: the mission flown (default setpoint)")
     a.add_argument("--set", action="append", metavar="PATH=VALUE", help="loop: a mission override (repeatable)")
     a.set_defaults(func=_cmd_analyze)

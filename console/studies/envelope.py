@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 __all__ = ["BASELINE_EE_LIMIT_MM", "EE_LIMIT_MM", "FIELDS", "EnvelopeField", "TILT_LIMIT_DEG", "UAV_LIMIT_MM", "classify",
-           "stable_range", "sweep", "format_table"]
+           "stable_range", "sweep", "read_log", "format_table"]
 
 TILT_LIMIT_DEG = 15.0
 """A stable flight's largest UAV tilt [deg] (hover with the arm working: 1-4 deg)."""
@@ -211,17 +211,52 @@ def _controller(f: EnvelopeField) -> str:
 
 
 def sweep(fields: Sequence[EnvelopeField], duration: float = 20.0, seed: int = 0, workers: int = 2,
-          base: Sequence[str] = (), progress: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
-    """Fly every (field, value, mission); one dict per field with its runs and stable range."""
+          base: Sequence[str] = (), progress: Callable[[int, int], None] | None = None,
+          log: Path | None = None) -> list[dict[str, Any]]:
+    """Fly every (field, value, mission); one dict per field with its runs and stable range.
+
+    `log`: a JSON-lines file that gets every flight as it lands (mission, overrides, metrics); the
+    flights it already holds are not flown again, so an interrupted sweep resumes where it stopped."""
+    import json
+
     from amc.console.studies.trials import in_workers
 
     jobs, where = plan(fields, duration, seed, base)
     flights: list[dict[str, Any]] = [{}] * len(jobs)
-    for done, (i, m) in enumerate(in_workers(_fly, jobs, workers), 1):
+    done = read_log(log, jobs) if log is not None and log.exists() else {}
+    for i, m in done.items():
         flights[i] = m
-        if progress is not None:
-            progress(done, len(jobs))
+    todo = [i for i in range(len(jobs)) if i not in done]
+    fh = log.open("a") if log is not None else None
+    try:
+        for n, (j, m) in enumerate(in_workers(_fly, [jobs[i] for i in todo], workers), 1):
+            flights[todo[j]] = m
+            if fh is not None:
+                fh.write(json.dumps({"mission": jobs[todo[j]][0], "overrides": jobs[todo[j]][1], "metrics": m}) + "\n")
+                fh.flush()
+            if progress is not None:
+                progress(len(done) + n, len(jobs))
+    finally:
+        if fh is not None:
+            fh.close()
     return summarize(fields, flights, where)
+
+
+def read_log(log: Path, jobs: Sequence[Job]) -> dict[int, dict[str, Any]]:
+    """The flights of `log` that belong to `jobs`, by job index (a torn last line is skipped)."""
+    import json
+
+    index = {json.dumps([name, list(ov)]): i for i, (name, ov) in enumerate(jobs)}
+    out: dict[int, dict[str, Any]] = {}
+    for line in log.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+            key = json.dumps([rec["mission"], rec["overrides"]])
+        except (ValueError, KeyError, TypeError):
+            continue
+        if key in index:
+            out[index[key]] = rec["metrics"]
+    return out
 
 
 def format_table(results: Sequence[dict[str, Any]]) -> str:

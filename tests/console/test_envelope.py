@@ -102,3 +102,21 @@ def test_the_console_refuses_live_changes_outside_the_envelope():
     s.advance(0)
     assert s.mpc_config.varsigma == 15.0 and s.gain_scale == (0.7, 1.5)
     assert s.mission.rotor_noise.relative_std == 0.1
+
+
+def test_an_interrupted_sweep_resumes_from_its_log(tmp_path):
+    """Every flight lands in the log as it ends; a second sweep with the log flies only the
+    missing ones (here: none, and a torn last line is skipped) and gives the same verdicts."""
+    f = EnvelopeField("controller.params.horizon", "MPC horizon N [steps]", 15, (15, 20), missions=("setpoint",),
+                      integer=True)
+    log = tmp_path / "flights.jsonl"
+    first = sweep([f], duration=1.0, workers=1, log=log)
+    assert len(log.read_text().splitlines()) == 2
+    with log.open("a") as fh:
+        fh.write('{"mission": "setpoint", "overr')          # a kill in the middle of a write
+    flown: list[int] = []
+    again = sweep([f], duration=1.0, workers=1, log=log, progress=lambda done, total: flown.append(done))
+    assert flown == [] and again == first
+    log.write_text(log.read_text().splitlines()[0] + "\n")  # one flight lost: only it is flown again
+    third = sweep([f], duration=1.0, workers=1, log=log, progress=lambda done, total: flown.append(done))
+    assert flown == [2] and third == first
