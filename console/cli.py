@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from amc.console.kernels import check_kernels_env, limit_blas_threads, pin_kernels
-from amc.console.paths import OutputPathError, fresh_output
+from amc.console.paths import OutputPathError, fresh_output, prepare_output
 from amc.console.progress import Progress, sim_progress
 
 pin_kernels()   # before numpy loads (console.kernels says why); AMC_KERNELS=native opts out
@@ -395,14 +395,9 @@ def _analyze_envelope(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     try:
         folder = Path(args.out or Path("runs") / "envelope")
-        if args.resume:             # the folder of an interrupted sweep: its flights.jsonl is kept
-            if folder.exists() and not folder.is_dir():
-                raise OutputPathError(f"--out {str(folder)!r}: is a file, not a folder")
-            folder.mkdir(parents=True, exist_ok=True)
-            out = folder
-        else:
-            out = _claim(folder)
-    except (OutputPathError, OSError) as exc:
+        # --resume: the folder of an interrupted sweep, as it is (its flights.jsonl is kept)
+        out = prepare_output(folder, "--out") if args.resume else _claim(folder)
+    except OutputPathError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
     if args.workers is not None and not 1 <= args.workers <= 64:

@@ -112,10 +112,15 @@ def _recording(s: Any, cmd: SetRecording) -> None:
         s.stop_recording()
 
 
-def _gain_scale(s: Any, cmd: SetGainScale) -> None:
-    refused = check_gain_scale(cmd.translational, cmd.rotational) if s.mission.envelope else None
-    if refused is not None:
+def _within_envelope(s: Any, refused: tuple[str, Any, str] | None) -> None:
+    """Raise the envelope's refusal (field, value, allowed) unless the mission flies beyond it on
+    purpose (`envelope = false`)."""
+    if refused is not None and s.mission.envelope:
         raise MissionError(*refused)
+
+
+def _gain_scale(s: Any, cmd: SetGainScale) -> None:
+    _within_envelope(s, check_gain_scale(cmd.translational, cmd.rotational))
     s.runner.lab.set_gain_scale(cmd.translational, cmd.rotational)
     s.gain_scale = (cmd.translational, cmd.rotational)
 
@@ -161,25 +166,20 @@ def _switch_predictor(s: Any, cmd: SwitchPredictor) -> None:
 
 def _update_mpc(s: Any, cmd: UpdateMPC) -> None:
     cfg = mpc_config_with(s.mpc_config, dict(cmd.changes))
-    refused = check_controller_params("mpc", dict(cmd.changes)) if s.mission.envelope else None
-    if refused is not None:
-        raise MissionError(*refused)
+    _within_envelope(s, check_controller_params("mpc", dict(cmd.changes)))
     s.mpc_config = cfg
     s.set_mission(apply_mpc_config(s.runner, s.mission, s.mpc_config))
 
 
 def _fan(s: Any, cmd: SetFan) -> None:
     known = 0 <= cmd.index < len(s.mission.wind.fans)      # an unknown fan: set_fan names it
-    refused = check_fan_speed(cmd.index, cmd.speed) if s.mission.envelope and known else None
-    if refused is not None:
-        raise MissionError(*refused)
+    if known:
+        _within_envelope(s, check_fan_speed(cmd.index, cmd.speed))
     s.set_mission(set_fan(s.runner, s.mission, cmd))
 
 
 def _rotor_noise(s: Any, cmd: SetRotorNoise) -> None:
-    refused = check_field("rotor_noise.relative_std", cmd.relative_std) if s.mission.envelope else None
-    if refused is not None:
-        raise MissionError(*refused)
+    _within_envelope(s, check_field("rotor_noise.relative_std", cmd.relative_std))
     s.set_mission(set_rotor_noise(s.runner, s.mission, cmd))
 
 

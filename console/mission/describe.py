@@ -446,12 +446,12 @@ def _envelope_else() -> dict[str, Any]:
     for path, rng in FIELD_RANGES.items():          # wind.fans.N.speed -> wind.fans[*].speed
         node = props
         *parents, leaf = path.split(".")
-        for part in parents:
+        for part, after in zip(parents, [*parents[1:], None]):
             if part == "N":
                 node = node.setdefault("items", {}).setdefault("properties", {})
             else:
                 node = node.setdefault(part, {})
-                if parents[parents.index(part) + 1:][:1] != ["N"]:
+                if after != "N":        # a table; before N, a list whose items follow
                     node = node.setdefault("properties", {})
         node[leaf] = {"minimum": _num(rng.lo), "maximum": _num(rng.hi)}
     branches = []

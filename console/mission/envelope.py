@@ -16,10 +16,10 @@ must go beyond them on purpose (an experiment on the instability itself) sets
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Iterator
 
 __all__ = ["CONTROLLER_RANGES", "ENVELOPE", "FIELD_RANGES", "MPC_RANGES", "PREDICTOR_RANGES", "StableRange",
-           "envelope_violation", "check_controller_params", "check_fan_speed", "check_field", "check_gain_scale",
+           "check_controller_params", "check_fan_speed", "check_field", "check_gain_scale",
            "check_mission_envelope", "check_predictor_params"]
 
 
@@ -94,14 +94,6 @@ ENVELOPE: dict[str, StableRange] = {f"controller.params.{k}": v for k, v in MPC_
 """Every range by `--set` path (the MPC's parameters as `controller.params.*`)."""
 
 
-def envelope_violation(path: str, value: Any) -> str | None:
-    """The refusal's 'allowed' text if `value` of field `path` is outside its stable range, else None."""
-    rng = ENVELOPE.get(path)
-    if rng is None or rng.holds(value):
-        return None
-    return rng.allowed()
-
-
 def _check_params(section: str, ranges: dict[str, StableRange], params: dict[str, Any]) -> tuple[str, Any, str] | None:
     for name, value in params.items():
         rng = ranges.get(name)
@@ -142,18 +134,19 @@ def check_gain_scale(translational: Any, rotational: Any, index: int | None = No
             or check_field(f"{where}.rotational", rotational, "gain_schedule.N.rotational"))
 
 
+def _mission_refusals(mission: Any) -> Iterator[tuple[str, Any, str] | None]:
+    """Each of `mission`'s envelope checks, in order: its (field, value, allowed) or None."""
+    yield check_controller_params(mission.controller.name, mission.controller.params)
+    yield check_predictor_params(mission.predictor.name, mission.predictor.params)
+    for i, fan in enumerate(mission.wind.fans):
+        yield check_fan_speed(i, fan.speed)
+    for i, phase in enumerate(mission.gain_schedule):
+        yield check_gain_scale(phase.translational, phase.rotational, i)
+    yield check_field("rotor_noise.relative_std", mission.rotor_noise.relative_std)
+    for name in ("mocap_pos_noise", "gyro_noise"):
+        yield check_field(f"sensors.{name}", getattr(mission.sensors, name))
+
+
 def check_mission_envelope(mission: Any) -> tuple[str, Any, str] | None:
     """(field, value, allowed) of the first field of `mission` outside the envelope, else None."""
-    checks = [lambda: check_controller_params(mission.controller.name, mission.controller.params),
-              lambda: check_predictor_params(mission.predictor.name, mission.predictor.params)]
-    checks += [lambda i=i, fan=fan: check_fan_speed(i, fan.speed) for i, fan in enumerate(mission.wind.fans)]
-    checks += [lambda i=i, ph=ph: check_gain_scale(ph.translational, ph.rotational, i)
-               for i, ph in enumerate(mission.gain_schedule)]
-    checks += [lambda: check_field("rotor_noise.relative_std", mission.rotor_noise.relative_std)]
-    checks += [lambda name=name: check_field(f"sensors.{name}", getattr(mission.sensors, name))
-               for name in ("mocap_pos_noise", "gyro_noise")]
-    for check in checks:
-        refused = check()
-        if refused is not None:
-            return refused
-    return None
+    return next((r for r in _mission_refusals(mission) if r is not None), None)

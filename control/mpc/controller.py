@@ -455,10 +455,10 @@ class MPCController:
         self._q_cmd = np.minimum(np.maximum(q_cmd, lo, out=q_cmd), hi, out=q_cmd)
         self._u_prev = u0.copy()
         self.last_status = status
-        if cfg.correction_lead > 0.0:
-            return ArmCommand(q=np.clip(self._q_cmd - (cfg.varsigma * cfg.correction_lead) * dq, lo, hi),
-                              gripper=ref.gripper)
-        return ArmCommand(q=self._q_cmd.copy(), gripper=ref.gripper)
+        if cfg.correction_lead <= 0.0:
+            return ArmCommand(q=self._q_cmd.copy(), gripper=ref.gripper)
+        out = self._q_cmd - (cfg.varsigma * cfg.correction_lead) * dq      # clipped as q_cmd above
+        return ArmCommand(q=np.minimum(np.maximum(out, lo, out=out), hi, out=out), gripper=ref.gripper)
 
     def _use_tool(self, tool: "tuple[float, float, float] | None") -> None:
         """Control the point `tool` of the tool frame (ReferenceWindow.tool) from this tick on.
