@@ -128,6 +128,23 @@ class Telemetry:
             np.ascontiguousarray(block[:, c: c + w]).tofile(self._spill[name])
         self._spilled += len(block)
 
+    def rewind(self, k: int) -> None:
+        """Drop the rows from k on, as if only k rows had been recorded (the timeline's branch:
+        console/run/history.py). The rows before k must still be in memory, k > first_in_memory
+        (or 0): the blocks the listeners already saw stay seen, so the caller restores their state
+        as it was at row k (a history snapshot holds it)."""
+        if not (k == 0 or self._first < k <= self.k):
+            raise ValueError(f"telemetry cannot rewind to row {k}: rows ({self._first}, {self.k}] are in memory")
+        if k == 0 and self._first > 0:
+            raise ValueError(f"telemetry cannot rewind to row 0: rows before {self._first} left memory")
+        rows = k - self._first
+        keep = -(-rows // self.block_rows)                  # blocks holding rows [first, k)
+        del self._blocks[keep:]
+        self._fill = rows - (keep - 1) * self.block_rows if keep else self.block_rows
+        if keep:
+            self._blocks[-1][self._fill:] = np.nan
+        self.k = k
+
     # ------------------------------------------------------------------ reading
     @property
     def first_in_memory(self) -> int:

@@ -276,6 +276,10 @@ class PiqpDenseBackend:
     the keywords eps_abs, eps_rel and max_iter override the tolerances.
     """
 
+    snapshot_shared = True
+    """A run's snapshot (console/run/history.py) shares the backend instead of copying it (PIQP's
+    workspaces cannot be copied); it calls `forget` when it takes or restores a snapshot."""
+
     name = "piqp"
 
     def __init__(self, eps_abs: float | None = None, eps_rel: float | None = None, max_iter: int | None = None,
@@ -309,6 +313,13 @@ class PiqpDenseBackend:
         }
         self.setups = 0
         """Number of workspace setups (sizes not kept) so far."""
+
+    def forget(self) -> None:
+        """Drop every workspace: the next solve of each size sets one up anew. A workspace's
+        solutions depend in their last bits on which updates it went through, so a run's history
+        forgets them at each snapshot, and the original flight and one restored from the snapshot
+        go through the same setups and updates from there on."""
+        self._ws.clear()
 
     def _solver(self):
         s = self._piqp.DenseSolver()
@@ -397,6 +408,9 @@ class QpsolversBackend:
     """A plain `qpsolvers.solve_qp` with a named solver (its body: `Problem` then `solve_problem`,
     which also gives the status), no warm workspace: for comparison. `settings` are passed to the
     solver as solve_qp's keyword arguments."""
+
+    snapshot_shared = True
+    """Nothing in it changes between solves: a run's snapshot (console/run/history.py) shares it."""
 
     def __init__(self, solver: str, **settings: float | int) -> None:
         import qpsolvers

@@ -138,13 +138,15 @@ class Reservoir:
             w0 = rng.standard_normal((n, n))
             radius = float(np.max(np.abs(np.linalg.eigvals(w0))))
             w0 *= hyper.spectral_radius / radius  # Step 1: W = W rho_d / l(W)
-        self.w_in = np.ascontiguousarray(w_in if w_in is not None else w_in0, float)
-        self.w = np.ascontiguousarray(w if w is not None else w0, float)
+        self.w_in = np.array(w_in if w_in is not None else w_in0, float, order="C")
+        self.w = np.array(w if w is not None else w0, float, order="C")
         if self.w_in.shape != (n, 1 + d) or self.w.shape != (n, n):
             raise ControlConfigError("esn.reservoir", (self.w_in.shape, self.w.shape),
                                      f"W_in must be ({n}, {1 + d}) and W ({n}, {n})")
         self.bias = self.w_in[:, 0].copy()
         self.w_u = np.ascontiguousarray(self.w_in[:, 1:])
+        for a in (self.w_in, self.w, self.bias, self.w_u):
+            a.setflags(write=False)      # constants: a run's snapshot shares them (console/run/history.py)
         self.gamma = hyper.leak
         self.g = np.zeros(n)
         """Reservoir state g(t), shape (n,) (updated in place)."""
@@ -253,6 +255,9 @@ class RLS:
 @dataclass
 class ESNModel:
     """A trained ESN readout (what a model file holds)."""
+
+    snapshot_shared = True
+    """Never changed once loaded (predictors copy what they adapt): a run's snapshot shares it."""
 
     hyper: ESNHyper
     w_out: np.ndarray
@@ -468,6 +473,8 @@ class ESNRLSPredictor(ESNPredictor):
         self.phi0 = cfg.phi0_scale * np.linalg.inv(gram * lam + ridge * lam * np.eye(dim))
         self.phi0 = 0.5 * (self.phi0 + self.phi0.T)
         self.w_fixed = np.array(self.model.w_out, float)
+        self.w_fixed.setflags(write=False)
+        self.phi0.setflags(write=False)
         """The offline readout W0, shape (6 H, D)."""
         self.rls = RLS(self.w_fixed, self.phi0, cfg.forgetting, cfg.trace_bound * float(np.trace(self.phi0)))
         self.w_out = self.rls.w  # the adapted weights (updated in place)

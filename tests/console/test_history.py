@@ -1,0 +1,166 @@
+"""The run history (console/run/history.py): a branch from any earlier tick flies on bit for bit as
+the first flight did, for every part of the state (lab and noise, MPC with PIQP workspaces, ESN-RLS,
+baselines, the peg-in-hole sequencer, the metrics' statistics), and telemetry rewinds cleanly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from amc.console.mission.schema import load_mission, resolve_mission
+from amc.console.run.history import History, capture, restore
+from amc.console.run.runner import Runner
+from amc.console.run.telemetry import Telemetry, TelemetryRow
+
+WALL = ("tick_us", "predictor_us", "controller_us")
+PHYSICAL = [c for c in Telemetry.COLUMNS if c not in WALL]
+
+STACKS = {   # mission, overrides, duration [s], the tick to branch from (between two snapshots)
+    # a tight acceleration bound keeps the QP's inequality rows active, so PIQP solves every tick;
+    # without the backend's `forget` at each snapshot this branch differs from tick 1345 on
+    "mpc-esn-rls-piqp": ("ellipse", ['controller.params.u_max=0.5', "envelope=false"], 3.4, 1333),
+    "peg-sequencer": ("peg-in-hole", [], 1.6, 611),
+    "baseline2-wind": ("wind", ['controller.name="baseline2"', "controller.params={}", 'predictor.name="none"'],
+                       1.6, 611),
+    "baseline1-esn": ("setpoint", ['controller.name="baseline1"', "controller.params={}", 'predictor.name="esn"'],
+                      1.6, 611),
+}
+
+
+def _runner(mission: str, extra: list[str], duration: float = 1.6) -> Runner:
+    m = load_mission(resolve_mission(mission), [f"duration={duration}", "metrics.start=0"] + extra)
+    return Runner(m, telemetry="recent")
+
+
+def _fly(runner: Runner, history: History | None, until: int) -> None:
+    while runner.telemetry.k < until and runner.tick():
+        if history is not None:
+            history.after_tick()
+
+
+def _physical(runner: Runner, lo: int, hi: int) -> dict[str, np.ndarray]:
+    return {c: runner.telemetry.column(c, lo, hi) for c in PHYSICAL}
+
+
+def _scores(runner: Runner) -> dict:
+    s = runner.stats.with_pending(*runner.telemetry.pending).summary()
+    return {k: v for k, v in s.items() if "_us" not in k}
+
+
+@pytest.mark.parametrize("stack", sorted(STACKS))
+def test_branch_flies_on_bit_for_bit(stack: str) -> None:
+    mission, extra, duration, k = STACKS[stack]
+    r = _runner(mission, extra, duration)
+    h = History(r, every_s=0.5)
+    end = r.n_ticks
+    _fly(r, h, end)
+    assert r.telemetry.k == end and r.status == "ok", r.reason
+    first = _physical(r, k, end)
+    scores = _scores(r)
+    b = h.branch(k)
+    base = k // 250 * 250                     # snapshots every 0.5 s: 0, 250, 500, ... ticks
+    assert (b.k, b.from_snapshot) == (k, base)
+    assert r.telemetry.k == k
+    np.testing.assert_array_equal(b.ghost_ee, first["ee_pos"])
+    np.testing.assert_array_equal(b.ghost_uav, first["uav_pos"])
+    assert [s.k for s in h.snapshots] == list(range(0, base + 1, 250))   # the old continuation's are gone
+    _fly(r, h, end)
+    again = _physical(r, k, end)
+    for c in PHYSICAL:
+        np.testing.assert_array_equal(again[c], first[c], err_msg=c)
+    assert _scores(r) == scores
+    if stack == "mpc-esn-rls-piqp":
+        qp = r.controller.stats()["qp"]
+        assert qp["shortcuts"] < qp["solves"] // 2, qp       # the test did exercise PIQP's workspaces
+
+
+def test_branch_before_a_crash_flies_again() -> None:
+    r = _runner("setpoint", ['predictor.name="none"'])
+    h = History(r, every_s=0.4)
+    _fly(r, h, 400)
+    r.abort("test: the vehicle was lost")
+    assert not r.tick()
+    h.branch(300)
+    assert r.status == "ok" and r.reason == ""
+    assert r.tick()
+
+
+def test_snapshot_is_reusable_and_independent() -> None:
+    r = _runner("ellipse", [])
+    _fly(r, None, 200)
+    snap = capture(r)
+    w = r.predictor.rls.w.copy()
+    _fly(r, None, 300)
+    assert not np.array_equal(r.predictor.rls.w, w)          # RLS adapted after the snapshot
+    np.testing.assert_array_equal(snap.state["predictor"].rls.w, w)
+    restore(r, snap)
+    np.testing.assert_array_equal(r.predictor.rls.w, w)
+    _fly(r, None, 250)
+    restore(r, snap)                                          # a second restore from the same snapshot
+    np.testing.assert_array_equal(r.predictor.rls.w, w)
+    assert r.telemetry.k == 200
+    assert r.predictor.reservoir.w is snap.state["predictor"].reservoir.w   # constants are shared
+
+
+def test_history_is_bounded_and_refuses_ticks_it_does_not_hold() -> None:
+    r = _runner("setpoint", ['predictor.name="none"', 'controller.name="hold"'], duration=3.0)
+    h = History(r, every_s=0.2, keep_s=1.0)
+    _fly(r, h, 1500)
+    assert len(h.snapshots) <= 6
+    assert h.earliest >= 1500 - 500 - 100
+    with pytest.raises(ValueError, match=r"history holds ticks \[\d+, 1500\]"):
+        h.branch(10)
+    with pytest.raises(ValueError):
+        h.branch(1501)
+    with pytest.raises(ValueError, match="every_s"):
+        History(r, every_s=0.0)
+
+
+def _row(i: int) -> TelemetryRow:
+    widths = [w for c, w in Telemetry.SPEC.items() if c != "tick_us"]
+    return TelemetryRow(*[np.full(w, float(i)) for w in widths])
+
+
+@pytest.mark.parametrize("k", [0, 1, 3, 4, 5, 8, 11])
+def test_telemetry_rewind_matches_a_straight_recording(k: int) -> None:
+    seen: list[tuple[int, float]] = []
+
+    def make() -> Telemetry:
+        t = Telemetry(40, keep="recent", memory_rows=16, block_rows=4)
+        t.on_block.append(lambda first, sig: seen.append((first, float(sig["t"][-1]))))
+        return t
+
+    straight = make()
+    for i in range(11):
+        straight.append(_row(i))
+        straight.set_tick_time(0.0)
+    seen_straight = list(seen)
+    seen.clear()
+    t = make()
+    for i in range(11):
+        t.append(_row(i))
+        t.set_tick_time(0.0)
+    seen.clear()
+    t.rewind(k)
+    assert t.k == k
+    for i in range(k, 11):
+        t.append(_row(i))
+        t.set_tick_time(0.0)
+    np.testing.assert_array_equal(t.rows(0, 11), straight.rows(0, 11))
+    # a block is handed on when the row after it is appended: again for those that row comes after k
+    # (the caller restores the listeners' state as it was at row k)
+    assert seen == [s for s in seen_straight if s[0] + 4 >= k]
+
+
+def test_telemetry_rewind_refuses_rows_no_longer_in_memory() -> None:
+    t = Telemetry(40, keep="recent", memory_rows=8, block_rows=4)
+    for i in range(14):
+        t.append(_row(i))
+    assert t.first_in_memory == 8             # two blocks of 4 kept: rows 8-13
+    with pytest.raises(ValueError, match="in memory"):
+        t.rewind(8)
+    with pytest.raises(ValueError):
+        t.rewind(15)
+    t.rewind(9)
+    assert t.k == 9
+    np.testing.assert_array_equal(t.rows(8, 9)[0, :1], [8.0])
