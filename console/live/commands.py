@@ -38,6 +38,7 @@ __all__ = [
     "SetRotorNoise",
     "SetSensorNoise",
     "SetGainScale",
+    "GoBack",
     "finite",
     "SPEED_RANGE",
 ]
@@ -243,5 +244,17 @@ class SetRecording:
             raise CommandError("record", self.on, "must be true or false")
 
 
+@dataclass(frozen=True)
+class GoBack:
+    """Bring the flight back to time `t` of this run (the timeline: console/run/history.py) and
+    pause there; Start flies on from that moment, with whatever the operator changes meanwhile."""
+
+    t: float
+    client: int | None = None
+
+    def __post_init__(self) -> None:
+        finite("timeline time", self.t, 0.0)
+
+
 Command = Union[Start, Pause, Step, Reset, ResumeArm, SetSpeed, LoadMission, SetTarget, SwitchController, SwitchPredictor,
-                SetPredictorFlag, UpdateMPC, SetFan, SetRotorNoise, SetSensorNoise, SetGainScale, SetRecording]
+                SetPredictorFlag, UpdateMPC, SetFan, SetRotorNoise, SetSensorNoise, SetGainScale, SetRecording, GoBack]

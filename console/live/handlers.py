@@ -15,6 +15,7 @@ from typing import Any, Callable
 
 from amc.console.live.commands import (
     CommandError,
+    GoBack,
     LoadMission,
     Pause,
     Reset,
@@ -61,6 +62,10 @@ def _start(s: Any, cmd: Start) -> None:
     if s.state != "running":
         s.pacer.rtf_samples.clear()      # the real-time factor measures flying time, not the pause before
     s.state = "running"
+
+
+def _go_back(s: Any, cmd: GoBack) -> None:
+    s.go_back(cmd.t)
 
 
 def _pause(s: Any, cmd: Pause) -> None:
@@ -191,6 +196,6 @@ HANDLERS: dict[type, Callable[[Any, Any], None]] = {
     Start: _start, Pause: _pause, Step: _step, Reset: _reset, ResumeArm: _resume_arm, SetSpeed: _speed, LoadMission: _load_mission,
     SetTarget: _target, SwitchController: _switch_controller, SwitchPredictor: _switch_predictor,
     SetPredictorFlag: _predictor_flag, UpdateMPC: _update_mpc, SetFan: _fan, SetRotorNoise: _rotor_noise,
-    SetSensorNoise: _sensor_noise, SetRecording: _recording, SetGainScale: _gain_scale,
+    SetSensorNoise: _sensor_noise, SetRecording: _recording, SetGainScale: _gain_scale, GoBack: _go_back,
 }
 """The handler of each command type: handler(session, command), on the simulation thread."""

@@ -32,7 +32,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from amc.console.live.commands import Command, CommandError, SetTarget
+from amc.console.live.commands import Command, CommandError, GoBack, SetTarget
 from amc.console.live.handlers import HANDLERS
 from amc.console.live.handover import ControllerHandover, PredictorHandover, predictor_flags
 from amc.console.live.pacing import MAX_LAG, Pacer
@@ -51,8 +51,9 @@ from amc.console.live.views import (
 )
 from amc.console.mission.schema import Mission
 from amc.console.record.recorder import SessionRecorder
+from amc.console.run.history import History
 from amc.console.run.runner import Runner
-from amc.control.mpc.controller import MPCConfig
+from amc.control.mpc.controller import MPCConfig, MPCController
 from amc.control.types import SafeRegion
 
 __all__ = ["Session", "MAX_LAG"]
@@ -63,6 +64,11 @@ STATUS_PERIOD = 0.25
 """Wall time between two published status objects [s]."""
 PLOT_PERIOD = 0.5
 """Wall time between two published plot data sets [s]."""
+HISTORY_EVERY_S = 5.0
+"""Flight time between two timeline snapshots [s]: going back re-flies at most this much (a
+snapshot holds about 1.4 MB and takes 10-20 ms, which the pacing catches up)."""
+HISTORY_KEEP_S = 300.0
+"""How far back the timeline reaches [s] (the telemetry keeps as much in memory, about 140 MB)."""
 
 
 class Session:
@@ -194,7 +200,8 @@ class Session:
 
     def drain(self) -> None:
         """Apply every queued command (simulation thread only). Of several SetTarget commands
-        for one target in the queue, only the last is applied (a drag sends one per frame)."""
+        for one target in the queue, only the last is applied (a drag sends one per frame), and
+        likewise of several GoBack commands."""
         cmds: list[Command] = []
         while True:
             try:
@@ -204,8 +211,11 @@ class Session:
         if not cmds:
             return
         last_target = {c.index: i for i, c in enumerate(cmds) if isinstance(c, SetTarget)}
+        last_back = max((i for i, c in enumerate(cmds) if isinstance(c, GoBack)), default=-1)
         for i, cmd in enumerate(cmds):
             if isinstance(cmd, SetTarget) and last_target.get(cmd.index) != i:
+                continue
+            if isinstance(cmd, GoBack) and i != last_back:      # a timeline drag: only where it ended
                 continue
             self._apply_safely(cmd)
 
@@ -217,11 +227,18 @@ class Session:
     def load(self, mission: Mission) -> None:
         """(Re)build the runner for `mission`, paused at t = 0. A recording in progress is closed
         and a new one started for the new run (one recording covers one run)."""
-        runner = Runner(mission, safe_region=self.region, telemetry="recent")
+        runner = Runner(mission, safe_region=self.region, telemetry="recent",
+                        memory_s=HISTORY_KEEP_S + 2 * HISTORY_EVERY_S)
         recording = self.recorder is not None
         if recording:
             self.stop_recording()
         self.runner = runner
+        self.history = History(runner, HISTORY_EVERY_S, HISTORY_KEEP_S)
+        """The timeline: snapshots of this run to go back to (`go_back`)."""
+        self.ghost: tuple[float, Any, Any] | None = None
+        """(t from, end-effector positions, UAV positions) of the flight that followed the moment
+        the operator went back to [s, m], or None."""
+        self._timeline = (0.0, 0.0)
         runner.supervisor.on_event = lambda e: self.notify(  # the failsafe took or gave back the arm
             "warning" if e.kind == "trip" else "info", f"Supervisor: {e.kind}", f"t = {e.t:.2f} s: {e.text}")
         self.mission = mission
@@ -281,12 +298,49 @@ class Session:
             r.controller = r.controller.inner
         if isinstance(r.predictor, PredictorHandover):
             r.predictor = r.predictor.inner
+        self.history.after_tick()
         k = r.telemetry.k
         if k > 0:
             self._solve_us[(k - 1) % len(self._solve_us)] = getattr(r.controller, "last_solve_us", math.nan)
         if not more:
             self._end_run()
         return more
+
+    @property
+    def timeline(self) -> tuple[float, float]:
+        """(earliest, latest) flight time the operator can go back to [s] (as last published)."""
+        return self._timeline
+
+    def go_back(self, t: float) -> None:
+        """Bring the run back to flight time t and pause there (see console/run/history.py): the
+        state is the one flown then, bit for bit; the flight that followed becomes the ghost.
+        Raises CommandError outside the timeline, or while a recording runs."""
+        r, h = self.runner, self.history
+        k = int(round(t / r.dt))
+        if self.recorder is not None:
+            raise CommandError("timeline time", t, "cannot go back while recording: a recording holds one "
+                                                   "continuous flight (stop the recording first)")
+        if not h.earliest <= k <= r.telemetry.k:
+            raise CommandError("timeline time", round(t, 3), f"must be in [{h.earliest * r.dt:.2f}, "
+                               f"{r.telemetry.k * r.dt:.2f}] s: the timeline keeps the last {HISTORY_KEEP_S:g} s")
+        b = h.branch(k)
+        self.state = "paused"
+        self._reason = ""
+        self.pacer.owed = 0.0
+        # the session's own copies of what the run flies, as they were then
+        self.mission = r.mission
+        self.controller_params[r.controller_name] = dict(r.controller_params)
+        ctrl = getattr(r.controller, "inner", r.controller)
+        if isinstance(ctrl, MPCController):
+            self.mpc_config = ctrl.cfg
+        self.gain_scale = (r.lab.autopilot.trans_scale, r.lab.autopilot.rot_scale)
+        self.ghost = (k * r.dt, b.ghost_ee, b.ghost_uav) if len(b.ghost_ee) else self.ghost
+        if b.moved:
+            self.layout += 1
+        self.notify("info", "Back in time", f"at t = {k * r.dt:.2f} s (re-flown from the snapshot at "
+                    f"{b.from_snapshot * r.dt:.2f} s). Start flies on from here; the flight that followed is "
+                    "drawn in grey")
+        self.publish(force=True)
 
     def publish(self, force: bool = False) -> None:
         """Publish a new snapshot, status and plot data, each when its period has passed (all
@@ -301,6 +355,8 @@ class Session:
             self.pacer.rtf_samples.append((now, self.runner.lab.t))
             rtf = realtime_factor(self.pacer.rtf_samples) if self.state == "running" else math.nan
             self._status = make_status(self.runner, self.mission, self.state, self._reason, rtf, self.missed_ticks)
+            dt = self.runner.dt
+            self._timeline = (self.history.earliest * dt, self.runner.telemetry.k * dt)
         if force or now - self._last_plot >= PLOT_PERIOD:
             self._last_plot = now
             self._plots = make_plots(self.runner, self.mission, self._solve_us)

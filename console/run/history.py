@@ -16,6 +16,9 @@ runner's state, except for what never changes during a run and is shared:
 - read-only numpy arrays that own their memory (or whose bases are all read-only): constants such
   as the reservoir's W and the offline readout W0.
 
+The MjModel is shared but for the arrays a run may change (the task objects' placements), which a
+snapshot copies.
+
 `History` takes a snapshot every `every_s` seconds of flight, keeps those of the last `keep_s`
 seconds (and only while the telemetry still holds their rows: a branch keeps the plots' rows
 before it), and `branch(k)` brings the runner back to tick k: it restores the newest snapshot at or
@@ -47,6 +50,10 @@ __all__ = ["Branch", "History", "Snapshot", "capture", "restore"]
 _NOT_STATE = ("telemetry", "on_tick", "lab")
 """Runner attributes a snapshot does not deep-copy: the telemetry (rewound instead), the listeners
 (the console's, not the flight's) and the lab (cloned by its own method)."""
+
+_MODEL_FIELDS = ("body_pos", "body_quat", "geom_pos", "geom_size", "geom_rbound", "geom_aabb", "qpos0")
+"""The MjModel arrays a run may change (the peg-in-hole task's objects, moved by the operator:
+sim/peg_scene.py); a snapshot keeps copies of them, the rest of the model never changes."""
 
 _ATOMS = (type(None), bool, int, float, complex, str, bytes, type, FunctionType, BuiltinFunctionType, range, slice)
 
@@ -123,6 +130,8 @@ class Snapshot:
     """The runner's attributes but _NOT_STATE, deep-copied (shared constants aside)."""
     lab: "Lab"
     """A clone of the lab."""
+    model: dict[str, np.ndarray]
+    """Copies of the model's `_MODEL_FIELDS`."""
 
     def nbytes(self) -> int:
         """Bytes of the numpy arrays and MuJoCo data this snapshot holds of its own (its memory
@@ -162,14 +171,23 @@ def capture(runner: "Runner") -> Snapshot:
     state = {k: v for k, v in runner.__dict__.items() if k not in _NOT_STATE}
     memo = _memo([state], runner)
     _forget(memo)
+    model = runner.lab.model
     return Snapshot(k=runner.telemetry.k, t=float(runner.lab.t), state=copy.deepcopy(state, memo),
-                    lab=runner.lab.clone())
+                    lab=runner.lab.clone(), model={f: getattr(model, f).copy() for f in _MODEL_FIELDS})
 
 
-def restore(runner: "Runner", snap: Snapshot) -> None:
+def restore(runner: "Runner", snap: Snapshot) -> bool:
     """Bring the runner back to the snapshot's tick (the snapshot stays usable: it is copied again).
-    The telemetry must still hold the rows before it (see `Telemetry.rewind`)."""
+    The telemetry must still hold the rows before it (see `Telemetry.rewind`). Returns True when
+    the model's placements changed (the task objects are back where they were: redraw them)."""
     runner.telemetry.rewind(snap.k)
+    model = runner.lab.model
+    moved = False
+    for f, saved in snap.model.items():
+        arr = getattr(model, f)
+        if not np.array_equal(arr, saved):
+            arr[...] = saved
+            moved = True
     runner.lab.copy_state_from(snap.lab)
     old_stats = runner.stats
     memo = _memo([snap.state], runner)
@@ -181,6 +199,7 @@ def restore(runner: "Runner", snap: Snapshot) -> None:
     for i, fn in enumerate(on_block):
         if getattr(fn, "__self__", None) is old_stats:
             on_block[i] = getattr(runner.stats, fn.__name__)
+    return moved
 
 
 @dataclass
@@ -195,6 +214,8 @@ class Branch:
     """The end-effector positions flown from k on before the branch, world frame [m], (m, 3)."""
     ghost_uav: np.ndarray
     """The UAV positions flown from k on before the branch, world frame [m], (m, 3)."""
+    moved: bool = False
+    """The task objects moved back (the model's placements changed)."""
 
 
 class History:
@@ -247,7 +268,7 @@ class History:
         tel = runner.telemetry
         ghost_ee = tel.column("ee_pos", k, now) if k < now else np.zeros((0, 3))
         ghost_uav = tel.column("uav_pos", k, now) if k < now else np.zeros((0, 3))
-        restore(runner, base)
+        moved = restore(runner, base)
         listeners = runner.on_tick[:]
         runner.on_tick.clear()
         try:
@@ -257,4 +278,4 @@ class History:
             runner.on_tick.extend(listeners)
         self.snapshots = [s for s in self.snapshots if s.k <= k]
         self._next = (base.k // self.every + 1) * self.every
-        return Branch(k=runner.telemetry.k, from_snapshot=base.k, ghost_ee=ghost_ee, ghost_uav=ghost_uav)
+        return Branch(k=runner.telemetry.k, from_snapshot=base.k, ghost_ee=ghost_ee, ghost_uav=ghost_uav, moved=moved)

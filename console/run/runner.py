@@ -19,7 +19,7 @@ from amc.console.mission.schema import Mission, initial_joints
 from amc.console.paths import atomic_file
 from amc.console.registry import make_controller, make_predictor
 from amc.console.run.flight_stats import FlightStats
-from amc.console.run.telemetry import PREDICTION_HORIZONS, Telemetry, TelemetryRow
+from amc.console.run.telemetry import BLOCK_ROWS, MEMORY_ROWS, PREDICTION_HORIZONS, Telemetry, TelemetryRow
 from amc.control.controllers.base import ControlContext, Controller
 from amc.control.estimation import MeasurementAdapter
 from amc.control.predict.base import MAX_HORIZON, Predictor, PredictorContext
@@ -78,11 +78,14 @@ class Runner:
         model_path: override of the MJCF scene (tests).
         telemetry: "all" (every row kept: old ones spill to disk, in `spill_dir`) or "recent"
             (the newest rows only: the console); memory stays bounded either way.
+        memory_s: flight time the telemetry keeps in memory, at least (default: `MEMORY_ROWS` rows,
+            131 s at 500 Hz) [s].
     """
 
     def __init__(self, mission: Mission, controller: str | None = None, model_path: Path | str | None = None,
                  predictor: str | None = None, safe_region: SafeRegion | None = None,
-                 telemetry: str = "all", spill_dir: Path | str | None = None) -> None:
+                 telemetry: str = "all", spill_dir: Path | str | None = None,
+                 memory_s: float | None = None) -> None:
         limit_blas_threads()
         self.mission = mission
         self.q0 = initial_joints(mission)
@@ -134,7 +137,8 @@ class Runner:
         """Called after every recorded tick (recorders, live views); must be quick."""
         self.adapter = MeasurementAdapter(self.dt)
         self.n_ticks = int(round(mission.duration / self.dt))
-        self.telemetry = Telemetry(self.n_ticks, keep=telemetry, spill_dir=spill_dir)
+        rows = MEMORY_ROWS if memory_s is None else max(MEMORY_ROWS, int(math.ceil(memory_s / self.dt)) + BLOCK_ROWS)
+        self.telemetry = Telemetry(self.n_ticks, keep=telemetry, spill_dir=spill_dir, memory_rows=rows)
         self.stats = FlightStats(mission)
         """The metrics' streaming statistics, fed every full telemetry block."""
         self.telemetry.on_block.append(self.stats.fold)

@@ -11,7 +11,7 @@ What runs where (docs: /work/shared/ARCHITECTURE.md, "Threads in the web app"):
   notifications.
 
 `ConsoleApp` only wires the pieces: the scene (scene_view.py), the panels (status_panel.py above
-and below the tabs; mission_tab.py, recording_panel.py and targets_panel.py in the Mission tab;
+and below the tabs, timeline_panel.py under the status; mission_tab.py, recording_panel.py and targets_panel.py in the Mission tab;
 control_tab.py, disturb_tab.py, view_tab.py) and what they share (context.py).
 
 Every GUI handle is created on `server.gui` / `server.scene`, so all connected browsers share it.
@@ -43,6 +43,7 @@ from amc.console.web.scene_view import OVERVIEW, SceneView
 from amc.console.web.server import NO_AUTH_WARNING, is_loopback, make_server
 from amc.console.web.status_panel import StatusPanel
 from amc.console.web.targets_panel import TargetsPanel
+from amc.console.web.timeline_panel import TimelinePanel
 from amc.console.web.view_tab import ViewTab
 
 __all__ = ["ConsoleApp", "serve", "RENDER_HZ"]
@@ -86,6 +87,7 @@ class ConsoleApp:
             self.server.initial_camera.look_at = OVERVIEW[1]
             self.view = SceneView(server, session, workspace)
             self.status_panel = StatusPanel(self.ctx)
+            self.timeline_panel = TimelinePanel(self.ctx)
             self.mission_tab = MissionTab(self.ctx)
             self.recording_panel = RecordingPanel(self.ctx)
             self.targets_panel = TargetsPanel(self.ctx)
@@ -150,6 +152,7 @@ class ConsoleApp:
     # -- GUI -------------------------------------------------------------------------------------
     def _build_gui(self, st: Settings) -> None:
         self.status_panel.build_status()
+        self.timeline_panel.build()
         tabs = self.server.gui.add_tab_group()
         with tabs.add_tab("Mission"):
             self.mission_tab.build(st)
@@ -221,6 +224,7 @@ class ConsoleApp:
         if now - self._last_status >= 0.25:
             self._last_status = now
             self.status_panel.update_status()
+            self.timeline_panel.update()
         if now - self._last_plot >= 0.5:
             self._last_plot = now
             self.status_panel.update_plots()

@@ -240,3 +240,63 @@ def test_paced_thread_keeps_real_time(region) -> None:
     assert 1.4 < t < 2.2, t                 # 2x real time for about one second
     assert st.state == "running" and math.isfinite(st.rtf) and st.rtf > 1.0, st.rtf   # measured, not NaN
     assert not s.alive
+
+
+def test_go_back_flies_on_as_before_and_branches_with_edits(region, monkeypatch) -> None:
+    import amc.console.live.session as session_module
+    from amc.console.live.commands import GoBack
+
+    monkeypatch.setattr(session_module, "HISTORY_EVERY_S", 0.5)
+    s = _session(region, "setpoint", "duration=4", "metrics.start=0")
+    s.submit(Start())
+    s.advance(1000)                                     # 2 s
+    tel = s.runner.telemetry
+    first = tel.column("ee_pos", 0, 1000)
+    s.submit(GoBack(1.3))
+    s.advance(0)
+    assert s.state == "paused" and tel.k == 650 and abs(s.status.t - 1.3) < 1e-9
+    assert s.ghost is not None and s.ghost[0] == pytest.approx(1.3) and len(s.ghost[1]) == 350
+    np.testing.assert_array_equal(s.ghost[1], first[650:])
+    assert s.timeline == (0.0, pytest.approx(1.3))
+    assert any(n.title == "Back in time" for n in s.notices)
+    s.submit(Start())
+    s.advance(350)
+    np.testing.assert_array_equal(tel.column("ee_pos", 0, 1000), first)   # the same flight, bit for bit
+    # back again, with another tracking weight: a new branch from 1.5 s
+    s.submit(GoBack(1.5))
+    s.submit(UpdateMPC({"track_weight": 3.0 * s.mpc_config.track_weight}))
+    s.submit(Start())
+    s.advance(250)
+    again = tel.column("ee_pos", 0, 1000)
+    np.testing.assert_array_equal(again[:750], first[:750])
+    assert not np.array_equal(again[760:], first[760:])
+
+
+def test_go_back_refuses_what_it_cannot_do(region, monkeypatch) -> None:
+    import amc.console.live.session as session_module
+    from amc.console.live.commands import GoBack
+
+    monkeypatch.setattr(session_module, "HISTORY_EVERY_S", 0.5)
+    s = _session(region, "setpoint", "duration=4", "metrics.start=0", 'predictor.name="none"')
+    s.submit(Start())
+    s.advance(300)
+    s.notices.clear()
+    s.submit(GoBack(2.5))                               # ahead of the flight
+    s.advance(0)
+    n = s.notices[-1]
+    assert n.level == "error" and "timeline time = 2.5: must be in [0.00, 0.60] s" in n.text
+    with pytest.raises(CommandError, match="timeline time"):
+        GoBack(float("nan"))
+    # several GoBack in one drain (a slider drag): only the last is applied
+    s.submit(GoBack(0.2))
+    s.submit(GoBack(0.4))
+    s.advance(0)
+    assert s.runner.telemetry.k == 200
+    # the end of the run is no dead end: back before it, and Start flies on instead of restarting
+    s.submit(Start())
+    s.advance(10**6)
+    assert s.state == "finished"
+    s.submit(GoBack(3.0))
+    s.submit(Start())
+    s.advance(10)
+    assert s.state == "running" and s.runner.telemetry.k == 1510
