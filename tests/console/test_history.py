@@ -164,3 +164,21 @@ def test_telemetry_rewind_refuses_rows_no_longer_in_memory() -> None:
     t.rewind(9)
     assert t.k == 9
     np.testing.assert_array_equal(t.rows(8, 9)[0, :1], [8.0])
+
+
+def test_restore_puts_moved_task_objects_back() -> None:
+    from amc.sim.peg_scene import PegObjects, place_task_objects
+
+    r = _runner("peg-in-hole", [])
+    _fly(r, None, 50)
+    snap = capture(r)
+    model = r.lab.model
+    hole = PegObjects.of(model).hole
+    before = model.body_pos[hole].copy()
+    ref = r.mission.reference
+    moved_hole = (ref.hole[0], ref.hole[1] + 0.03, ref.hole[2])
+    place_task_objects(model, r.lab.data, ref.pick, moved_hole, ref.tip_below_grasp)   # the operator's drag
+    assert not np.array_equal(model.body_pos[hole], before)
+    assert restore(r, snap) is True
+    np.testing.assert_array_equal(model.body_pos[hole], before)
+    assert restore(r, snap) is False                           # nothing left to put back
