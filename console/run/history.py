@@ -36,7 +36,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass
 from types import BuiltinFunctionType, FunctionType, ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Iterator
 
 import mujoco
 import numpy as np
@@ -74,12 +74,15 @@ def _owner(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _memo(roots: list[Any], runner: "Runner") -> dict[int, Any]:
-    """deepcopy's memo for a copy of `roots`: every shared object maps to itself, and every other
-    numpy array to a copy, views rebuilt as views of their owner's copy (deepcopy alone would cut
-    them loose: the MPC writes its decision vector through a view, the ESN its regressor)."""
-    memo: dict[int, Any] = {id(o): o for o in (runner, runner.lab, runner.lab.model, runner.telemetry, runner.on_tick)}
-    owners: dict[int, np.ndarray] = {}
+def _is_shared(o: Any) -> bool:
+    """Objects a snapshot shares rather than copies (see the module docstring; arrays aside)."""
+    return isinstance(o, (ModuleType, mujoco.MjModel)) or getattr(type(o), "snapshot_shared", False)
+
+
+def _reachable(roots: list[Any]) -> Iterator[Any]:
+    """Every object reachable from `roots` through containers, attributes, slots and bound methods,
+    each once, atoms left out; the inside of arrays (but object arrays), MuJoCo's data and shared
+    objects is not entered."""
     seen: set[int] = set()
     stack = list(roots)
     while stack:
@@ -87,22 +90,12 @@ def _memo(roots: list[Any], runner: "Runner") -> dict[int, Any]:
         if id(o) in seen or isinstance(o, _ATOMS):
             continue
         seen.add(id(o))
+        yield o
         if isinstance(o, np.ndarray):
             if o.dtype == object:
                 stack.extend(o.ravel().tolist())
-            elif _owns_constant_memory(o):
-                memo[id(o)] = o
-            else:
-                own = _owner(o)
-                if id(own) not in owners:
-                    owners[id(own)] = own.copy(order="K")
-                    memo[id(own)] = owners[id(own)]
-                if o is not own:
-                    copy_of_owner = owners[id(own)]
-                    offset = o.__array_interface__["data"][0] - own.__array_interface__["data"][0]
-                    memo[id(o)] = np.ndarray(o.shape, o.dtype, buffer=copy_of_owner, offset=offset, strides=o.strides)
-        elif isinstance(o, (ModuleType, mujoco.MjModel)) or getattr(type(o), "snapshot_shared", False):
-            memo[id(o)] = o
+        elif isinstance(o, mujoco.MjData) or _is_shared(o):
+            pass
         elif isinstance(o, dict):
             stack.extend(o.values())
         elif isinstance(o, (list, tuple, set, frozenset)):
@@ -117,6 +110,28 @@ def _memo(roots: list[Any], runner: "Runner") -> dict[int, Any]:
             func_self = getattr(o, "__self__", None)     # bound methods
             if func_self is not None:
                 stack.append(func_self)
+
+
+def _memo(roots: list[Any], runner: "Runner") -> dict[int, Any]:
+    """deepcopy's memo for a copy of `roots`: every shared object maps to itself, and every other
+    numpy array to a copy, views rebuilt as views of their owner's copy (deepcopy alone would cut
+    them loose: the MPC writes its decision vector through a view, the ESN its regressor)."""
+    memo: dict[int, Any] = {id(o): o for o in (runner, runner.lab, runner.lab.model, runner.telemetry, runner.on_tick)}
+    owners: dict[int, np.ndarray] = {}
+    for o in _reachable(roots):
+        if _is_shared(o):
+            memo[id(o)] = o
+        elif isinstance(o, np.ndarray) and o.dtype != object:
+            if _owns_constant_memory(o):
+                memo[id(o)] = o
+                continue
+            own = _owner(o)
+            if id(own) not in owners:
+                owners[id(own)] = own.copy(order="K")
+                memo[id(own)] = owners[id(own)]
+            if o is not own:
+                offset = o.__array_interface__["data"][0] - own.__array_interface__["data"][0]
+                memo[id(o)] = np.ndarray(o.shape, o.dtype, buffer=owners[id(own)], offset=offset, strides=o.strides)
     return memo
 
 
@@ -137,25 +152,11 @@ class Snapshot:
         """Bytes of the numpy arrays and MuJoCo data this snapshot holds of its own (its memory
         cost to a good approximation; the shared constants are not counted)."""
         total = 0
-        seen: set[int] = set()
-        stack: list[Any] = [self.state, self.lab]
-        while stack:
-            o = stack.pop()
-            if id(o) in seen or isinstance(o, _ATOMS):
-                continue
-            seen.add(id(o))
-            if isinstance(o, np.ndarray):
-                if o.base is None and o.flags.writeable:
-                    total += o.nbytes
+        for o in _reachable([self.state, self.lab, self.model]):
+            if isinstance(o, np.ndarray) and o.base is None and o.flags.writeable:
+                total += o.nbytes
             elif isinstance(o, mujoco.MjData):
-                total += int(o.nbuffer) + int(o.narena)      # MuJoCo's buffer and arena, bytes
-            elif isinstance(o, dict):
-                stack.extend(o.values())
-            elif isinstance(o, (list, tuple, set)):
-                stack.extend(o)
-            elif hasattr(o, "__dict__") and not isinstance(o, (ModuleType, mujoco.MjModel)) \
-                    and not getattr(type(o), "snapshot_shared", False):
-                stack.extend(vars(o).values())
+                total += int(o.nbuffer) + int(o.maxuse_arena)      # MuJoCo's buffer and the arena used
         return total
 
 
