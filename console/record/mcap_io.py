@@ -1,7 +1,7 @@
 """MCAP telemetry files: a lean writer for batched JSON rows and a reader back to numpy.
 
-Files are standard MCAP (https://mcap.dev) with JSON messages described by JSON schemas, so
-Foxglove and PlotJuggler open them. Every record type is the `mcap` package's (`mcap.records`);
+Files are standard MCAP (https://mcap.dev) with JSON messages described by JSON schemas (what
+Foxglove shows of them: console/record/topics.py). Every record type is the `mcap` package's (`mcap.records`);
 only the hot path differs from `mcap.writer.Writer`: a flush packs a whole block of rows (one
 message per row and topic) into one zstd chunk with `struct`, about 1 us a message instead of
 the library writer's ~5 us (measured: at 500 Hz and five topics that difference alone was 6 % of

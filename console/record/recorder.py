@@ -5,7 +5,8 @@
     mission_initial.toml  the mission when the recording started (only if it changed since)
     changes.toml        every change with its simulated time: [[changes]] t, kind, field, from, to
     metrics.json        as `amc run` writes it
-    telemetry.mcap      every control tick, JSON channels (Foxglove, PlotJuggler): see TOPICS
+    telemetry.mcap      every control tick, JSON channels: see TOPICS; Foxglove-native /tf, /scene,
+                        /scene/paths, /log and the flat /plot (console/record/foxglove.py)
     scene.viser         the 3-D scene at 30 Hz for viser's player (`amc replay`)
 
 How it stays cheap (STYLE item 9, "batch what moves"): the runner already keeps every tick in
@@ -181,6 +182,7 @@ class SessionRecorder:
             self._changes: list[dict[str, Any]] = []
             self._phases: list[tuple[float, str]] = []
             self._refs: list[tuple[float, np.ndarray]] = []
+            self._hovers: list[tuple[float, tuple[float, ...]]] = []
             self._mission0 = self._mission = runner.mission
             self._ctrl_name, self._pred_name = runner.controller_name, runner.predictor_name
             self._k_done = runner.telemetry.k
@@ -367,6 +369,8 @@ class SessionRecorder:
             self._mission = runner.mission
             if any(k.startswith("reference.") for k in diff):
                 self._refs.append((t, _reference_path(runner)))
+            if any(k.startswith("hover") for k in diff):
+                self._hovers.append((t, tuple(runner.mission.hover)))
         for attr, kind, fld in (("controller_name", "controller", "controller.name"),
                                 ("predictor_name", "predictor", "predictor.name")):
             mine = "_ctrl_name" if kind == "controller" else "_pred_name"
@@ -408,13 +412,15 @@ class SessionRecorder:
         lab = runner.lab
         names = [lab.model.body(b).name or f"body{b}" for b in range(lab.model.nbody)]
         scene = None
+        ws = self._workspace()
+        fox = {"model": lab.model, "body_names": names,
+               "workspace": (np.asarray(ws.points), np.asarray(ws.density)) if ws is not None else None,
+               "hover": tuple(runner.mission.hover), "yaw": float(runner.mission.yaw)}
         if self.scene:
-            ws = self._workspace()
-            scene = {"path": str(self.folder / "scene.viser"), "model": lab.model, "body_names": names,
-                     "workspace": (np.asarray(ws.points), np.asarray(ws.density)) if ws is not None else None,
-                     "hover": tuple(runner.mission.hover), "yaw": float(runner.mission.yaw)}
+            scene = {"path": str(self.folder / "scene.viser"), **fox}
         return {
-            "spec": dict(Telemetry.SPEC), "horizons": list(PREDICTION_HORIZONS),
+            "spec": dict(Telemetry.SPEC), "horizons": list(PREDICTION_HORIZONS), "foxglove": fox,
+            "hover": tuple(runner.mission.hover),
             "carry": np.concatenate((lab.data.qvel[3:6], lab.readings.gyro)), "scene": scene,
             "metadata": {
                 "session": {"mission": runner.mission.name, "controller": runner.controller_name,
@@ -451,8 +457,9 @@ class SessionRecorder:
             frames["ee_ref"] = np.array(fr["ee_ref"])
         block = {"tel": r.telemetry.rows(k0, k0 + n), "x": self._x[:n].copy(), "plans": plans,
                  "status": [o[1] for o in objs], "ctrl": [o[2] for o in objs], "pred": [o[3] for o in objs],
-                 "events": self._events, "phases": self._phases, "refs": self._refs, "frames": frames}
-        self._events, self._phases, self._refs = [], [], []
+                 "events": self._events, "phases": self._phases, "refs": self._refs, "frames": frames,
+                 "hovers": self._hovers}
+        self._events, self._phases, self._refs, self._hovers = [], [], [], []
         self._new_frames()
         rest = self._n - n
         if rest > 0:   # rows whose telemetry is not there yet (not in practice): keep them

@@ -22,10 +22,10 @@ import mujoco
 import numpy as np
 import trimesh
 
-__all__ = ["BodyGeometry", "GeomGroup", "body_geometry", "geom_mesh", "group_bodies", "BodyScene", "VISIBLE_GROUPS"]
+from amc.console.record.geoms import VISIBLE_GROUPS, geom_rgba
 
-VISIBLE_GROUPS = (0, 1, 2)
-"""Geom groups drawn (MuJoCo's default visible groups); higher groups hold collision proxies."""
+__all__ = ["BodyGeometry", "GeomGroup", "body_geometry", "geom_mesh", "group_bodies", "BodyScene", "VISIBLE_GROUPS",
+           "geom_rgba"]
 
 _T = mujoco.mjtGeom
 
@@ -72,17 +72,6 @@ def geom_mesh(model: mujoco.MjModel, g: int) -> trimesh.Trimesh | None:
     return m
 
 
-def _rgba(model: mujoco.MjModel, g: int) -> np.ndarray:
-    rgba = np.array(model.geom_rgba[g], float)
-    mat = int(model.geom_matid[g])
-    default = np.allclose(rgba, (0.5, 0.5, 0.5, 1.0))
-    if mat >= 0 and default:
-        rgba = np.array(model.mat_rgba[mat], float)
-        if np.any(np.asarray(model.mat_texid[mat]) >= 0):   # textured: a light grey
-            rgba[:3] = (0.78, 0.78, 0.76)
-    return rgba
-
-
 @dataclass
 class BodyGeometry:
     """One body's merged geometry in its own frame."""
@@ -110,7 +99,7 @@ def body_geometry(model: mujoco.MjModel, groups: tuple[int, ...] = VISIBLE_GROUP
         for g in np.nonzero(model.geom_bodyid == b)[0]:
             if int(model.geom_group[g]) not in groups:
                 continue
-            rgba = _rgba(model, int(g))
+            rgba = geom_rgba(model, int(g))
             if rgba[3] <= 0.0:
                 continue
             mesh = geom_mesh(model, int(g))

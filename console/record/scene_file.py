@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SceneFrames", "write_scene", "SCENE_HZ", "TRAIL_SECONDS", "WORKSPACE_POINTS"]
+__all__ = ["SceneFrames", "write_scene", "workspace_cloud", "SCENE_HZ", "TRAIL_SECONDS", "WORKSPACE_POINTS"]
 
 SCENE_HZ = 30.0
 """Scene frames per second of simulated time [Hz]."""
@@ -61,18 +61,28 @@ def _moved(frames: SceneFrames, i: int, ids: np.ndarray, tol: float = 1e-6) -> b
                 or np.max(np.abs(frames.xquat[i][ids] - frames.xquat[i - 1][ids]), initial=0.0) > tol)
 
 
-def _add_workspace(sc: Any, workspace: Any, hover: tuple[float, float, float], yaw: float) -> None:
-    """The workspace cloud (at most WORKSPACE_POINTS points, coloured by density) at the arm base's
-    pose for the hover pose `hover` [m] and `yaw` [rad]."""
-    from amc.control.frames import arm_base_pose, euler_to_mat, mat_to_quat
+def workspace_cloud(workspace: Any, hover: tuple[float, float, float], yaw: float,
+                    n: int = WORKSPACE_POINTS) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The workspace cloud as drawn: (origin [m] (3,), R_Delta^W (3, 3), points in F_Delta [m]
+    (K, 3) float32, colours by density (K, 3) uint8), at most `n` points evenly subsampled, at
+    the arm base's pose for the hover pose `hover` [m] and `yaw` [rad]."""
+    from amc.control.frames import arm_base_pose, euler_to_mat
 
     origin, rot = arm_base_pose(np.asarray(hover, float), euler_to_mat(0.0, 0.0, float(yaw)))
     pts, dens = np.asarray(workspace.points, np.float32), np.asarray(workspace.density, float)
-    if len(pts) > WORKSPACE_POINTS:   # a light cloud: the arm stays visible through it
-        keep = np.linspace(0, len(pts) - 1, WORKSPACE_POINTS).astype(int)
+    if len(pts) > n:   # a light cloud: the arm stays visible through it
+        keep = np.linspace(0, len(pts) - 1, n).astype(int)
         pts, dens = pts[keep], dens[keep]
     dn = (dens - dens.min()) / max(1e-12, float(np.ptp(dens)))
     cols = (np.stack([0.55 + 0.45 * dn, 0.75 - 0.35 * dn, 1.0 - 0.6 * dn], axis=1) * 255).astype(np.uint8)
+    return origin, rot, pts, cols
+
+
+def _add_workspace(sc: Any, workspace: Any, hover: tuple[float, float, float], yaw: float) -> None:
+    """The workspace cloud (`workspace_cloud`) in the viser scene."""
+    from amc.control.frames import mat_to_quat
+
+    origin, rot, pts, cols = workspace_cloud(workspace, hover, yaw)
     sc.add_point_cloud("/workspace", points=pts, colors=cols,
                        point_size=0.002, point_shape="circle", position=tuple(float(v) for v in origin),
                        wxyz=tuple(float(v) for v in mat_to_quat(rot)))

@@ -52,7 +52,8 @@ def read_telemetry(path: Path | str) -> dict[str, Any]:
     per recorded tick, rows shared by every control-rate topic (the shortest wins when a file was
     cut inside a flush). forecast_pos / forecast_rpy have shape (n, 4, 3). Also: 'events' (list of
     dicts), 'phases' (list of (t, phase)), 'truncated' (bool), 'metadata'."""
-    d = read_mcap(path, keep_messages=("/events", "/mission/phase"))
+    topics = {tp for tp, _ in _TELEMETRY_FIELDS.values()} | {"/events", "/mission/phase"}
+    d = read_mcap(path, topics=topics, keep_messages=("/events", "/mission/phase"))   # not the scene's
     n = min((d.counts.get(tp, 0) for tp in ("/uav/state", "/arm/joints", "/ee", "/controller", "/predictor")),
             default=0)
     out: dict[str, Any] = {}

@@ -9,6 +9,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from amc.console.record.foxglove import FOXGLOVE_TOPICS, PATHS_HZ, FoxgloveScene, foxglove_schemas, log_message
 from amc.console.record.mcap_io import McapWriter, encode_json
 from amc.console.record.scene_file import SceneFrames, write_scene
 
@@ -18,9 +19,10 @@ DECIMALS = 7
 PLAN_DECIMALS = 4
 """The MPC plan's accelerations are rounded to 0.1 mm/s^2."""
 
-_vec3 = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
-_vec4 = {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4}
 _num = {"type": ["number", "null"]}
+"""A number, or null: msgspec writes NaN (no value this tick) as JSON null."""
+_vec3 = {"type": "array", "items": _num, "minItems": 3, "maxItems": 3}
+_vec4 = {"type": "array", "items": _num, "minItems": 4, "maxItems": 4}
 _str = {"type": "string"}
 _pts = {"type": "array", "items": _vec3}
 
@@ -32,7 +34,7 @@ def _obj(title: str, props: dict[str, Any], doc: dict[str, str] | None = None) -
         if doc and k in doc:
             v["description"] = doc[k]
         p[k] = v
-    return {"title": title, "type": "object", "properties": p}
+    return {"title": title, "type": "object", "properties": p, "required": list(p)}
 
 
 TOPICS: dict[str, tuple[str, dict[str, Any], str]] = {
@@ -43,7 +45,7 @@ TOPICS: dict[str, tuple[str, dict[str, Any], str]] = {
                      {"position": "m world", "orientation": "wxyz world-from-body", "linear_velocity": "m/s world",
                       "angular_velocity": "rad/s body (FLU)"}),
         "measured": _obj("measured", {"position": _vec3, "rpy": _vec3, "linear_velocity": _vec3,
-                                      "angular_velocity": _vec3, "imu_roll_pitch": {"type": "array"}},
+                                      "angular_velocity": _vec3, "imu_roll_pitch": {"type": "array", "items": _num}},
                          {"position": "m world (mocap)", "rpy": "rad (mocap attitude)",
                           "linear_velocity": "m/s world (differenced mocap, 25 Hz low-pass)",
                           "angular_velocity": "rad/s body (gyro)",
@@ -92,7 +94,32 @@ TOPICS: dict[str, tuple[str, dict[str, Any], str]] = {
                                                   {"points": "m world, the reference over the mission"}),
                          "on change: the end-effector reference path"),
 }
-"""Topic -> (schema name, JSON schema, what and when). Log times are simulated time [ns]."""
+"""Topic -> (schema name, JSON schema, what and when). Log times are simulated time [ns]. The
+Foxglove-native topics (/tf, /scene, /scene/paths, /log) are console/record/foxglove.py's.
+
+NaN (no value this tick) is written as JSON null, so numbers are {"type": ["number", "null"]};
+Foxglove's and Lichtblick's JSON schema parser takes neither type lists nor arrays of arrays, so
+they show these topics' raw messages only as `/plot`'s flat numbers (PLOT_TOPIC)."""
+
+PLOT_FIELDS = ("ee_error_mm", "ee_error_x_mm", "ee_error_y_mm", "ee_error_z_mm", "uav_hover_error_mm",
+               "uav_hover_error_x_mm", "uav_hover_error_y_mm", "uav_hover_error_z_mm", "qp_solve_us", "controller_us",
+               "predictor_us", "tick_us")
+"""/plot's numbers, in this order after `t`."""
+_PLOT_DOC = {
+    "t": "s simulated", "ee_error_mm": "mm, |end-effector actual - desired|", "ee_error_x_mm": "mm, actual x - desired x",
+    "ee_error_y_mm": "mm, actual y - desired y", "ee_error_z_mm": "mm, actual z - desired z",
+    "uav_hover_error_mm": "mm, |UAV true position - the mission's hover setpoint|",
+    "uav_hover_error_x_mm": "mm, UAV x - hover x", "uav_hover_error_y_mm": "mm, UAV y - hover y",
+    "uav_hover_error_z_mm": "mm, UAV z - hover z", "qp_solve_us": "us, the tick's QP solves (absent without a QP)",
+    "controller_us": "us wall time of the controller", "predictor_us": "us wall time of update + forecast",
+    "tick_us": "us wall time of the tick",
+}
+PLOT_TOPIC = ("/plot", "amc.Plot", {
+    "title": "amc.Plot", "type": "object",
+    "properties": {k: {"type": "number", "description": _PLOT_DOC[k]} for k in ("t",) + PLOT_FIELDS},
+    "required": ["t"]}, "control rate: flat numbers for plots (Foxglove reads them); a field is absent when NaN")
+"""(topic, schema name, JSON schema, what and when) of the flat plot topic: every field a plain
+number, so Foxglove's parser takes it; a value that is NaN is left out of that message."""
 
 
 
@@ -105,7 +132,9 @@ class TelemetryEncoder:
         meta: {'spec': Telemetry.SPEC (name -> width), 'horizons': PREDICTION_HORIZONS,
             'metadata': {name: {key: str}}, 'carry': the angular rates (6,) before the first row,
             'scene': None or {'path', 'model' (MjModel), 'workspace': (points, density) or None,
-            'hover', 'yaw', 'body_names'}}.
+            'hover', 'yaw', 'body_names'}, 'foxglove': None or {'model', 'workspace', 'hover', 'yaw',
+            'body_names'} (the geometry of /scene and the frames of /tf), 'hover': the hover setpoint
+            at the start [m]}. A block's 'hovers' [(t, hover)] are later changes of the setpoint.
     """
 
     def __init__(self, path: Path | str, meta: dict[str, Any]) -> None:
@@ -114,6 +143,13 @@ class TelemetryEncoder:
         for topic, (name, schema, doc) in TOPICS.items():
             sid = self.w.add_schema(name, schema)
             self.ch[topic] = self.w.add_channel(topic, sid, metadata={"doc": doc})
+        topic, name, schema, doc = PLOT_TOPIC
+        self.ch[topic] = self.w.add_channel(topic, self.w.add_schema(name, schema), metadata={"doc": doc})
+        fox = foxglove_schemas()
+        fox_sid = {name: self.w.add_schema(name, encode_json(fox[name])) for name in
+                   dict.fromkeys(n for n, _ in FOXGLOVE_TOPICS.values())}
+        for topic, (name, doc) in FOXGLOVE_TOPICS.items():
+            self.ch[topic] = self.w.add_channel(topic, fox_sid[name], metadata={"doc": doc})
         for name, data in meta.get("metadata", {}).items():
             self.w.add_metadata(name, data)
         self.w.flush()
@@ -128,6 +164,12 @@ class TelemetryEncoder:
         self.frames: Any = None
         if self.scene is not None:
             self.frames = SceneFrames(list(self.scene["body_names"]))
+        fx = meta.get("foxglove")
+        self.fox = FoxgloveScene(fx["model"], list(fx["body_names"]), fx.get("workspace"), tuple(fx["hover"]),
+                                 float(fx["yaw"])) if fx is not None else None
+        self._next_paths = -np.inf
+        self.hover_t: list[float] = [-np.inf]
+        self.hover_v: list[np.ndarray] = [np.asarray(meta.get("hover", (np.nan,) * 3), float)]
         self.rows = 0
 
     def write(self, block: dict[str, Any]) -> None:
@@ -138,6 +180,9 @@ class TelemetryEncoder:
         self.w.flush()
 
     def _rows(self, b: dict[str, Any]) -> None:
+        for t_h, h in b.get("hovers") or []:
+            self.hover_t.append(float(t_h))
+            self.hover_v.append(np.asarray(h, float))
         tel, x = b["tel"], b["x"]
         n = len(tel)
         col = {k: tel[:, s] for k, s in self.cols.items()}
@@ -152,6 +197,8 @@ class TelemetryEncoder:
             return np.round(v, DECIMALS).tolist()
 
         enc, add, ch = encode_json, self.w.add_messages, self.ch
+        hover = np.asarray(self.hover_v)[np.searchsorted(self.hover_t, t, side="right") - 1]
+        hov = (col["uav_pos"] - hover) * 1000.0
         u_ = R(np.hstack((col["uav_pos"], col["uav_quat"], col["uav_vel"], rate[:, 0:3], col["uav_pos_meas"],
                           col["uav_rpy_meas"], x[:, 0:3], rate[:, 3:6], col["imu_rp"], col["rotor_cmd"], col["wind"],
                           col["drag"])))
@@ -166,10 +213,14 @@ class TelemetryEncoder:
         add(ch["/arm/joints"], ns, [enc({
             "t": ti, "position": j[0:4], "velocity": j[4:8], "measured": j[8:12], "command": j[12:16],
             "servo_target": j[16:20], "gripper": j[20], "gripper_command": j[21]}) for ti, j in zip(ts, a_)])
-        err = np.linalg.norm(col["ee_ref"] - col["ee_pos"], axis=1, keepdims=True) * 1000.0
+        dev = (col["ee_pos"] - col["ee_ref"]) * 1000.0
+        err = np.linalg.norm(dev, axis=1, keepdims=True)
         e_ = R(np.hstack((col["ee_ref"], col["ee_pos"], err)))
         add(ch["/ee"], ns, [enc({"t": ti, "desired": e[0:3], "actual": e[3:6], "error_mm": e[6]})
                             for ti, e in zip(ts, e_)])
+        flat = np.hstack((err, dev, np.linalg.norm(hov, axis=1, keepdims=True), hov, x[:, 9:10], col["controller_us"],
+                          col["predictor_us"], col["tick_us"]))
+        add(ch["/plot"], ns, self._plot_rows(ts, np.round(flat, 4)))
         plans = b["plans"]
         if isinstance(plans, np.ndarray):
             plan_l = np.round(plans, PLAN_DECIMALS).tolist()
@@ -191,6 +242,18 @@ class TelemetryEncoder:
                                    for ti, p, q, us, pn in zip(ts, fp, fr, pu, b["pred"])])
         self.rows += n
 
+    @staticmethod
+    def _plot_rows(ts: list[float], flat: np.ndarray) -> list[bytes]:
+        """/plot messages: PLOT_FIELDS of each row; a field that is NaN this tick is left out
+        (Foxglove's JSON schema parser takes no "null" type, and JSON has no NaN)."""
+        keys = PLOT_FIELDS
+        ok = np.isfinite(flat)
+        rows = flat.tolist()
+        if ok.all():
+            return [encode_json(dict(zip(keys, r), t=t)) for t, r in zip(ts, rows)]
+        okl = ok.tolist()
+        return [encode_json({"t": t, **{k: v for k, v, g in zip(keys, r, o) if g}}) for t, r, o in zip(ts, rows, okl)]
+
     def _sparse(self, b: dict[str, Any]) -> None:
         enc, add, ch = encode_json, self.w.add_messages, self.ch
 
@@ -204,12 +267,17 @@ class TelemetryEncoder:
         ph = b.get("phases") or []
         if ph:
             add(ch["/mission/phase"], ns(p[0] for p in ph), [enc({"t": t, "phase": p}) for t, p in ph])
+        logs = sorted([(t, k, s) for t, k, s, _ in ev] + [(t, "phase", p) for t, p in ph], key=lambda e: e[0])
+        if logs:
+            add(ch["/log"], ns(e[0] for e in logs), [enc(log_message(*e)) for e in logs])
         refs = b.get("refs") or []
         if refs:
             add(ch["/scene/reference"], ns(r[0] for r in refs),
                 [enc({"t": t, "points": np.round(p, 5).tolist()}) for t, p in refs])
             if self.frames is not None:
                 self.frames.references.extend(refs)
+            if self.fox is not None:   # the whole scene again: a seek restores only a topic's last message
+                add(ch["/scene"], ns(r[0] for r in refs), [enc(self.fox.scene(t, p)) for t, p in refs])
         f = b.get("frames")
         if f and len(f["t"]):
             from amc.control.frames import arm_base_pose
@@ -226,6 +294,8 @@ class TelemetryEncoder:
             add(ch["/scene/frame"], ns(f["t"]), [enc({
                 "t": t, "body_position": xp[i], "body_orientation": xq[i], "ee": ee[i], "ee_desired": er[i],
                 "forecast": R6(f["forecast"][i]), "plan": R6(plans[i])}) for i, t in enumerate(f["t"])])
+            if self.fox is not None:
+                self._foxglove_frames(f, plans)
             fr = self.frames
             if fr is not None:
                 fr.t.extend(f["t"])
@@ -235,6 +305,25 @@ class TelemetryEncoder:
                 fr.ee_ref.extend(f["ee_ref"])
                 fr.forecast.extend(f["forecast"])
                 fr.plan.extend(plans)
+
+    def _foxglove_frames(self, f: dict[str, Any], plans: list[np.ndarray]) -> None:
+        """/tf for every scene frame, /scene/paths at PATHS_HZ."""
+        fox, add, ch = self.fox, self.w.add_messages, self.ch
+        assert fox is not None
+        ns = [int(round(t * 1e9)) for t in f["t"]]
+        xpos, xquat, ee_ref = np.round(f["xpos"], 6), np.round(f["xquat"], 6), np.round(f["ee_ref"], 6)
+        fc = [np.round(np.asarray(p, float), 6) for p in f["forecast"]]
+        plans = [np.round(p, 6) for p in plans]
+        add(ch["/tf"], ns, [encode_json(fox.transforms(t, xpos[i], xquat[i], ee_ref[i], fc[i],
+                                                       np.asarray(f["plan_frot"][i]), plans[i]))
+                            for i, t in enumerate(f["t"])])
+        pt, pm = [], []
+        for i, t in enumerate(f["t"]):
+            if t + 1e-9 >= self._next_paths:   # on a grid of 1 / PATHS_HZ, like the scene frames
+                self._next_paths = (np.floor(t * PATHS_HZ + 1e-9) + 1.0) / PATHS_HZ
+                pt.append(ns[i])
+                pm.append(encode_json(fox.paths(t, fc[i], plans[i])))
+        add(ch["/scene/paths"], pt, pm)
 
     def finish(self, scene: bool = True) -> dict[str, Any]:
         """Write the summary and, if asked and configured, scene.viser. Returns sizes and times."""

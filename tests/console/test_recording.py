@@ -24,10 +24,11 @@ from mcap.reader import NonSeekingReader, make_reader
 from amc.console.cli import main
 from amc.console.live.targets import with_target
 from amc.console.mission.schema import load_mission
+from amc.console.record.foxglove import FOXGLOVE_TOPICS
 from amc.console.record.mcap_io import McapWriter, encode_json, read_mcap
 from amc.console.record.recorder import SessionRecorder
 from amc.console.record.session_files import read_changes, read_telemetry
-from amc.console.record.topics import TOPICS
+from amc.console.record.topics import PLOT_TOPIC, TOPICS
 from amc.console.run.runner import Runner
 from tests.conftest import mission as shipped
 from tests.console.test_signals import default_stop_signals, warn_if_sigint_changed
@@ -122,7 +123,8 @@ def test_rows_equal_the_runners_telemetry(tmp_path: Path, region) -> None:
     assert json.loads((folder / "metrics.json").read_text())["status"] == "ok"
     assert load_mission(folder / "mission.toml") == r.mission
     mcap = read_mcap(folder / "telemetry.mcap")
-    assert set(mcap.schemas) == set(TOPICS) and all(s.get("type") == "object" for s in mcap.schemas.values())
+    assert set(mcap.schemas) == set(TOPICS) | set(FOXGLOVE_TOPICS) | {PLOT_TOPIC[0]}
+    assert all(s.get("type") == "object" for s in mcap.schemas.values())
 
 
 def test_operator_changes_are_timed_and_the_mission_as_flown_loads(tmp_path: Path, region) -> None:
