@@ -1,5 +1,5 @@
-"""Foxglove-native topics beside the session's amc.* topics, so Foxglove and Lichtblick show the
-robot, its frames and its log without any extension:
+"""Foxglove-native topics beside the session's amc.* topics, so Foxglove (and Lichtblick, which
+shares its readers) shows the robot, its frames and its log without any extension:
 
     /tf            foxglove.FrameTransforms   world -> every MuJoCo body; the end-effector and the
                                               arm base (fixed offsets below their bodies); the
@@ -17,8 +17,9 @@ npm package @foxglove/schemas); messages are JSON like the amc.* topics (msgspec
 writer process from the scene frames the recorder already captures, so the control loop pays
 nothing for them. Foxglove quaternions are (x, y, z, w); MuJoCo's are (w, x, y, z).
 
-Why two scene topics: on a seek, Foxglove's 3-D panel restores the last message of each topic;
-the geometry must be in that last message of its topic, so the 15 Hz paths travel apart.
+Why two scene topics: after a seek a player may restore only the last message before the seek
+point of each topic; the geometry must then be in that message, so the 15 Hz paths travel apart
+(and a reference change resends the whole scene).
 """
 
 from __future__ import annotations
