@@ -3,7 +3,7 @@
     amc --version                     the installed version
     amc missions                      list the shipped missions
     amc run MISSION [options]         fly one mission headless, write metrics.json + telemetry.npz
-    amc run peg-in-hole --trials K --seed S   K peg-in-hole trials on two workers, summary.json
+    amc run peg-in-hole --trials K --seed S   K peg-in-hole trials on every core (or Ray), summary.json
     amc analyze servo|amplification|workspace|envelope
     amc bench [--json]                speed of the MPC's QP path, each stack's tick against the physics
     amc serve [MISSION] [--host H] [--port P]   the web mission console (viser)
@@ -254,7 +254,8 @@ def _print_run_summary(m: dict[str, Any], out: Path) -> int:
 
 
 def _cmd_trials(args: argparse.Namespace, path: Path, overrides: list[str], mission: Any) -> int:
-    """`amc run MISSION --trials K [--seed S]`: K peg-in-hole trials, seeds S..S+K-1, two workers."""
+    """`amc run MISSION --trials K [--seed S]`: K peg-in-hole trials, seeds S..S+K-1, through the
+    executor (--executor, --workers, --address)."""
     import mujoco
 
     from amc.assets import asset_path
@@ -276,10 +277,39 @@ def _cmd_trials(args: argparse.Namespace, path: Path, overrides: list[str], miss
     except OutputPathError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
-    summary = run_trials(path, args.trials, seed, out, base, progress=None if args.quiet else trial_progress(args.trials))
+    try:
+        executor = _executor(args)
+    except ValueError as exc:       # ExecutorError: names the option and what is allowed
+        print(f"amc: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    with executor:
+        summary = run_trials(path, args.trials, seed, out, base, executor=executor,
+                             progress=None if args.quiet else trial_progress(args.trials))
     print(format_table(summary))
     print(f"-> {out}/summary.json")
     return EXIT_OK
+
+
+def _executor(args: argparse.Namespace, isolate: bool = False) -> Any:
+    """The executor --executor/--workers/--address name (console/studies/executor.py); raises
+    ExecutorError (a ValueError naming the option)."""
+    from amc.console.studies.executor import make_executor
+
+    return make_executor(args.executor, args.workers, args.address, isolate=isolate)
+
+
+def _add_executor_options(p: Any, what: str) -> None:
+    """--executor, --workers, --address of a command that runs `what` through the executor."""
+    from amc.console.studies.executor import EXECUTORS
+
+    p.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help=f"where {what} run: local worker processes (default) or a Ray cluster (needs the "
+                        "cluster extra: pip install '.[cluster]')")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="local: worker processes (default: every core); ray without --address: the local "
+                        "instance's CPUs")
+    p.add_argument("--address", metavar="HOST:PORT",
+                   help="ray: the cluster to join (`ray start --head` prints it; default: start a local instance)")
 
 
 def _start_recording(folder: Path, runner: Any) -> Any:
@@ -511,7 +541,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_experiments(args: argparse.Namespace) -> int:
     from amc.console.studies.experiments import main_experiments
 
-    return main_experiments(args.which, quick=args.quick, out=args.out, seeds=args.seeds)
+    return main_experiments(args.which, quick=args.quick, out=args.out, seeds=args.seeds, executor=args.executor,
+                            workers=args.workers, address=args.address)
 
 
 def _controllers() -> str:
@@ -550,8 +581,9 @@ def _add_run_parser(sub: Any) -> None:
                    help="also record the session into folder DIR: mission.toml, metrics.json, telemetry.mcap, "
                         "scene.viser")
     r.add_argument("--trials", type=int, metavar="K",
-                   help="peg-in-hole missions: run K trials with seeds S..S+K-1 (S = --seed or the mission's) on "
-                        "two worker processes; writes each trial's metrics.json and summary.json")
+                   help="peg-in-hole missions: run K trials with seeds S..S+K-1 (S = --seed or the mission's) "
+                        "through the executor; writes each trial's metrics.json and summary.json")
+    _add_executor_options(r, "the --trials")
     r.set_defaults(func=_cmd_run)
 
 
@@ -720,6 +752,7 @@ def _add_experiments_parser(sub: Any) -> None:
     ex.add_argument("--out", metavar="DIR", help="output folder: tables (Markdown, CSV), figures, experiments.md, "
                                                  "results.json (default runs/experiments or runs/experiments-quick)")
     ex.add_argument("--seeds", type=int, help="seeds per Table VI/VII cell (default 3; --quick: 2)")
+    _add_executor_options(ex, "Table VI's flights")
     ex.set_defaults(func=_cmd_experiments)
 
 

@@ -88,10 +88,11 @@ def _prediction_tables(res: _Results, which: list[str], cfg: ExperimentConfig, l
         res.emit("table5", table5(study))
 
 
-def _table6_and_figures(res: _Results, cfg: ExperimentConfig, log: Log) -> None:
-    """Table VI and, from its flights' telemetry, figures 6, 7(d), 9(c) and 8."""
+def _table6_and_figures(res: _Results, cfg: ExperimentConfig, log: Log, executor: Any = None) -> None:
+    """Table VI (its flights through `executor`) and, from its flights' telemetry, figures 6,
+    7(d), 9(c) and 8."""
     out = res.out
-    t6 = table6_runs(cfg, log)
+    t6 = table6_runs(cfg, log, executor)
     res.emit("table6", table6(t6, cfg))
     tel = t6["telemetry"]
     if "setpoint" in tel and "proposed" in tel["setpoint"]:
@@ -126,9 +127,11 @@ def _experiments_head(res: _Results, which: list[str], cfg: ExperimentConfig, wa
     ])
 
 
-def run_experiments(which: Sequence[str], cfg: ExperimentConfig, out: Path | str, log: Log | None = None) -> dict[str, Any]:
+def run_experiments(which: Sequence[str], cfg: ExperimentConfig, out: Path | str, log: Log | None = None,
+                    executor: Any = None) -> dict[str, Any]:
     """Run the chosen tables, write tableN.md / tableN.csv, the figures and experiments.md +
-    results.json into `out`. Returns the tables' data."""
+    results.json into `out`. Table VI's flights go through `executor` (console/studies/executor.py;
+    default `cfg.workers` local processes). Returns the tables' data."""
     log = log or stderr_log()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -142,7 +145,7 @@ def run_experiments(which: Sequence[str], cfg: ExperimentConfig, out: Path | str
         timings["tables_3_5"] = time.perf_counter() - t0
     if "table6" in which:
         t0 = time.perf_counter()
-        _table6_and_figures(res, cfg, log)
+        _table6_and_figures(res, cfg, log, executor)
         timings["table6"] = time.perf_counter() - t0
     if "table7" in which:
         t0 = time.perf_counter()
@@ -161,8 +164,13 @@ def run_experiments(which: Sequence[str], cfg: ExperimentConfig, out: Path | str
     return res.data
 
 
-def main_experiments(which: str = "all", quick: bool = False, out: str | None = None, seeds: int | None = None) -> int:
-    """`amc experiments`: returns the exit status (0, or 2 for an invalid option)."""
+def main_experiments(which: str = "all", quick: bool = False, out: str | None = None, seeds: int | None = None,
+                     executor: str = "local", workers: int | None = None, address: str | None = None) -> int:
+    """`amc experiments`: returns the exit status (0, or 2 for an invalid option). Table VI's
+    flights go through the executor `executor` names (local processes, `workers` of them, by
+    default the ExperimentConfig's; or Ray, console/studies/executor.py)."""
+    from amc.console.studies.executor import ExecutorError, make_executor
+
     if which != "all" and which not in TABLES:
         print(f"amc: error: experiments {which!r}: must be one of {', '.join(TABLES)}, all", file=sys.stderr)
         return 2
@@ -170,14 +178,23 @@ def main_experiments(which: str = "all", quick: bool = False, out: str | None = 
         print(f"amc: error: --seeds = {seeds!r}: must be an integer in [1, 50]", file=sys.stderr)
         return 2
     cfg = quick_config(seeds) if quick else full_config(seeds)
+    if workers is not None and executor == "local":
+        cfg = replace(cfg, workers=workers)
+    try:
+        ex = make_executor(executor, cfg.workers if executor == "local" else workers, address)
+    except ExecutorError as exc:
+        print(f"amc: error: {exc}", file=sys.stderr)
+        return 2
     try:   # an earlier output is never written over (console/paths.py)
         target, note = fresh_output(out or Path("runs") / ("experiments-quick" if quick else "experiments"))
     except OutputPathError as exc:
+        ex.close()
         print(f"amc: error: {exc}", file=sys.stderr)
         return 2
     if note:
         print(f"amc: {note}", file=sys.stderr)
-    run_experiments(TABLES if which == "all" else (which,), cfg, target)
+    with ex:
+        run_experiments(TABLES if which == "all" else (which,), cfg, target, executor=ex)
     print((target / "experiments.md").read_text())
     return 0
 

@@ -66,10 +66,10 @@ def _t6_flight(job: tuple[str, list[str], str, str, bool]) -> tuple[dict[str, An
     return keep, (_keep_telemetry(runner) if want_telemetry else None), time.perf_counter() - t0
 
 
-def table6_runs(cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
-    """Fly every Table VI cell, `cfg.workers` runs at a time; keep the first seed's telemetry for
-    the figures."""
-    from amc.console.studies.trials import in_workers
+def table6_runs(cfg: ExperimentConfig, log: Log, executor: Any = None) -> dict[str, Any]:
+    """Fly every Table VI cell through `executor` (console/studies/executor.py; default `cfg.workers`
+    local processes); keep the first seed's telemetry for the figures."""
+    from amc.console.studies.executor import LocalExecutor
 
     cells: list[tuple[str, str, str]] = []   # (mission, row key, label) per job
     jobs: list[tuple[str, list[str], str, str, bool]] = []
@@ -89,7 +89,7 @@ def table6_runs(cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
             f"({r[2]:.0f} s)")
 
     with Progress("Table VI", len(jobs), "flights", items=True) as bar:
-        for j, r in in_workers(_t6_flight, [jobs[i] for i in order], cfg.workers):
+        for j, r in (executor or LocalExecutor(cfg.workers)).map(_t6_flight, [jobs[i] for i in order]):
             note(order[j], r)   # logged as each run ends
             bar(len(done))
     runs: dict[str, dict[str, list[dict[str, Any]]]] = {}

@@ -1,7 +1,7 @@
 """Peg-in-hole trials: one trial is one run of a peg-in-hole mission with the task referee
 (sim/task.py) watching the physics and the sequencer (control/reference/sequencer.py) reporting its phases;
-repeated trials run seeds S..S+K-1 on two worker processes and summarise the success rate with its
-Wilson 95 % interval.
+repeated trials run seeds S..S+K-1 through the executor (console/studies/executor.py: local worker
+processes on every core, or Ray) and summarise the success rate with its Wilson 95 % interval.
 
 `amc run peg-in-hole --trials K --seed S` writes, under the output folder, `seed<N>/metrics.json`
 for each trial and `summary.json`:
@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence, TypeVar
@@ -31,14 +30,15 @@ import numpy as np
 
 from amc.console.mission.schema import Mission, load_mission
 from amc.console.run.runner import Runner, json_safe, write_metrics
+from amc.console.studies.executor import Executor, LocalExecutor, default_workers
 from amc.sim.task import FAILURES, TaskMonitor
 
 R = TypeVar("R")
 
 __all__ = ["attach_task", "TaskWatch", "run_trial", "run_trials", "wilson95", "format_table", "WORKERS", "in_workers"]
 
-WORKERS = 2
-"""Worker processes for repeated trials (the machine's two cores)."""
+WORKERS = default_workers()
+"""Worker processes for repeated trials: every core of the machine."""
 
 LINGER_S = 0.0
 """Extra simulated time after the outcome is decided before a trial stops [s]."""
@@ -151,23 +151,11 @@ def wilson95(successes: int, n: int) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def _call_indexed(arg: tuple[Callable[[Any], Any], int, Any]) -> tuple[int, Any]:
-    func, i, job = arg
-    return i, func(job)
-
-
 def in_workers(func: Callable[[Any], R], jobs: Sequence[Any], workers: int) -> Iterator[tuple[int, R]]:
-    """(index, func(job)) for every job, as each one ends, `workers` processes at a time (forked;
-    func must be a module-level function); in this process, in order, for one worker or one job."""
-    if workers <= 1 or len(jobs) <= 1:
-        for i, job in enumerate(jobs):
-            yield i, func(job)
-        return
-    import multiprocessing as mp
-
-    ctx = mp.get_context("spawn" if sys.platform == "darwin" else "fork")
-    with ctx.Pool(min(workers, len(jobs))) as pool:
-        yield from pool.imap_unordered(_call_indexed, [(func, i, job) for i, job in enumerate(jobs)])
+    """(index, func(job)) for every job, as each one ends, `workers` local processes at a time
+    (console/studies/executor.py's LocalExecutor; func must be a module-level function); in this
+    process, in order, for one worker or one job. A job's exception is raised here."""
+    yield from LocalExecutor(workers).map(func, jobs)
 
 
 def _trial_worker(args: tuple[str, list[str], int, str | None, str | None, str]) -> dict[str, Any]:
@@ -178,23 +166,26 @@ def _trial_worker(args: tuple[str, list[str], int, str | None, str | None, str])
 
 
 def run_trials(mission_path: str | Path, trials: int, seed: int, out: Path, overrides: list[str] | None = None,
-               workers: int = WORKERS, progress: Callable[[int, int, dict[str, Any]], None] | None = None
-               ) -> dict[str, Any]:
+               workers: int = WORKERS, progress: Callable[[int, int, dict[str, Any]], None] | None = None,
+               executor: Executor | None = None) -> dict[str, Any]:
     """Run `trials` trials with seeds seed..seed+trials-1 (controller and predictor as the mission
-    and `overrides` set them), `workers` at a time; write each trial's metrics and summary.json."""
+    and `overrides` set them) through `executor` (default: `workers` local processes); write each
+    trial's metrics and summary.json."""
     overrides = list(overrides or [])
     mission = load_mission(mission_path, overrides)      # validate once, up front
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(str(mission_path), overrides, seed + i, None, None, str(out)) for i in range(trials)]
     results: list[dict[str, Any]] = []
     wall0 = time.perf_counter()
-    for _, r in in_workers(_trial_worker, jobs, workers):
+    executor = executor or LocalExecutor(workers)
+    for _, r in executor.map(_trial_worker, jobs):
         results.append(r)
         if progress is not None:
             progress(len(results), trials, r)
     wall = time.perf_counter() - wall0
     results.sort(key=lambda r: r["seed"])
-    summary = summarise(results, wall, mission, workers)
+    summary = summarise(results, wall, mission, executor.workers)
+    summary["executor"] = executor.describe()
     (out / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
     return summary
 
