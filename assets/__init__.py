@@ -8,7 +8,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["asset_path", "mission_dir", "LAB_XML", "ROBOT_XML"]
+__all__ = ["asset_path", "campaign_dir", "mission_dir", "LAB_XML", "ROBOT_XML"]
 
 _ROOT = Path(str(resources.files(__name__)))
 
@@ -24,3 +24,8 @@ def asset_path(name: str) -> Path:
 def mission_dir() -> Path:
     """Folder holding the shipped mission TOML files."""
     return _ROOT / "missions"
+
+
+def campaign_dir() -> Path:
+    """Folder holding the shipped campaign files (TOML) and their JSON Schema."""
+    return _ROOT / "campaigns"

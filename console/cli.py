@@ -12,6 +12,8 @@
     amc report SESSION [--out DIR]    plots (PNG) and summary.md of a recorded session
     amc train [--stage-seconds S] [--seed N] [--out DIR]   fit the ESN/AR predictor (paper IV-A)
     amc experiments [table3..table7|all] [--quick] [--out DIR] [--seeds N]   tables + figures
+    amc campaign FILE [--out DIR] [--executor local|ray] [--resume]   a campaign of trials
+    amc campaign serve DIR            the campaign's table, each failure one click from its replay
     amc recording repair SESSION      give a recording cut short by a kill its MCAP summary back
     amc mission schema|docs [--out DIR]   the mission file's JSON Schema, its field list
 
@@ -587,6 +589,98 @@ def _add_run_parser(sub: Any) -> None:
     r.set_defaults(func=_cmd_run)
 
 
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    """`amc campaign FILE | serve DIR | schema`."""
+    if args.target == "schema":
+        from amc.console.studies.campaign_file import schema_text
+
+        sys.stdout.write(schema_text())
+        return EXIT_OK
+    if args.target == "serve":
+        return _campaign_serve(args)
+    if args.folder is not None:
+        print(f"amc: error: campaign {args.target!r} {args.folder!r}: one campaign file (serve takes a folder)",
+              file=sys.stderr)
+        return EXIT_INVALID
+    from amc.console.studies.campaign import CampaignFolderError, run_campaign
+    from amc.console.studies.campaign_file import CampaignError, load_campaign
+
+    try:
+        campaign = load_campaign(args.target)
+    except (CampaignError, MissionError, ControlConfigError) as exc:
+        print(f"amc: invalid campaign: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    try:
+        executor = _executor(args, isolate=True)
+    except ValueError as exc:       # ExecutorError: names the option and what is allowed
+        print(f"amc: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    with executor:
+        try:
+            folder = Path(args.out or Path("runs") / f"campaign-{campaign.name}")
+            out = prepare_output(folder, "--out") if args.resume else _claim(folder)
+        except OutputPathError as exc:
+            print(f"amc: error: {exc}", file=sys.stderr)
+            return EXIT_INVALID
+        print(f"amc campaign {campaign.name}: {campaign.trials} trials ({len(campaign.conditions)} conditions x "
+              f"{len(campaign.seeds)} seeds) on {executor.describe()} -> {out}", file=sys.stderr)
+        bar = Progress("campaign", campaign.trials, "trials", items=True, quiet=args.quiet)
+        try:
+            with bar:
+                summary = run_campaign(campaign, out, executor, resume=args.resume, progress=bar)
+        except CampaignFolderError as exc:
+            print(f"amc: error: {exc}", file=sys.stderr)
+            return EXIT_INVALID
+        except KeyboardInterrupt as exc:    # Ctrl-C, SIGTERM, SIGHUP: the index and a partial summary are kept
+            print(f"amc: {_stop_reason(exc)}; the trials so far are in {out / 'index.jsonl'} and "
+                  f"{out / 'summary.json'}: `amc campaign {args.target} --out {out} --resume` continues",
+                  file=sys.stderr)
+            return EXIT_ABORTED
+    print((out / "table.md").read_text())
+    run = summary["run"]
+    print(f"-> {out}/summary.json, table.md, table.csv{', ' + ', '.join(summary['plots']) if summary['plots'] else ''}"
+          f" ({run['wall_s']:.0f} s wall, {run['trials_flown_now']} trials flown on {run['executor']})")
+    if not summary["complete"]:
+        print(f"amc: {summary['trials_lost']} trial(s) lost (crashed or timed out on every try): "
+              f"`amc campaign {args.target} --out {out} --resume` tries them again", file=sys.stderr)
+    return EXIT_OK
+
+
+def _campaign_serve(args: argparse.Namespace) -> int:
+    """`amc campaign serve DIR`: the campaign's table in a viser app, each failure one click from its replay."""
+    from amc.console.web.campaign_app import CampaignAppError, serve_campaign
+
+    if args.folder is None:
+        print("amc: error: campaign serve: give the campaign's folder (amc campaign serve DIR)", file=sys.stderr)
+        return EXIT_INVALID
+    try:
+        serve_campaign(args.folder, host=args.host, port=args.port)
+    except CampaignAppError as exc:
+        print(f"amc: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    return EXIT_OK
+
+
+def _add_campaign_parser(sub: Any) -> None:
+    """The sub-command parser of `amc campaign`."""
+    c = sub.add_parser("campaign", help="a campaign of trials (missions x settings x seeds), its served table",
+                       description="amc campaign FILE: fly every trial of a campaign file; amc campaign serve DIR: "
+                                   "its table in the browser, each failed trial one click from its replay; amc "
+                                   "campaign schema: the campaign file's JSON Schema.")
+    c.add_argument("target", metavar="FILE|serve|schema", help="a campaign file (TOML; assets/campaigns/ has two), "
+                                                               "or serve, or schema")
+    c.add_argument("folder", nargs="?", metavar="DIR", help="serve: the campaign's folder")
+    c.add_argument("--out", metavar="DIR", help="output folder: trials/<id>/, index.jsonl, summary.json, table.md, "
+                                                "table.csv, plot_*.png (default runs/campaign-<name>)")
+    c.add_argument("--resume", action="store_true",
+                   help="continue the campaign in --out: the trials in its index.jsonl are not flown again")
+    c.add_argument("--quiet", action="store_true", help="no progress display")
+    _add_executor_options(c, "the trials")
+    c.add_argument("--host", default="127.0.0.1", help="serve: address to bind (default 127.0.0.1)")
+    c.add_argument("--port", type=int, default=8090, help="serve: port (default 8090)")
+    c.set_defaults(func=_cmd_campaign)
+
+
 def _add_replay_parser(sub: Any) -> None:
     """The sub-command parser of `amc replay`."""
     rp = sub.add_parser("replay", help="play a recorded session's scene.viser in the browser (serves 127.0.0.1)")
@@ -766,7 +860,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
 
     sub.add_parser("missions", help="list the shipped missions").set_defaults(func=_cmd_missions)
-    for add in (_add_run_parser, _add_replay_parser, _add_report_parser, _add_analyze_parser, _add_bench_parser,
+    for add in (_add_run_parser, _add_campaign_parser, _add_replay_parser, _add_report_parser, _add_analyze_parser, _add_bench_parser,
                 _add_serve_parser, _add_bench_ui_parser, _add_train_parser, _add_experiments_parser,
                 _add_recording_parser, _add_mission_parser):
         add(sub)
