@@ -159,6 +159,7 @@ def _append(out: Path, row: dict[str, Any]) -> None:
 
 
 def _prepare(campaign: Campaign, out: Path, resume: bool) -> None:
+    out.mkdir(parents=True, exist_ok=True)
     copy = out / "campaign.toml"
     if resume and copy.is_file():
         if copy.read_text(encoding="utf-8") != campaign.text:

@@ -62,12 +62,16 @@ KEYS = ("name", "description", "missions", "seeds", "record", "statistics", "set
 NAME_RE = re.compile(r"[\w.+-]{1,64}")
 
 
+MISSING = "(missing)"
+"""How a required field that is absent is shown."""
+
+
 class CampaignError(ValueError):
     """An invalid campaign file; the message names the field, the value and what is allowed."""
 
     def __init__(self, where: str, value: Any, allowed: str, source: str = "") -> None:
         self.field, self.value, self.allowed = where, value, allowed
-        shown = value if isinstance(value, str) else json.dumps(value, default=str)
+        shown = value if value == MISSING else json.dumps(value, default=str)
         if len(shown) > 80:
             shown = shown[:77] + "..."
         super().__init__(f"{source + ': ' if source else ''}{where} = {shown}: {allowed}")
@@ -201,7 +205,7 @@ def _require(doc: dict[str, Any], key: str, types: tuple[type, ...], allowed: st
              ) -> Any:
     v = doc.get(key, default)
     if v is None:
-        raise CampaignError(key, "(missing)", allowed, src)
+        raise CampaignError(key, MISSING, allowed, src)
     if not isinstance(v, types) or isinstance(v, bool) and bool not in types:
         raise CampaignError(key, v, allowed, src)
     return v
