@@ -340,7 +340,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from amc.console.record.replay import serve_replay
 
     try:
-        serve_replay(args.session, port=args.port)
+        if args.at is not None and not (math.isfinite(args.at) and args.at >= 0.0):
+            print(f"amc: error: --at = {args.at!r}: must be a time >= 0 s into the recording", file=sys.stderr)
+            return EXIT_INVALID
+        serve_replay(args.session, port=args.port, at=args.at)
     except (OSError, ValueError) as exc:
         print(f"amc: error: replay {args.session!r}: {exc}", file=sys.stderr)
         return EXIT_INVALID
@@ -686,6 +689,7 @@ def _add_replay_parser(sub: Any) -> None:
     rp = sub.add_parser("replay", help="play a recorded session's scene.viser in the browser (serves 127.0.0.1)")
     rp.add_argument("session", help="a session folder (from --record or the console) or a .viser file")
     rp.add_argument("--port", type=int, default=0, help="port (default: a free one)")
+    rp.add_argument("--at", type=float, metavar="T", help="open the recording at T seconds (paused there)")
     rp.set_defaults(func=_cmd_replay)
 
 

@@ -90,8 +90,32 @@ def ensure_scene(session: Path | str) -> Path:
     return write_scene(scene, model, frames, compute_workspace(), hover, yaw)
 
 
+AT_SCRIPT = b"""<script>(function () {
+  // ?at=T: once the recording is loaded, go to T [s] (paused) through the player's own time field
+  var at = parseFloat(new URLSearchParams(location.search).get("at"));
+  if (!isFinite(at)) return;
+  var n = 0, iv = setInterval(function () {
+    var field = document.querySelector("input.mantine-NumberInput-input");
+    if (!field) { if (++n > 3000) clearInterval(iv); return; }
+    clearInterval(iv);
+    Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set.call(field, String(at));
+    field.dispatchEvent(new Event("input", { bubbles: true }));
+    window.__amcReplayAt = at;
+  }, 100);
+})();</script>"""
+"""Added to viser's page: `?at=T` opens the recording at T seconds (viser's player has no such
+parameter; this types T into its time field, which seeks there and pauses)."""
+
+
+def _client_page() -> bytes:
+    """viser's client page with AT_SCRIPT before its closing body tag."""
+    page = client_build().read_bytes()
+    i = page.rfind(b"</body>")
+    return page[:i] + AT_SCRIPT + page[i:] if i >= 0 else page + AT_SCRIPT
+
+
 class _Handler(http.server.BaseHTTPRequestHandler):
-    routes: dict[str, tuple[Path, str]] = {}
+    routes: dict[str, tuple[Path | bytes, str]] = {}
 
     def do_GET(self) -> None:  # noqa: N802 (http.server's name)
         path = self.path.split("?", 1)[0]
@@ -100,7 +124,7 @@ class _Handler(http.server.BaseHTTPRequestHandler):
             return
         file, ctype = self.routes[path]
         try:
-            data = file.read_bytes()
+            data = file if isinstance(file, bytes) else file.read_bytes()
         except OSError as exc:
             self.send_error(500, f"cannot read {file.name}: {exc.strerror}")
             return
@@ -121,11 +145,14 @@ class _Handler(http.server.BaseHTTPRequestHandler):
 class ReplayServer:
     """Serves viser's client and one .viser file on 127.0.0.1 (port 0: a free one)."""
 
-    def __init__(self, scene: Path | str, port: int = 0, host: str = "127.0.0.1") -> None:
+    def __init__(self, scene: Path | str, port: int = 0, host: str = "127.0.0.1", at: float | None = None) -> None:
         self.scene = Path(scene)
-        routes = {"/": (client_build(), "text/html; charset=utf-8"),
-                  "/index.html": (client_build(), "text/html; charset=utf-8"),
-                  "/scene.viser": (self.scene, "application/octet-stream")}
+        self.at = at
+        """Where the printed URL opens the recording [s] (None: its start)."""
+        page = _client_page()
+        routes: dict[str, tuple[Path | bytes, str]] = {
+            "/": (page, "text/html; charset=utf-8"), "/index.html": (page, "text/html; charset=utf-8"),
+            "/scene.viser": (self.scene, "application/octet-stream")}
         handler = type("ReplayHandler", (_Handler,), {"routes": routes})
         self.httpd = http.server.ThreadingHTTPServer((host, port), handler)
         self.httpd.daemon_threads = True
@@ -136,7 +163,8 @@ class ReplayServer:
     @property
     def url(self) -> str:
         """The page that plays the scene."""
-        return f"http://{self.host}:{self.port}/?playbackPath=/scene.viser"
+        at = "" if self.at is None else f"&at={self.at:g}"
+        return f"http://{self.host}:{self.port}/?playbackPath=/scene.viser{at}"
 
     def start(self) -> "ReplayServer":
         self._thread = threading.Thread(target=self.httpd.serve_forever, name="amc-replay", daemon=True)
@@ -150,15 +178,16 @@ class ReplayServer:
             self._thread.join(5.0)
 
 
-def serve_replay(session: Path | str, port: int = 0, block: bool = True, out: Any = None) -> ReplayServer:
-    """Serve a session folder's scene (or a .viser file) on loopback and print the URL; with
-    block=True until Ctrl-C."""
+def serve_replay(session: Path | str, port: int = 0, block: bool = True, out: Any = None,
+                 at: float | None = None) -> ReplayServer:
+    """Serve a session folder's scene (or a .viser file) on loopback and print the URL (opening
+    at `at` seconds if given); with block=True until Ctrl-C."""
     out = sys.stdout if out is None else out   # the stream of the call, not of the import
     import time
 
     p = Path(session)
     scene = p if p.suffix == ".viser" else ensure_scene(p)
-    srv = ReplayServer(scene, port=port).start()
+    srv = ReplayServer(scene, port=port, at=at).start()
     print(f"amc replay: {srv.url}  ({scene}; Ctrl-C to stop)", file=out, flush=True)
     if block:
         try:

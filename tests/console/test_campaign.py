@@ -202,3 +202,17 @@ def test_a_killed_worker_and_a_stop_leave_a_folder_that_resumes(tmp_path) -> Non
     other = _amc("campaign", str(f), "--out", str(out), "--resume", "--quiet")
     _, err = other.communicate(timeout=60)
     assert other.returncode == 2 and "holds another campaign" in err
+
+
+def test_replay_at_refuses_a_negative_time(tmp_path, capsys) -> None:
+    from amc.console.cli import main
+
+    assert main(["replay", str(tmp_path), "--at", "-1"]) == 2
+    assert "--at = -1.0: must be a time >= 0 s" in capsys.readouterr().err
+
+
+def test_campaign_serve_refuses_a_folder_without_a_summary(tmp_path, capsys) -> None:
+    from amc.console.cli import main
+
+    assert main(["campaign", "serve", str(tmp_path), "--port", "0"]) == 2
+    assert "no summary.json (not a campaign folder?" in capsys.readouterr().err
