@@ -6,7 +6,8 @@ installed package (the JavaScript is zstd-compressed inside it). Opened with
 `?playbackPath=<url of a .viser file>` it fetches the file and plays it (FilePlayback.tsx:
 play/pause, speed, a time slider, looping) without any websocket. `serve_replay` serves exactly
 two things on 127.0.0.1: that page at `/` and the session's scene at `/scene.viser`, and
-prints `http://127.0.0.1:PORT/?playbackPath=/scene.viser`.
+prints `http://127.0.0.1:PORT/?playbackPath=/scene.viser`; with `at` (`amc replay DIR --at T`) the same
+page with AT_SCRIPT, at `/at?playbackPath=/scene.viser&at=T`, opens the recording at T seconds.
 
 The scene file itself is written by `amc.console.record.scene_file.write_scene`.
 """
@@ -103,8 +104,9 @@ AT_SCRIPT = b"""<script>(function () {
     window.__amcReplayAt = at;
   }, 100);
 })();</script>"""
-"""Added to viser's page: `?at=T` opens the recording at T seconds (viser's player has no such
-parameter; this types T into its time field, which seeks there and pauses)."""
+"""Added to viser's page served at `/at`: `/at?playbackPath=...&at=T` opens the recording at T
+seconds (viser's player has no such parameter; this types T into its time field, which seeks there
+and pauses)."""
 
 
 def _client_page() -> bytes:
@@ -149,9 +151,9 @@ class ReplayServer:
         self.scene = Path(scene)
         self.at = at
         """Where the printed URL opens the recording [s] (None: its start)."""
-        page = _client_page()
         routes: dict[str, tuple[Path | bytes, str]] = {
-            "/": (page, "text/html; charset=utf-8"), "/index.html": (page, "text/html; charset=utf-8"),
+            "/": (client_build(), "text/html; charset=utf-8"), "/index.html": (client_build(), "text/html; charset=utf-8"),
+            "/at": (_client_page(), "text/html; charset=utf-8"),     # the page that takes ?at=T
             "/scene.viser": (self.scene, "application/octet-stream")}
         handler = type("ReplayHandler", (_Handler,), {"routes": routes})
         self.httpd = http.server.ThreadingHTTPServer((host, port), handler)
@@ -163,8 +165,9 @@ class ReplayServer:
     @property
     def url(self) -> str:
         """The page that plays the scene."""
-        at = "" if self.at is None else f"&at={self.at:g}"
-        return f"http://{self.host}:{self.port}/?playbackPath=/scene.viser{at}"
+        if self.at is None:
+            return f"http://{self.host}:{self.port}/?playbackPath=/scene.viser"
+        return f"http://{self.host}:{self.port}/at?playbackPath=/scene.viser&at={self.at:g}"
 
     def start(self) -> "ReplayServer":
         self._thread = threading.Thread(target=self.httpd.serve_forever, name="amc-replay", daemon=True)
