@@ -186,6 +186,8 @@ def run_trials(mission_path: str | Path, trials: int, seed: int, out: Path, over
     results.sort(key=lambda r: r["seed"])
     summary = summarise(results, wall, mission, executor.workers)
     summary["executor"] = executor.describe()
+    # throughput per core (issue 14): trials per minute of wall time per worker
+    summary["trials_per_core_minute"] = trials / (wall * executor.workers / 60.0) if wall > 0 else math.nan
     (out / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
     return summary
 
@@ -253,7 +255,8 @@ def format_table(summary: dict[str, Any]) -> str:
                 f"failures: {fails}; median insert error {mm(summary['insert_lateral_error_mm']['median'])}, "
                 f"tip estimate error {mm(summary['tip_estimate_error_mm']['median'])}; "
                 f"{summary['wall_s']:.0f} s wall ({summary['per_trial_wall_s']:.1f} s per trial, "
-                f"{summary['workers']} workers)")
+                f"{summary['workers']} workers" + (f", {summary['trials_per_core_minute']:.2f} trials per core-minute"
+                                                    if summary.get("trials_per_core_minute") else "") + ")")
     return "\n".join(rows)
 
 

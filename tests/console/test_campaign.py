@@ -102,7 +102,7 @@ def test_the_bootstrap_interval_is_seeded_and_holds_the_mean() -> None:
 SMALL = """name = "small"
 missions = ["setpoint"]
 seeds = {{start = 0, count = {count}}}
-record = "failures"
+record = "{record}"
 set = {{duration = 1.5, "metrics.start" = 0.5, "controller.name" = "hold", "predictor.name" = "none"}}
 [grid]
 "supervisor.ee_error_max" = {grid}
@@ -123,7 +123,7 @@ def test_the_local_and_ray_executors_give_the_same_summary_and_failures_keep_the
     from amc.console.studies.executor import LocalExecutor
 
     f = tmp_path / "small.toml"
-    f.write_text(SMALL.format(count=1, grid="[0.03, 0.2]"))
+    f.write_text(SMALL.format(count=1, grid="[0.03, 0.2]", record="failures"))
     campaign = load_campaign(f)
     with LocalExecutor(2, isolate=True) as ex:
         local = run_campaign(campaign, tmp_path / "local", ex)
@@ -170,7 +170,7 @@ def _wait_lines(index: Path, n: int, proc: subprocess.Popen, timeout: float = 12
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="finds the worker process through /proc")
 def test_a_killed_worker_and_a_stop_leave_a_folder_that_resumes(tmp_path) -> None:
     f = tmp_path / "small.toml"
-    f.write_text(SMALL.format(count=5, grid="[0.2]"))
+    f.write_text(SMALL.format(count=5, grid="[0.2]", record="none"))
     out = tmp_path / "out"
     env = dict(os.environ, COLUMNS="100")
     proc = _amc("campaign", str(f), "--out", str(out), "--workers", "1", "--quiet", env=env)
@@ -198,7 +198,7 @@ def test_a_killed_worker_and_a_stop_leave_a_folder_that_resumes(tmp_path) -> Non
     assert sorted(oks) == sorted(set(oks)) and len(oks) == 5      # no trial flown twice
     assert summary["run"]["trials_flown_now"] == 5 - partial["trials_done"]
     # another campaign file is not resumed into this folder
-    f.write_text(SMALL.format(count=6, grid="[0.2]"))
+    f.write_text(SMALL.format(count=6, grid="[0.2]", record="none"))
     other = _amc("campaign", str(f), "--out", str(out), "--resume", "--quiet")
     _, err = other.communicate(timeout=60)
     assert other.returncode == 2 and "holds another campaign" in err
