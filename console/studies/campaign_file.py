@@ -358,7 +358,8 @@ def load_campaign(path: Path | str) -> Campaign:
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
-        raise CampaignError("campaign", str(p), f"cannot be read ({exc.strerror or exc})") from None
+        raise CampaignError("campaign", str(p), f"cannot be read ({exc.strerror or exc}); give a campaign file or "
+                            f"a shipped campaign ({', '.join(shipped_campaigns())})") from None
     except UnicodeDecodeError as exc:
         raise CampaignError("campaign", str(p), f"is not UTF-8 text ({exc.reason})") from None
     return parse_campaign(text, str(p), p.parent)
