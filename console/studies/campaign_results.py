@@ -188,6 +188,17 @@ def _slug(key: str) -> str:
     return re.sub(r"[^\w.-]+", "_", key.replace("*", "all")).strip("_")
 
 
+def _axis_label(key: str) -> str:
+    """A swept key with its unit from the mission's field list (docs/missions.md), e.g.
+    `wind.fans.*.speed [m/s]`."""
+    from amc.console.mission.describe import mission_fields
+
+    path = re.sub(r"\.(\d+|\*)(?=\.|$)", "[]", key)
+    units = {f.path: f.unit for f in mission_fields()}
+    unit = units.get(path, "")
+    return f"{key} [{unit}]" if unit and unit != "-" else key
+
+
 def _plots(summary: dict[str, Any], out: Path) -> list[Path]:
     """plot_<key>.png/svg for each swept key with more than one value."""
     from amc.console.plotting import COLOURS, Plot, label, legend
@@ -208,6 +219,7 @@ def _plots(summary: dict[str, Any], out: Path) -> list[Path]:
             mission = Path(c["mission"]).stem if len(summary["missions"]) > 1 else ""
             name = ", ".join(x for x in (mission, c["variant"], others) if x)
             lines.setdefault(name or c["mission"], []).append(c)
+        xlabel = _axis_label(key)
         with Plot(out / f"plot_{_slug(key)}", rows=1, cols=len(panels), size=(4.2 * len(panels), 3.6),
                   title=f"{summary['campaign']}: against {key}",
                   note="bars: Wilson 95 % interval of the success rate; bootstrap 95 % interval of the mean μ") as p:
@@ -230,7 +242,7 @@ def _plots(summary: dict[str, Any], out: Path) -> list[Path]:
                                 marker="o", capsize=3, color=palette[n % len(palette)], label=name)
                 if what == "success":
                     ax.set_ylim(-0.03, 1.03)
-                label(ax, key, ylabel)
+                label(ax, xlabel, ylabel)
                 if j == 0:
                     legend(ax, loc="best")
         files.extend(p.files)
