@@ -22,6 +22,7 @@ from amc.console.mission.schema import Mission
 __all__ = [
     "Command",
     "CommandError",
+    "Refusal",
     "Start",
     "Pause",
     "Step",
@@ -40,6 +41,8 @@ __all__ = [
     "SetGainScale",
     "finite",
     "SPEED_RANGE",
+    "describe_command",
+    "refusal_title",
 ]
 
 SPEED_RANGE = (0.05, 4.0)
@@ -54,6 +57,17 @@ class CommandError(ValueError):
         self.value = value
         self.allowed = allowed
         super().__init__(f"{field} = {value!r}: {allowed}")
+
+
+class Refusal(CommandError):
+    """A refusal told in a whole sentence for the operator (`text`), naming `field` for code."""
+
+    def __init__(self, text: str, field: str = "", value: object = None) -> None:
+        super().__init__(field, value, text)
+        self.args = (text,)
+
+    def __str__(self) -> str:
+        return str(self.args[0])
 
 
 def finite(field: str, value: Any, lo: float = -math.inf, hi: float = math.inf) -> float:
@@ -99,9 +113,11 @@ class Step:
 
 @dataclass(frozen=True)
 class Reset:
-    """Restart the current mission (with its edited targets and settings) from t = 0, paused."""
+    """Restart from t = 0, paused: the mission as edited (targets, controller, weights, disturbances
+    kept), or with `as_file` the mission as its file gives it (every edit dropped)."""
 
     client: int | None = None
+    as_file: bool = False
 
 
 @dataclass(frozen=True)
@@ -245,3 +261,59 @@ class SetRecording:
 
 Command = Union[Start, Pause, Step, Reset, ResumeArm, SetSpeed, LoadMission, SetTarget, SwitchController, SwitchPredictor,
                 SetPredictorFlag, UpdateMPC, SetFan, SetRotorNoise, SetSensorNoise, SetGainScale, SetRecording]
+
+
+TITLES: dict[str, tuple[str, str]] = {
+    "Start": ("Not started", "start"), "Pause": ("Not paused", "pause"), "Step": ("Not stepped", "step"),
+    "Reset": ("Not reset", "reset"), "ResumeArm": ("Arm not resumed", "resume the arm"),
+    "SetSpeed": ("Speed refused", "speed"), "LoadMission": ("Mission not loaded", "load a mission"),
+    "SetTarget": ("Target refused", "move a target"), "SwitchController": ("Controller not switched", "controller"),
+    "SwitchPredictor": ("Predictor not switched", "predictor"),
+    "SetPredictorFlag": ("Predictor switch refused", "predictor switch"),
+    "UpdateMPC": ("MPC settings refused", "MPC settings"), "SetFan": ("Fan setting refused", "fan"),
+    "SetRotorNoise": ("Rotor noise refused", "rotor noise"), "SetSensorNoise": ("Sensor noise refused", "sensor noise"),
+    "SetGainScale": ("Gain scale refused", "autopilot gain scales"), "SetRecording": ("Recording refused", "record"),
+}
+"""Per command type: the title of its refusal for the operator, and what it does in a few words."""
+
+
+def refusal_title(cmd: Command, failed: bool = False) -> str:
+    """The notification title of a refused (or failed) command, in an operator's words."""
+    title, what = TITLES.get(type(cmd).__name__, ("Input refused", "input"))
+    return f"Could not {what}: console error" if failed else title
+
+
+def _num(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def describe_command(cmd: Command) -> str:
+    """What a command does, in a few words for the server's log (`controller -> baseline1`)."""
+    name = type(cmd).__name__
+    if isinstance(cmd, Reset):
+        return "reset to t = 0 " + ("as the mission file" if cmd.as_file else "as edited")
+    if isinstance(cmd, (SwitchController, SwitchPredictor)):
+        return f"{TITLES[name][1]} -> {cmd.name}"
+    if isinstance(cmd, SetTarget):
+        return f"target {cmd.index + 1} -> [{', '.join(f'{v:.3f}' for v in cmd.position)}] m"
+    if isinstance(cmd, UpdateMPC):
+        return "MPC " + ", ".join(f"{k} = {_num(v)}" for k, v in cmd.changes)
+    if isinstance(cmd, SetFan):
+        return f"fan {cmd.index + 1} {'on' if cmd.enabled else 'off'} at {cmd.speed:g} m/s"
+    if isinstance(cmd, LoadMission):
+        return f"load mission {cmd.mission.name}"
+    if isinstance(cmd, SetSpeed):
+        return f"speed x{cmd.factor:g}"
+    if isinstance(cmd, SetRecording):
+        return "record on" if cmd.on else "record off"
+    if isinstance(cmd, SetRotorNoise):
+        return f"rotor noise {'on' if cmd.enabled else 'off'} at {cmd.relative_std:g} x hover thrust"
+    if isinstance(cmd, SetSensorNoise):
+        return f"sensor noise {'on' if cmd.enabled else 'off'}"
+    if isinstance(cmd, SetGainScale):
+        return f"autopilot gains x{cmd.translational:g} / x{cmd.rotational:g}"
+    if isinstance(cmd, SetPredictorFlag):
+        return f"predictor {cmd.name} {'on' if cmd.value else 'off'}"
+    if isinstance(cmd, Step):
+        return f"step {cmd.ticks} ticks"
+    return TITLES.get(name, ("", name.lower()))[1]

@@ -17,6 +17,7 @@ from amc.console.live.commands import (
     CommandError,
     LoadMission,
     Pause,
+    Refusal,
     Reset,
     ResumeArm,
     SetFan,
@@ -42,7 +43,7 @@ from amc.console.live.handover import (
     switch_controller,
     switch_predictor,
 )
-from amc.console.live.targets import move_task_object, place_target, targets
+from amc.console.live.targets import PEG_TARGETS, move_task_object, place_target, targets
 from amc.console.mission.envelope import check_controller_params, check_fan_speed, check_field, check_gain_scale
 from amc.console.mission.schema import MissionError
 from amc.control.reference.sequencer import PegInHoleRef
@@ -54,10 +55,30 @@ ENDED = ("finished", "aborted", "error")
 """Session states in which the run is over (Start begins it again)."""
 
 
+def edits_text(s: Any, limit: int = 8) -> str:
+    """The operator's edits of the mission file in words (`controller.name baseline1, ...`), or ''."""
+    diff = s.edits()
+    if not diff:
+        return ""
+    shown = [f"{k} {_value(new)}" for k, (_, new) in list(diff.items())[:limit]]
+    more = f" and {len(diff) - limit} more" if len(diff) > limit else ""
+    return ", ".join(shown) + more
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    return "off" if v is None else str(v)
+
+
 def _start(s: Any, cmd: Start) -> None:
     if s.state in ENDED:
         s.load(s.mission)
-        s.notify("info", "Restarted", f"{s.mission.name} from t = 0")
+        edits = edits_text(s)
+        s.notify("info", "Restarted", f"{s.mission.name} from t = 0 "
+                 + (f"with your edits: {edits}" if edits else "as the mission file (no edits)"))
     if s.state != "running":
         s.pacer.rtf_samples.clear()      # the real-time factor measures flying time, not the pause before
     s.state = "running"
@@ -78,7 +99,16 @@ def _step(s: Any, cmd: Step) -> None:
 
 
 def _reset(s: Any, cmd: Reset) -> None:
-    s.load(s.mission)
+    if cmd.as_file:
+        dropped = edits_text(s)
+        s.load(s.mission_file)
+        s.notify("info", "Reset as the mission file", f"{s.mission.name} at t = 0, paused"
+                 + (f"; edits dropped: {dropped}" if dropped else " (there were no edits)"), cmd.client)
+    else:
+        s.load(s.mission)
+        edits = edits_text(s)
+        s.notify("info", "Reset as edited", f"{s.mission.name} at t = 0, paused"
+                 + (f", with your edits: {edits}" if edits else " (no edits: as the mission file)"), cmd.client)
 
 
 def _resume_arm(s: Any, cmd: ResumeArm) -> None:
@@ -93,6 +123,7 @@ def _speed(s: Any, cmd: SetSpeed) -> None:
 
 
 def _load_mission(s: Any, cmd: LoadMission) -> None:
+    s.mission_file = cmd.mission
     s.load(cmd.mission)
     s.notify("info", "Mission loaded", f"{cmd.mission.name}: {cmd.mission.description}"[:300])
 
@@ -106,9 +137,15 @@ def _predictor_flag(s: Any, cmd: SetPredictorFlag) -> None:
 
 
 def _recording(s: Any, cmd: SetRecording) -> None:
-    if cmd.on:
+    if cmd.on and s.state in ENDED:
+        # the run is over: a folder now would hold the ended run's tail; record the next run instead
+        s.record_next = True
+        s.notify("info", "Recording armed", "the run is over: the recording starts with the next run "
+                 "(press Start or Reset)", cmd.client)
+    elif cmd.on:
         s.start_recording()
     else:
+        s.record_next = False
         s.stop_recording()
 
 
@@ -125,13 +162,23 @@ def _gain_scale(s: Any, cmd: SetGainScale) -> None:
     s.gain_scale = (cmd.translational, cmd.rotational)
 
 
+def _where(p: Any) -> str:
+    return "[" + ", ".join(f"{float(v):.3f}" for v in p) + "] m"
+
+
 def _target(s: Any, cmd: SetTarget) -> None:
     if isinstance(s.mission.reference, PegInHoleRef):
         try:
             _task_object(s, cmd)
-        except ValueError:
-            if not cmd.dragging:
-                raise
+        except ValueError as exc:
+            if cmd.dragging:
+                return      # the object stays at the drag's last accepted point; the drag's end says where
+            name = PEG_TARGETS[cmd.index] if 0 <= cmd.index < len(PEG_TARGETS) else "target"
+            now = targets(s.mission)[cmd.index] if 0 <= cmd.index < len(PEG_TARGETS) else None
+            allowed = getattr(exc, "allowed", str(exc)).replace("; not moved", "")
+            stays = f"; the {name} stays at {_where(now)}" if now is not None else ""
+            raise Refusal(f"{name} at {_where(cmd.position)}: {allowed}{stays}", f"reference.{name}",
+                          cmd.position) from exc
         return
     old = targets(s.mission)
     new, clamped = place_target(s.mission, s.region, cmd.index, cmd.position)
@@ -157,11 +204,17 @@ def _task_object(s: Any, cmd: SetTarget) -> None:
 
 def _switch_controller(s: Any, cmd: SwitchController) -> None:
     params = mpc_params(s.mpc_config) if cmd.name == "mpc" else s.controller_params.get(cmd.name, {})
+    before = s.runner.controller_name
     s.set_mission(switch_controller(s.runner, s.mission, cmd.name, params))
+    if cmd.name != before:
+        s.mark(f"controller {cmd.name}")
 
 
 def _switch_predictor(s: Any, cmd: SwitchPredictor) -> None:
+    before = s.runner.predictor_name
     s.set_mission(switch_predictor(s.runner, s.mission, cmd.name))
+    if cmd.name != before:
+        s.mark(f"predictor {cmd.name}")
 
 
 def _update_mpc(s: Any, cmd: UpdateMPC) -> None:
@@ -175,7 +228,10 @@ def _fan(s: Any, cmd: SetFan) -> None:
     known = 0 <= cmd.index < len(s.mission.wind.fans)      # an unknown fan: set_fan names it
     if known:
         _within_envelope(s, check_fan_speed(cmd.index, cmd.speed))
+    was = s.mission.wind.fans[cmd.index].enabled if known else None
     s.set_mission(set_fan(s.runner, s.mission, cmd))
+    if was is not None and was != cmd.enabled:
+        s.mark(f"fan {cmd.index + 1} {'on' if cmd.enabled else 'off'}")
 
 
 def _rotor_noise(s: Any, cmd: SetRotorNoise) -> None:

@@ -13,7 +13,7 @@ from amc.console.registry import CONTROLLERS, PREDICTORS, make_controller, make_
 from amc.control.mpc.controller import MPCConfig
 from amc.control.predict.base import PredictorContext
 
-__all__ = ["ControllerHandover", "PredictorHandover", "PREDICTOR_FLAGS", "predictor_flags", "mpc_params",
+__all__ = ["flyable_predictors", "ControllerHandover", "PredictorHandover", "PREDICTOR_FLAGS", "predictor_flags", "mpc_params",
            "switch_controller", "switch_predictor", "mpc_config_with", "apply_mpc_config"]
 
 class ControllerHandover:
@@ -114,3 +114,18 @@ def apply_mpc_config(runner: Any, mission: Mission, cfg: MPCConfig) -> Mission:
     if mission.controller.name == "mpc":
         mission = replace(mission, controller=ControllerSpec("mpc", mpc_params(cfg)))
     return mission
+
+
+def flyable_predictors(mission: Mission, dt: float) -> dict[str, str]:
+    """The registered predictors that can fly now, built with the mission's parameters (its own
+    predictor) or their defaults: name -> '' for those that build, and for those that cannot the
+    reason in words (e.g. a fitted model file is needed)."""
+    out: dict[str, str] = {}
+    for name in PREDICTORS:
+        params = mission.predictor.params if name == mission.predictor.name else {}
+        try:
+            make_predictor(name, params, PredictorContext(dt=dt))
+            out[name] = ""
+        except (ValueError, OSError, ImportError) as exc:
+            out[name] = str(exc)
+    return out

@@ -28,6 +28,10 @@ class LiveRecording:
         self.last: SessionRecorder | None = None
         """The last finished recording (for the download button)."""
         self._finishing: list[threading.Thread] = []
+        self.folder: Path | None = None
+        """The folder of the recording in progress (or the last one started)."""
+        self.saving: list[str] = []
+        """Folders still being written after their recording was stopped."""
 
     def start(self, runner: Any, mission_name: str, root: Path, workspace: Any) -> None:
         """Record `runner` into a new timestamped folder under `root` (nothing if already
@@ -39,6 +43,7 @@ class LiveRecording:
         if not rec.start(folder, runner):
             raise CommandError("record", str(folder), f"cannot record there: {rec.error}")
         self.recorder = rec
+        self.folder = folder
         self.notify("info", "Recording", f"to {folder}")
 
     def stop(self, metrics: dict[str, Any], background: bool = True) -> None:
@@ -47,8 +52,14 @@ class LiveRecording:
         if rec is None:
             return
 
+        name = str(self.folder)
+        self.saving.append(name)
+
         def finish() -> None:
-            folder = rec.stop(metrics)
+            try:
+                folder = rec.stop(metrics)
+            finally:
+                self.saving.remove(name)
             if rec.error is None and folder is not None:
                 self.last = rec
                 self.notify("info", "Recording saved", f"{folder} (Download gives it as a zip)")
@@ -64,3 +75,14 @@ class LiveRecording:
         """Wait for the recordings being finished in the background (each up to `timeout` [s])."""
         for t in self._finishing:
             t.join(timeout)
+
+    def state_text(self, armed: bool = False) -> str:
+        """What the status line says of recording: recording to a folder, saving one, armed for the
+        next run, or '' (none)."""
+        parts = []
+        if self.recorder is not None:
+            parts.append(f"recording to {self.folder}")
+        elif armed:
+            parts.append("recording armed: starts with the next run (Start or Reset)")
+        parts += [f"saving {f} ..." for f in list(self.saving)]
+        return "; ".join(parts)

@@ -26,13 +26,20 @@ import collections
 import math
 import os
 import queue
+import sys
 import threading
 import time
 import traceback
 from pathlib import Path
 from typing import Any
 
-from amc.console.live.commands import Command, CommandError, SetTarget
+from amc.console.live.commands import (
+    Command,
+    CommandError,
+    SetTarget,
+    describe_command,
+    refusal_title,
+)
 from amc.console.live.handlers import HANDLERS
 from amc.console.live.handover import ControllerHandover, PredictorHandover, predictor_flags
 from amc.console.live.pacing import MAX_LAG, Pacer
@@ -50,8 +57,9 @@ from amc.console.live.views import (
     solve_ring,
 )
 from amc.console.mission.schema import Mission
-from amc.console.record.recorder import SessionRecorder
+from amc.console.record.recorder import SessionRecorder, mission_diff
 from amc.console.run.runner import Runner
+from amc.console.run.task_watch import TaskWatch, attach_task, verdict_text
 from amc.control.mpc.controller import MPCConfig
 from amc.control.types import SafeRegion
 
@@ -108,6 +116,16 @@ class Session:
         new model (Snapshot.layout)."""
         self.mpc_config = MPCConfig()
         """The MPC's settings: the mission's when it flies the MPC, else the last ones used."""
+        self.mission_file = mission
+        """The mission as its file (or upload) gives it, before any edit (Reset as the mission file)."""
+        self.record_next = False
+        """Record armed for the next run (ticked while the run was over: no folder for an ended run)."""
+        self.task: TaskWatch | None = None
+        """The peg-in-hole referee watching this run (None: the scene has no task objects)."""
+        self.events: collections.deque[tuple[float, str]] = collections.deque(maxlen=64)
+        """Operator events of this run for the plots' markers: (sim time [s], label)."""
+        self.log_stream: Any = sys.stderr
+        """Where operator actions and refused input are logged (the server's log)."""
         self.load(mission)
 
     # -- public, any thread ----------------------------------------------------------------------
@@ -210,18 +228,51 @@ class Session:
             self._apply_safely(cmd)
 
     def metrics(self) -> dict[str, Any]:
-        """metrics.json of the run so far (as `amc run` writes it; wall time of the ticks run)."""
-        return self.runner.metrics(self._tick_wall)
+        """metrics.json of the run so far (as `amc run` writes it, with the referee's `task` table on
+        a peg-in-hole scene; wall time of the ticks run)."""
+        m = self.runner.metrics(self._tick_wall)
+        if self.task is not None:
+            m["task"] = self.task.task()
+        return m
+
+    def task_verdict(self) -> str:
+        """The referee's verdict in words once decided (or the run is over), else ''."""
+        if self.task is None or not (self.task.decided or self.state in ("finished", "aborted", "error")):
+            return ""
+        return verdict_text(self.task.task())
+
+    def edits(self) -> dict[str, tuple[Any, Any]]:
+        """The fields the operator changed from the mission file: dotted key -> (file's, now)."""
+        return mission_diff(self.mission_file, self.mission)
+
+    def log(self, client: int | None, text: str) -> None:
+        """One line in the server's log (and the recording's /events) for an operator action or a
+        refused input."""
+        who = "server" if client is None else f"client {client}"
+        try:
+            print(f"amc console: t = {self.runner.lab.t:.2f} s, {who}: {text}", file=self.log_stream, flush=True)
+        except Exception:   # a closed stream must not stop the simulation
+            pass
+        rec = self.recorder
+        if rec is not None:
+            rec.event("operator", text, {"client": client})
+
+    def mark(self, label: str) -> None:
+        """An event marker on the live plots at the current sim time."""
+        self.events.append((float(self.runner.lab.t), label))
 
     # -- what the command handlers use (simulation thread only) ----------------------------------
     def load(self, mission: Mission) -> None:
         """(Re)build the runner for `mission`, paused at t = 0. A recording in progress is closed
         and a new one started for the new run (one recording covers one run)."""
         runner = Runner(mission, safe_region=self.region, telemetry="recent")
-        recording = self.recorder is not None
-        if recording:
+        recording = self.recorder is not None or self.record_next
+        if self.recorder is not None:
             self.stop_recording()
+        self.record_next = False
         self.runner = runner
+        self.task = attach_task(runner)     # the peg-in-hole referee, as `amc run` has it
+        self.events.clear()
         runner.supervisor.on_event = lambda e: self.notify(  # the failsafe took or gave back the arm
             "warning" if e.kind == "trip" else "info", f"Supervisor: {e.kind}", f"t = {e.t:.2f} s: {e.text}")
         self.mission = mission
@@ -259,7 +310,7 @@ class Session:
     def stop_recording(self, background: bool = True) -> None:
         """Close the recording; its scene file takes a second or two, so by default off this thread."""
         if self.recorder is not None:
-            self.recording.stop(self.runner.metrics(self._tick_wall), background)
+            self.recording.stop(self.metrics(), background)
 
     def tick(self) -> bool:
         """One control tick now. Returns False when the run ended (finished, aborted, or the tick
@@ -300,7 +351,8 @@ class Session:
             self._last_status = now
             self.pacer.rtf_samples.append((now, self.runner.lab.t))
             rtf = realtime_factor(self.pacer.rtf_samples) if self.state == "running" else math.nan
-            self._status = make_status(self.runner, self.mission, self.state, self._reason, rtf, self.missed_ticks)
+            self._status = make_status(self.runner, self.mission, self.state, self._reason, rtf, self.missed_ticks,
+                                       task=self.task_verdict(), recording=self.recording.state_text(self.record_next))
         if force or now - self._last_plot >= PLOT_PERIOD:
             self._last_plot = now
             self._plots = make_plots(self.runner, self.mission, self._solve_us)
@@ -311,13 +363,18 @@ class Session:
         if r.status != "ok":
             self.state = "aborted"
             self._reason = r.reason
-            self.notify("error", "Run aborted", r.reason)
+            verdict = self.task_verdict()
+            self.notify("error", "Run aborted", r.reason + (f"; task {verdict}" if verdict else ""))
+            self.log(None, f"run aborted: {r.reason}")
         else:
             self.state = "finished"
             m = r.metrics(self._tick_wall)
+            verdict = self.task_verdict()
             self.notify("info", "Mission finished",
-                        f"EE kappa/mu/sigma {m['ee_mm']['kappa']:.1f}/{m['ee_mm']['mu']:.1f}/"
+                        (f"task {verdict}; " if verdict else "")
+                        + f"EE kappa/mu/sigma {m['ee_mm']['kappa']:.1f}/{m['ee_mm']['mu']:.1f}/"
                         f"{m['ee_mm']['sigma']:.1f} mm; reset or start to fly again")
+            self.log(None, f"mission {self.mission.name} finished" + (f": task {verdict}" if verdict else ""))
         self.publish(force=True)
         self._publish_settings()
 
@@ -370,13 +427,17 @@ class Session:
             if handler is None:
                 raise CommandError("command", type(cmd).__name__, "is not a console command")
             handler(self, cmd)
+            if not getattr(cmd, "dragging", False):     # a drag logs its end, not every frame
+                self.log(getattr(cmd, "client", None), describe_command(cmd))
         except (ValueError, KeyError, IndexError, TypeError) as exc:
             # MissionError, ControlConfigError, SimConfigError and CommandError are ValueErrors
             # whose messages name the field, the value and the allowed range.
-            self.notify("error", f"{type(cmd).__name__} rejected", str(exc), getattr(cmd, "client", None))
+            self.notify("error", refusal_title(cmd), str(exc), getattr(cmd, "client", None))
+            self.log(getattr(cmd, "client", None), f"refused {describe_command(cmd)}: {exc}")
         except Exception as exc:
-            self.notify("error", f"{type(cmd).__name__} failed", f"{type(exc).__name__}: {exc}",
+            self.notify("error", refusal_title(cmd, failed=True), f"{type(exc).__name__}: {exc}",
                         getattr(cmd, "client", None))
+            self.log(getattr(cmd, "client", None), f"failed {describe_command(cmd)}: {type(exc).__name__}: {exc}")
             traceback.print_exc()
         self._publish_settings()
 
@@ -387,5 +448,5 @@ class Session:
         self._settings = Settings(
             version=self._version, mission=self.mission, controller=r.controller_name, predictor=r.predictor_name,
             mpc=self.mpc_config, speed=self.speed, running=self.state == "running", gain_scale=self.gain_scale,
-            predictor_flags=predictor_flags(pred), recording=self.recorder is not None,
+            predictor_flags=predictor_flags(pred), recording=self.recorder is not None or self.record_next,
         )

@@ -117,6 +117,10 @@ class Status:
     """Why the run ended, if it was aborted."""
     arm_held: bool = False
     """The supervisor holds the arm (the operator may resume it)."""
+    task: str = ""
+    """The peg-in-hole referee's verdict in words once decided ('SUCCESS: ...', 'FAILED: ...'), else ''."""
+    recording: str = ""
+    """The recording in words: 'recording to DIR', 'saving DIR ...', armed, or '' (none)."""
 
 
 @dataclass(frozen=True)
@@ -150,7 +154,7 @@ class Settings:
     predictor_flags: dict[str, bool]
     """Boolean switches the running predictor exposes (e.g. {'rls_enabled': True})."""
     recording: bool = False
-    """A session recording is being written."""
+    """A session recording is being written (or armed for the next run)."""
 
 
 @dataclass(frozen=True)
@@ -231,7 +235,8 @@ def phase_text(m: Mission, r: Any, state: str, reason: str) -> str:
     task_phase = getattr(r.trajectory, "phase", None)     # the peg-in-hole sequencer
     if isinstance(task_phase, str):
         failure = getattr(r.trajectory, "failure", None)
-        parts.append(f"task: {task_phase}" + (f" (failed: {failure})" if failure else ""))
+        shown = "steps done, referee deciding" if task_phase == "done" else task_phase
+        parts.append(f"task: {shown}" + (f" (failed: {failure})" if failure else ""))
     sup = getattr(r, "supervisor", None)
     if sup is not None and sup.mode == "hold" and sup.trips:
         parts.append(f"ARM HELD by the supervisor since {sup.trips[-1].t:.1f} s ({sup.trips[-1].text}): "
@@ -250,8 +255,10 @@ def realtime_factor(hist: Any) -> float:
     return (s1 - s0) / (w1 - w0) if w1 > w0 and s1 >= s0 else math.nan
 
 
-def make_status(r: Any, m: Mission, state: str, reason: str, rtf: float, missed_ticks: int) -> Status:
-    """The status line of runner `r` flying mission `m`."""
+def make_status(r: Any, m: Mission, state: str, reason: str, rtf: float, missed_ticks: int, task: str = "",
+                recording: str = "") -> Status:
+    """The status line of runner `r` flying mission `m` (`task`: the referee's verdict, `recording`:
+    the recording's state, both in words)."""
     tel = r.telemetry
     k = tel.k
     hover = np.asarray(m.hover)
@@ -277,7 +284,7 @@ def make_status(r: Any, m: Mission, state: str, reason: str, rtf: float, missed_
         uav_stats=uav_stats, qp_status=str(getattr(ctrl, "last_status", "-")),
         solve_us=float(getattr(ctrl, "last_solve_us", math.nan)), pred_err_mm=pred_err,
         controller=r.controller_name, predictor=r.predictor_name, reason=reason,
-        arm_held=getattr(getattr(r, "supervisor", None), "mode", "fly") == "hold",
+        arm_held=getattr(getattr(r, "supervisor", None), "mode", "fly") == "hold", task=task, recording=recording,
     )
 
 def solve_ring(dt: float) -> np.ndarray:

@@ -10,8 +10,9 @@ What runs where (docs: /work/shared/ARCHITECTURE.md, "Threads in the web app"):
   (scene_view.py, batched), the panels' values (so every browser shows the same state) and the
   notifications.
 
-`ConsoleApp` only wires the pieces: the scene (scene_view.py), the panels (status_panel.py above
-and below the tabs; mission_tab.py, recording_panel.py and targets_panel.py in the Mission tab;
+`ConsoleApp` only wires the pieces: the scene (scene_view.py), the panels (status_panel.py in a
+panel docked left, so the status and the plots stay in view beside the scene; the tabs docked
+right: mission_tab.py, recording_panel.py and targets_panel.py in the Mission tab;
 control_tab.py, disturb_tab.py, view_tab.py) and what they share (context.py).
 
 Every GUI handle is created on `server.gui` / `server.scene`, so all connected browsers share it.
@@ -49,6 +50,10 @@ __all__ = ["ConsoleApp", "serve", "RENDER_HZ"]
 
 RENDER_HZ = 40.0
 """Rate of the render loop [Hz]."""
+STATUS_WIDTH = 330
+"""Width of the status and plots panel docked on the left [px]."""
+CONTROLS_WIDTH = 330
+"""Width of the controls panel docked on the right [px]."""
 
 
 class ConsoleApp:
@@ -149,7 +154,18 @@ class ConsoleApp:
 
     # -- GUI -------------------------------------------------------------------------------------
     def _build_gui(self, st: Settings) -> None:
-        self.status_panel.build_status()
+        gui = self.server.gui
+        # the layout: the status and the live plots in a panel docked left, the controls docked
+        # right, the 3-D view between them (1280 px wide: about 600 px of scene)
+        gui.main_panel.dock_right()
+        gui.main_panel.set_width(CONTROLS_WIDTH)
+        self.status_dock = gui.add_panel()
+        """The docked panel holding the status and the live plots."""
+        with self.status_dock.add_tab("Status and live plots"):
+            self.status_panel.build_status()
+            self.status_panel.build_plots()
+        self.status_dock.dock_left()
+        self.status_dock.set_width(STATUS_WIDTH)
         tabs = self.server.gui.add_tab_group()
         with tabs.add_tab("Mission"):
             self.mission_tab.build(st)
@@ -161,7 +177,6 @@ class ConsoleApp:
             self.disturb_tab.build(st)
         with tabs.add_tab("View"):
             self.view_tab.build()
-        self.status_panel.build_plots()
 
     def _revert(self) -> None:
         """After a rejected input: the forms too show the session's values at the next sync."""
@@ -194,6 +209,8 @@ class ConsoleApp:
             self.targets_panel.build(st)
         if new_name or len(m.wind.fans) != len(old.wind.fans):
             self.disturb_tab.build_fans(st)
+        if new_name or [(f.position, f.target) for f in m.wind.fans] != [(f.position, f.target) for f in old.wind.fans]:
+            self.view.place_fans(m)
         if new_name or m.hover != old.hover or m.yaw != old.yaw:
             self.view.place_workspace()
         self.mission_tab.offer(m.name)
@@ -208,7 +225,7 @@ class ConsoleApp:
         while q:
             n = q.popleft()
             self.ctx.notify(n.level, n.title, n.text, n.client)
-            if n.level == "error" and n.title.startswith("SetTarget"):
+            if n.level == "error" and n.title == "Target refused":
                 self.targets_panel.forget()   # a refused target: fields and gizmos back to the mission's
                 self.ctx.invalidate()
 

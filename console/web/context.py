@@ -17,7 +17,17 @@ from amc.console.live.session import Session
 from amc.console.mission.schema import MissionError
 from amc.control.validate import ControlConfigError
 
-__all__ = ["PanelContext"]
+__all__ = ["PanelContext", "operator_text"]
+
+
+def operator_text(exc: Exception) -> str:
+    """An input error in an operator's words: a missing field said as missing (not `name = None:
+    is required`), the others as their message (it names the field, the value and what is allowed)."""
+    field, value, allowed = (getattr(exc, k, None) for k in ("field", "value", "allowed"))
+    if value is None and allowed == "is required" and field:
+        source = getattr(exc, "source", "")
+        return f"{source + ': ' if source else ''}the mission file has no `{field}`, which every mission must give"
+    return str(exc)
 
 
 class PanelContext:
@@ -80,7 +90,7 @@ class PanelContext:
             try:
                 fn(event)
             except (CommandError, MissionError, ControlConfigError, ValueError) as exc:
-                self.notify("error", "Input rejected", str(exc), getattr(event, "client", None))
+                self.notify("error", "Input refused", operator_text(exc), getattr(event, "client", None))
                 self.revert()
             except Exception as exc:  # nothing a user does may kill a callback thread silently
                 self.notify("error", "Console error", f"{type(exc).__name__}: {exc}", getattr(event, "client", None))

@@ -18,7 +18,7 @@ from amc.console.live.commands import (
 )
 from amc.console.live.views import Settings
 from amc.console.mission.schema import MissionError, load_mission, parse_mission, shipped_missions
-from amc.console.web.context import PanelContext
+from amc.console.web.context import PanelContext, operator_text
 from amc.console.web.upload_guard import UploadGuard
 
 __all__ = ["MissionTab", "MAX_UPLOAD_BYTES"]
@@ -58,7 +58,12 @@ class MissionTab:
         h["start"] = gui.add_button("Start", color="green")
         h["pause"] = gui.add_button("Pause")
         h["step"] = gui.add_button("Step 10 ms", hint="5 control ticks, then paused")
-        h["reset"] = gui.add_button("Reset", color="red", hint="restart this mission (with your edits) from t = 0")
+        h["reset"] = gui.add_button("Reset as edited", color="red",
+                                    hint="back to t = 0, paused, keeping your edits (targets, controller, weights, "
+                                         "disturbances)")
+        h["reset_file"] = gui.add_button("Reset as the mission file", color="red",
+                                         hint="back to t = 0, paused, with the mission as its file gives it (every "
+                                              "edit dropped)")
         h["resume_arm"] = gui.add_button("Resume arm", color="yellow", visible=False,
                                          hint="the supervisor took the arm into its hold: give it back to the "
                                               "controller (change the setting that caused the trip first)")
@@ -75,6 +80,7 @@ class MissionTab:
         h["pause"].on_click(guard(lambda ev: s.submit(Pause(cid(ev)))))
         h["step"].on_click(guard(lambda ev: s.submit(Step(5, cid(ev)))))
         h["reset"].on_click(guard(lambda ev: s.submit(Reset(cid(ev)))))
+        h["reset_file"].on_click(guard(lambda ev: s.submit(Reset(cid(ev), as_file=True))))
         h["resume_arm"].on_click(guard(lambda ev: s.submit(ResumeArm(cid(ev)))))
         h["speed"].on_update(guard(lambda ev: s.submit(SetSpeed(h["speed"].value, cid(ev)))))
 
@@ -101,7 +107,7 @@ class MissionTab:
                 raise MissionError("toml", f.name, f"is not UTF-8 text ({exc.reason})") from None
             mission = parse_mission(text, source=f.name)
         except MissionError as exc:
-            h["mission_error"].content = f"**Upload rejected:** `{exc}`"
+            h["mission_error"].content = f"**Upload refused:** {operator_text(exc)}"
             raise
         h["mission_error"].content = ""
         self.ctx.session.submit(LoadMission(mission, self.ctx.cid(ev)))

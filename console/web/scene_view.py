@@ -11,15 +11,23 @@ import numpy as np
 from amc.console.record.scene import BodyScene, model_structure
 from amc.control.frames import arm_base_pose, euler_to_mat, mat_to_quat
 
-__all__ = ["OVERVIEW", "SceneView", "colormap", "segments"]
+FAN_BODY_PREFIX = "fan_"
+"""The lab's fan bodies (lab.xml: `fan_0`, `fan_1`; their +x axis is the jet): drawn only for the
+mission's fans, at their positions, so the fans in the scene are the fans the Disturb tab controls."""
 
-OVERVIEW = ((1.25, -1.15, 1.3), (0.2, 0.0, 0.85))
-"""Overview camera: position and look-at point, world frame [m]."""
+__all__ = ["OVERVIEW", "SceneView", "colormap", "segments", "fan_pose", "COLORMAP_ANCHORS"]
+
+OVERVIEW = ((1.75, -0.6, 1.45), (0.15, 0.0, 0.8))
+"""Overview camera: position and look-at point, world frame [m]: the vehicle and its arm fill the
+middle of the view between the docked panels, the fans 1 m to the sides at its edges."""
+
+COLORMAP_ANCHORS = ((40, 30, 120), (30, 140, 150), (120, 200, 80), (250, 230, 40))
+"""The workspace cloud's colours from low to high density (RGB)."""
 
 
 def colormap(v: np.ndarray) -> np.ndarray:
     """Density in [0, 1] -> RGB uint8 (dark blue, teal, yellow), shape (n, 3)."""
-    anchors = np.array([[40, 30, 120], [30, 140, 150], [120, 200, 80], [250, 230, 40]], float)
+    anchors = np.array(COLORMAP_ANCHORS, float)
     x = np.clip(np.asarray(v, float), 0.0, 1.0) * (len(anchors) - 1)
     i = np.minimum(x.astype(int), len(anchors) - 2)
     f = (x - i)[:, None]
@@ -33,6 +41,15 @@ def segments(p: np.ndarray) -> np.ndarray:
         q = p[0] if len(p) else np.zeros(3, np.float32)
         return np.stack([q, q])[None]
     return np.stack([p[:-1], p[1:]], axis=1)
+
+
+def fan_pose(position: Any, target: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The pose of a fan body at `position` blowing at `target` (its +x axis on the jet, z up as far
+    as it can be): position [m] and quaternion (w, x, y, z)."""
+    p, a = np.asarray(position, float), np.asarray(target, float) - np.asarray(position, float)
+    a = a / max(np.linalg.norm(a), 1e-9)
+    yaw, pitch = float(np.arctan2(a[1], a[0])), float(-np.arcsin(np.clip(a[2], -1.0, 1.0)))
+    return p, np.asarray(mat_to_quat(euler_to_mat(0.0, pitch, yaw)), float)
 
 
 class SceneView:
@@ -83,6 +100,7 @@ class SceneView:
                                          position=tuple(snap.ee_ref))
         self.h_fans = None
         self._build_fans(snap)
+        self.place_fans()
 
     def place_workspace(self) -> None:
         """Put the workspace cloud at the arm base of the mission's hover pose."""
@@ -90,6 +108,27 @@ class SceneView:
         origin, rot = arm_base_pose(np.asarray(m.hover, float), euler_to_mat(0.0, 0.0, m.yaw))
         self.h_workspace.position = tuple(float(v) for v in origin)
         self.h_workspace.wxyz = tuple(float(v) for v in mat_to_quat(rot))
+
+    def place_fans(self, mission: Any = None) -> int:
+        """Show the lab's fan bodies only for the mission's fans, each at its fan's position and aim
+        (one fan body per fan; none for a mission without fans). Returns the fan bodies shown."""
+        m = self.session.settings.mission if mission is None else mission
+        model = self.session.runner.lab.model
+        fans = m.wind.fans
+        shown = 0
+        for gr in self.bodies.groups:
+            names = [model.body(b).name if b < model.nbody else "" for b in gr.bodies]
+            if not names or not all(n.startswith(FAN_BODY_PREFIX) for n in names):
+                continue
+            poses = [fan_pose(f.position, f.target) for f in fans[:len(gr.bodies)]]
+            for h in gr.handles:
+                h.visible = bool(poses)
+                if poses:
+                    poses_n = poses + [poses[-1]] * (len(gr.bodies) - len(poses))   # one drawn where two coincide
+                    h.batched_wxyzs = np.asarray([q for _, q in poses_n], np.float32)
+                    h.batched_positions = np.asarray([p for p, _ in poses_n], np.float32)
+            shown += len(poses)
+        return shown
 
     def _fan_arrows(self, snap: Any) -> tuple[np.ndarray, np.ndarray]:
         pts, cols = [], []
@@ -130,9 +169,9 @@ class SceneView:
             if self.h_plan.visible != show_plan:
                 self.h_plan.visible = show_plan
                 self.h_reftf.visible = show_plan
-            if len(snap.trace_actual) >= 2:
-                self.h_trace_act.points = segments(snap.trace_actual)
-                self.h_trace_des.points = segments(snap.trace_desired)
+            # a new run (another mission, a reset) has no trace yet: the old one goes
+            self.h_trace_act.points = segments(snap.trace_actual if len(snap.trace_actual) >= 2 else snap.ee_pos[None])
+            self.h_trace_des.points = segments(snap.trace_desired if len(snap.trace_desired) >= 2 else snap.ee_ref[None])
             self.h_ee.position = tuple(float(v) for v in snap.ee_pos)
             self.h_ee_ref.position = tuple(float(v) for v in snap.ee_ref)
             if len(snap.fans) != self._fans_shown:
@@ -150,6 +189,7 @@ class SceneView:
         if model_structure(snap.model) != self.bodies.structure:
             self.bodies.remove()
             self.bodies = BodyScene(self.server.scene, snap.model, snap.xpos, snap.xquat, root="/mujoco")
+            self.place_fans()
         else:
             self.bodies.refresh_static(snap.model, snap.xpos, snap.xquat)
         self._shown_layout = snap.layout

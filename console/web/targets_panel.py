@@ -37,8 +37,8 @@ class TargetsPanel:
     def build_form(self) -> None:
         """Create the (empty) targets form in the current GUI container; `build` fills it."""
         gui, h = self.ctx.server.gui, self.ctx.handles
-        h["targets_md"] = gui.add_markdown("**Targets** (world frame, m): drag the gizmos, or type and press "
-                                           "Apply (or Enter)")
+        h["targets_md"] = gui.add_markdown("**Targets** (world frame: x forward, y left, z up, in m): drag the "
+                                           "gizmos, or type and press Apply (or Enter)")
         self.form = gui.add_form("Targets")
         self.form.on_submit(self.ctx.guard(self._apply))
         h["targets_apply"] = None
@@ -62,6 +62,7 @@ class TargetsPanel:
                     "vehicle settles); a spot outside the safe workspace or overlapping is refused")
         for i, p in enumerate(pts):
             name = PEG_LABELS[i] if kind == "peg-in-hole" else label if len(pts) == 1 else f"{label} {i + 1}"
+            name = f"{name} x, y, z [m]"
             gizmo = ctx.server.scene.add_transform_controls(f"/targets/t{i}", scale=0.12, disable_rotations=True,
                                                             depth_test=False, position=p)
             with self.form:

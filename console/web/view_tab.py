@@ -7,7 +7,7 @@ from __future__ import annotations
 from typing import Any, Callable
 
 from amc.console.web.context import PanelContext
-from amc.console.web.scene_view import OVERVIEW, SceneView
+from amc.console.web.scene_view import COLORMAP_ANCHORS, OVERVIEW, SceneView
 
 __all__ = ["ViewTab"]
 
@@ -35,6 +35,12 @@ class ViewTab:
         h["cam_follow"] = gui.add_button("Follow the UAV")
         h["cam_ee"] = gui.add_button("Close-up on the end-effector")
         h["show_workspace"] = gui.add_checkbox("Reachable workspace (density, at nominal hover)", initial_value=False)
+        stops = ", ".join(f"rgb{c}" for c in COLORMAP_ANCHORS)
+        h["workspace_legend"] = gui.add_html(
+            "<div style='font-size:0.8em;margin:2px 0 6px 0'>Workspace cloud colours: how many arm poses reach "
+            "a point<div style='display:flex;align-items:center;gap:6px'><span>few</span>"
+            f"<span style='flex:1;height:10px;border-radius:3px;background:linear-gradient(90deg,{stops})'></span>"
+            "<span>many</span></div></div>")
         h["show_forecast"] = gui.add_checkbox("Predicted UAV trajectory", initial_value=True)
         h["show_trace"] = gui.add_checkbox("End-effector trace (blue actual, red desired)", initial_value=True)
         gui.add_markdown("Orange: forecast UAV positions and axes over the horizon; green: the MPC's planned "

@@ -240,3 +240,20 @@ def test_paced_thread_keeps_real_time(region) -> None:
     assert 1.4 < t < 2.2, t                 # 2x real time for about one second
     assert st.state == "running" and math.isfinite(st.rtf) and st.rtf > 1.0, st.rtf   # measured, not NaN
     assert not s.alive
+
+
+def test_start_and_reset_say_which_edits_they_keep_or_drop(region) -> None:
+    s = _session(region, "setpoint", "duration=0.1", "metrics.start=0.05")
+    s.submit(SwitchController("baseline1"))
+    s.submit(Start())
+    s.advance(60)
+    assert s.state == "finished"
+    s.submit(Start())
+    s.advance(0)
+    assert "with your edits: controller.name baseline1" in s.notices[-1].text
+    s.submit(Reset(as_file=True))
+    s.advance(0)
+    assert "edits dropped: controller.name baseline1" in s.notices[-1].text and s.runner.controller_name == "mpc"
+    s.submit(Reset())
+    s.advance(0)
+    assert "no edits" in s.notices[-1].text

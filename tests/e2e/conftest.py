@@ -15,7 +15,8 @@ import pytest
 
 from tests.conftest import chromium
 
-VIEWPORT = {"width": 800, "height": 600}
+VIEWPORT = {"width": 1280, "height": 800}
+"""The pages' size: the console's layout (status and plots docked left, controls right) is made for 1280x800."""
 
 
 @pytest.fixture(scope="session")

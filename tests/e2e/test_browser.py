@@ -12,9 +12,12 @@ import numpy as np
 import pytest
 
 from amc.console.live.targets import targets
-from tests.e2e.conftest import click, open_console
+from tests.e2e.conftest import VIEWPORT, click, open_console
 
 pytestmark = pytest.mark.slow
+
+TRACK = "Tracking weight [1/m^2] (stable 1e5 to 1e12)"
+"""The label of the MPC's tracking weight field (`track_weight`)."""
 
 
 def _until(cond: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
@@ -66,7 +69,7 @@ def test_choosing_another_controller_switches_it(page: Any, console: Any) -> Non
 
 
 def test_a_changed_weight_reaches_the_mpc(page: Any, console: Any) -> None:
-    field = _input(page, "track_weight")
+    field = _input(page, TRACK)
     field.fill("3e6")
     click(page.get_by_role("button", name="Apply MPC settings"))
     _until(lambda: getattr(console.session.runner.controller, "cfg", None) is not None
@@ -74,7 +77,7 @@ def test_a_changed_weight_reaches_the_mpc(page: Any, console: Any) -> None:
 
 
 def test_nan_in_a_number_field_is_rejected_with_a_message(page: Any, console: Any) -> None:
-    field = _input(page, "track_weight")
+    field = _input(page, TRACK)
     field.fill("NaN")
     field.press("Enter")
     msg = page.get_by_text("mpc.track_weight = 'NaN': must be a finite number")
@@ -88,7 +91,7 @@ def test_a_second_browser_sees_the_same_state(browser: Any, page: Any, console: 
     try:
         click(other.get_by_role("tab", name="Control"))
         assert other.get_by_label("Controller", exact=True).input_value() == "mpc"
-        assert _input(other, "track_weight").input_value() == "3e+06"
+        assert _input(other, TRACK).input_value() == "3e+06"
         click(other.get_by_role("tab", name="Mission"))
         _until(lambda: _sim_time(other) > 0.5, what="the second browser's status")
     finally:
@@ -122,7 +125,7 @@ def test_a_gizmo_drag_with_the_mouse_moves_the_target(page: Any, console: Any) -
     for frac in (0.6, 0.75, 0.45, 0.85):
         x0, y0, _ = page.evaluate(_PROJECT_JS, ["/targets/t0", [frac * scale, 0.0, 0.0]])
         x1, y1, _ = page.evaluate(_PROJECT_JS, ["/targets/t0", [(frac + 0.4) * scale, 0.0, 0.0]])
-        assert 0 < x0 < 800 and 0 < y0 < 600, (x0, y0)
+        assert 0 < x0 < VIEWPORT["width"] and 0 < y0 < VIEWPORT["height"], (x0, y0)
         page.mouse.move(x0, y0)
         page.mouse.down()
         page.mouse.move(x1, y1, steps=12)
@@ -145,6 +148,7 @@ def test_a_screenshot_is_not_blank(page: Any) -> None:
 
     png = page.screenshot()
     img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), float)
-    assert img.shape[:2] == (600, 800)
+    assert img.shape[:2] == (VIEWPORT["height"], VIEWPORT["width"])
     assert img.std() > 20.0
     assert len(np.unique(img.reshape(-1, 3).astype(int) // 8, axis=0)) > 100
+

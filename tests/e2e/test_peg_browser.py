@@ -73,7 +73,7 @@ def test_a_typed_hole_moves_the_drawn_cylinder_and_an_unreachable_one_is_refused
         hole = np.asarray(session.mission.reference.hole, float)
         np.testing.assert_allclose(_drawn(page, HOLE_NODE), hole, atol=1e-6)
         click(page.get_by_role("tab", name="Mission"))
-        inputs = _vector_inputs(page, "hole (rim centre)")
+        inputs = _vector_inputs(page, "hole (rim centre) x, y, z [m]")
         assert inputs.count() == 3
         new_y = round(float(hole[1]) - 0.02, 3)
         inputs.nth(1).fill(f"{new_y}")
