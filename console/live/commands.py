@@ -43,6 +43,10 @@ __all__ = [
     "SPEED_RANGE",
     "describe_command",
     "refusal_title",
+    "TakeControls",
+    "ReleaseControls",
+    "AskForControls",
+    "PILOT_COMMANDS",
 ]
 
 SPEED_RANGE = (0.05, 4.0)
@@ -259,8 +263,35 @@ class SetRecording:
             raise CommandError("record", self.on, "must be true or false")
 
 
+@dataclass(frozen=True)
+class TakeControls:
+    """The client takes the free controls (it becomes the pilot; the others watch)."""
+
+    client: int | None = None
+
+
+@dataclass(frozen=True)
+class ReleaseControls:
+    """The pilot gives the controls up (to the last client that asked, else free); `reason` says
+    why in the log ('released', or 'left' for a pilot whose browser disconnected)."""
+
+    client: int | None = None
+    reason: str = "released"
+
+
+@dataclass(frozen=True)
+class AskForControls:
+    """A watching client asks the pilot for the controls (takes them if they are free)."""
+
+    client: int | None = None
+
+
+PILOT_COMMANDS = (TakeControls, ReleaseControls, AskForControls)
+"""The commands any client may send, pilot or not."""
+
 Command = Union[Start, Pause, Step, Reset, ResumeArm, SetSpeed, LoadMission, SetTarget, SwitchController, SwitchPredictor,
-                SetPredictorFlag, UpdateMPC, SetFan, SetRotorNoise, SetSensorNoise, SetGainScale, SetRecording]
+                SetPredictorFlag, UpdateMPC, SetFan, SetRotorNoise, SetSensorNoise, SetGainScale, SetRecording,
+                TakeControls, ReleaseControls, AskForControls]
 
 
 TITLES: dict[str, tuple[str, str]] = {
@@ -273,6 +304,9 @@ TITLES: dict[str, tuple[str, str]] = {
     "UpdateMPC": ("MPC settings refused", "MPC settings"), "SetFan": ("Fan setting refused", "fan"),
     "SetRotorNoise": ("Rotor noise refused", "rotor noise"), "SetSensorNoise": ("Sensor noise refused", "sensor noise"),
     "SetGainScale": ("Gain scale refused", "autopilot gain scales"), "SetRecording": ("Recording refused", "record"),
+    "TakeControls": ("Controls not taken", "take the controls"),
+    "ReleaseControls": ("Controls not released", "release the controls"),
+    "AskForControls": ("Not asked", "ask for the controls"),
 }
 """Per command type: the title of its refusal for the operator, and what it does in a few words."""
 
@@ -314,6 +348,8 @@ def describe_command(cmd: Command) -> str:
         return f"autopilot gains x{cmd.translational:g} / x{cmd.rotational:g}"
     if isinstance(cmd, SetPredictorFlag):
         return f"predictor {cmd.name} {'on' if cmd.value else 'off'}"
+    if isinstance(cmd, ReleaseControls) and cmd.reason == "left":
+        return "browser left (its hold on the controls, if any, released)"
     if isinstance(cmd, Step):
         return f"step {cmd.ticks} ticks"
     return TITLES.get(name, ("", name.lower()))[1]

@@ -14,10 +14,12 @@ from __future__ import annotations
 from typing import Any, Callable
 
 from amc.console.live.commands import (
+    AskForControls,
     CommandError,
     LoadMission,
     Pause,
     Refusal,
+    ReleaseControls,
     Reset,
     ResumeArm,
     SetFan,
@@ -32,6 +34,7 @@ from amc.console.live.commands import (
     Step,
     SwitchController,
     SwitchPredictor,
+    TakeControls,
     UpdateMPC,
 )
 from amc.console.live.disturbances import set_fan, set_rotor_noise, set_sensor_noise
@@ -243,10 +246,39 @@ def _sensor_noise(s: Any, cmd: SetSensorNoise) -> None:
     s.set_mission(set_sensor_noise(s.runner, s.mission, cmd))
 
 
+def _pilot_changed(s: Any, text: str, cmd: Any) -> None:
+    if text:
+        s.notify("info", "Controls", text + ("; the others watch" if s.pilot.holder is not None else ""))
+
+
+def _take(s: Any, cmd: TakeControls) -> None:
+    if cmd.client is None:
+        raise CommandError("client", None, "only a browser can hold the controls")
+    _pilot_changed(s, s.pilot.take(cmd.client), cmd)
+
+
+def _release(s: Any, cmd: ReleaseControls) -> None:
+    _pilot_changed(s, s.pilot.release(cmd.client, cmd.reason), cmd)
+
+
+def _ask(s: Any, cmd: AskForControls) -> None:
+    if cmd.client is None:
+        raise CommandError("client", None, "only a browser can ask for the controls")
+    holder = s.pilot.holder
+    text = s.pilot.ask(cmd.client)
+    if holder is None or holder == cmd.client:
+        _pilot_changed(s, text, cmd)
+    else:
+        s.notify("info", "Controls asked for", f"{text}: press Release the controls to hand them over", holder)
+        s.notify("info", "Controls asked for", f"asked client {holder}; you get them when it releases them",
+                 cmd.client)
+
+
 HANDLERS: dict[type, Callable[[Any, Any], None]] = {
     Start: _start, Pause: _pause, Step: _step, Reset: _reset, ResumeArm: _resume_arm, SetSpeed: _speed, LoadMission: _load_mission,
     SetTarget: _target, SwitchController: _switch_controller, SwitchPredictor: _switch_predictor,
     SetPredictorFlag: _predictor_flag, UpdateMPC: _update_mpc, SetFan: _fan, SetRotorNoise: _rotor_noise,
     SetSensorNoise: _sensor_noise, SetRecording: _recording, SetGainScale: _gain_scale,
+    TakeControls: _take, ReleaseControls: _release, AskForControls: _ask,
 }
 """The handler of each command type: handler(session, command), on the simulation thread."""

@@ -34,8 +34,10 @@ from pathlib import Path
 from typing import Any
 
 from amc.console.live.commands import (
+    PILOT_COMMANDS,
     Command,
     CommandError,
+    Refusal,
     SetTarget,
     describe_command,
     refusal_title,
@@ -43,6 +45,7 @@ from amc.console.live.commands import (
 from amc.console.live.handlers import HANDLERS
 from amc.console.live.handover import ControllerHandover, PredictorHandover, predictor_flags
 from amc.console.live.pacing import MAX_LAG, Pacer
+from amc.console.live.pilot import PilotLock
 from amc.console.live.recording import LiveRecording
 from amc.console.live.views import (
     Notice,
@@ -126,6 +129,8 @@ class Session:
         """Operator events of this run for the plots' markers: (sim time [s], label)."""
         self.log_stream: Any = sys.stderr
         """Where operator actions and refused input are logged (the server's log)."""
+        self.pilot = PilotLock()
+        """Who holds the controls (console/live/pilot.py)."""
         self.load(mission)
 
     # -- public, any thread ----------------------------------------------------------------------
@@ -426,6 +431,10 @@ class Session:
             handler = HANDLERS.get(type(cmd))
             if handler is None:
                 raise CommandError("command", type(cmd).__name__, "is not a console command")
+            client = getattr(cmd, "client", None)
+            if not isinstance(cmd, PILOT_COMMANDS) and not self.pilot.allowed(client):
+                raise Refusal(f"{self.pilot.who()} holds the controls; you are watching (press Ask for the "
+                              "controls)", "controls", client)
             handler(self, cmd)
             if not getattr(cmd, "dragging", False):     # a drag logs its end, not every frame
                 self.log(getattr(cmd, "client", None), describe_command(cmd))
@@ -449,4 +458,5 @@ class Session:
             version=self._version, mission=self.mission, controller=r.controller_name, predictor=r.predictor_name,
             mpc=self.mpc_config, speed=self.speed, running=self.state == "running", gain_scale=self.gain_scale,
             predictor_flags=predictor_flags(pred), recording=self.recorder is not None or self.record_next,
+            pilot=self.pilot.holder, asking=tuple(self.pilot.asking),
         )

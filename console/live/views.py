@@ -155,6 +155,10 @@ class Settings:
     """Boolean switches the running predictor exposes (e.g. {'rls_enabled': True})."""
     recording: bool = False
     """A session recording is being written (or armed for the next run)."""
+    pilot: int | None = None
+    """The client holding the controls (None: free)."""
+    asking: tuple[int, ...] = ()
+    """Clients that asked the pilot for the controls."""
 
 
 @dataclass(frozen=True)

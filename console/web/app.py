@@ -30,6 +30,7 @@ import threading
 import time
 from typing import Any
 
+from amc.console.live.commands import ReleaseControls
 from amc.console.live.session import Session
 from amc.console.live.targets import targets
 from amc.console.live.views import Settings
@@ -39,6 +40,7 @@ from amc.console.web.context import PanelContext
 from amc.console.web.control_tab import ControlTab
 from amc.console.web.disturb_tab import DisturbTab
 from amc.console.web.mission_tab import MissionTab
+from amc.console.web.pilot_panel import PilotPanel
 from amc.console.web.recording_panel import RecordingPanel
 from amc.console.web.scene_view import OVERVIEW, SceneView
 from amc.console.web.server import NO_AUTH_WARNING, is_loopback, make_server
@@ -91,6 +93,7 @@ class ConsoleApp:
             self.server.initial_camera.look_at = OVERVIEW[1]
             self.view = SceneView(server, session, workspace)
             self.status_panel = StatusPanel(self.ctx)
+            self.pilot_panel = PilotPanel(self.ctx)
             self.mission_tab = MissionTab(self.ctx)
             self.recording_panel = RecordingPanel(self.ctx)
             self.targets_panel = TargetsPanel(self.ctx)
@@ -99,6 +102,8 @@ class ConsoleApp:
             self.view_tab = ViewTab(self.ctx, self.view)
             self._build_gui(session.settings)
         self.sync(force=True)
+        # a pilot whose browser goes releases the controls (a watcher that goes asks no more)
+        server.on_client_disconnect(lambda client: session.submit(ReleaseControls(client.client_id, reason="left")))
 
     # -- lifecycle -------------------------------------------------------------------------------
     def start(self) -> None:
@@ -166,6 +171,7 @@ class ConsoleApp:
             self.status_panel.build_plots()
         self.status_dock.dock_left()
         self.status_dock.set_width(STATUS_WIDTH)
+        self.pilot_panel.build()
         tabs = self.server.gui.add_tab_group()
         with tabs.add_tab("Mission"):
             self.mission_tab.build(st)
@@ -194,6 +200,7 @@ class ConsoleApp:
             if st.mission is not self._shown_mission:
                 self._remake(self._shown_mission, st)
                 self._shown_mission = st.mission
+            self.pilot_panel.sync(st)
             self.mission_tab.sync(st)
             self.recording_panel.sync(st)
             self.control_tab.sync(st)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import threading
 from typing import Any, Callable
 
-from amc.console.live.commands import CommandError
+from amc.console.live.commands import CommandError, Refusal
 from amc.console.live.session import Session
 from amc.console.mission.schema import MissionError
 from amc.control.validate import ControlConfigError
@@ -81,13 +81,21 @@ class PanelContext:
             except Exception:   # a client that just left
                 pass
 
-    def guard(self, fn: Callable[[Any], None]) -> Callable[[Any], None]:
-        """Wrap a GUI callback: ignore our own syncs; report invalid input to whoever sent it."""
+    def guard(self, fn: Callable[[Any], None], operates: bool = True) -> Callable[[Any], None]:
+        """Wrap a GUI callback: ignore our own syncs; report invalid input to whoever sent it. A
+        callback that `operates` the run is refused for a client that watches while another holds
+        the controls (the session refuses its commands too)."""
 
         def cb(event: Any) -> None:
             if getattr(self._local, "syncing", False):
                 return
             try:
+                client = self.cid(event)
+                lock = self.session.pilot
+                if operates and not lock.allowed(client):
+                    self.session.log(client, "refused input: it watches, the controls are held")
+                    raise Refusal(f"{lock.who()} holds the controls; you are watching (press Ask for them)",
+                                  "controls", client)
                 fn(event)
             except (CommandError, MissionError, ControlConfigError, ValueError) as exc:
                 self.notify("error", "Input refused", operator_text(exc), getattr(event, "client", None))

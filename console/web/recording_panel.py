@@ -29,10 +29,10 @@ class RecordingPanel:
                                        hint="write telemetry.mcap, scene.viser, mission.toml and metrics.json to a "
                                             "timestamped folder under the server's recordings folder")
         h["download"] = gui.add_button("Download recording (zip)", hint="the last finished recording")
-        h["save"].on_click(ctx.guard(self._save))
+        h["save"].on_click(ctx.guard(self._save, operates=False))
         h["record"].on_update(ctx.guard(lambda ev: ctx.session.submit(SetRecording(bool(h["record"].value),
                                                                                    ctx.cid(ev)))))
-        h["download"].on_click(ctx.guard(self._download))
+        h["download"].on_click(ctx.guard(self._download, operates=False))
 
     def _send(self, ev: Any, name: str, data: bytes) -> None:
         if ev.client is not None:

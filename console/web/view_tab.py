@@ -46,9 +46,9 @@ class ViewTab:
         gui.add_markdown("Orange: forecast UAV positions and axes over the horizon; green: the MPC's planned "
                          "end-effector path; magenta: the reference transformed into the arm-base frame (eq. 10); "
                          "blue arrows: fans' wind (grey: off).")
-        h["cam_overview"].on_click(guard(self._camera("overview")))
-        h["cam_follow"].on_click(guard(self._camera("follow")))
-        h["cam_ee"].on_click(guard(self._camera("ee")))
+        h["cam_overview"].on_click(guard(self._camera("overview"), operates=False))
+        h["cam_follow"].on_click(guard(self._camera("follow"), operates=False))
+        h["cam_ee"].on_click(guard(self._camera("ee"), operates=False))
         h["show_workspace"].on_update(self._show_workspace)
         h["show_forecast"].on_update(self._show_forecast)
         h["show_trace"].on_update(self._show_trace)

@@ -242,6 +242,36 @@ def test_paced_thread_keeps_real_time(region) -> None:
     assert not s.alive
 
 
+def test_the_pilot_lock_refuses_watchers_moves_on_release_and_logs_who(region) -> None:
+    import io
+
+    from amc.console.live.commands import AskForControls, ReleaseControls, TakeControls
+
+    s = _session(region)
+    s.log_stream = log = io.StringIO()
+    s.submit(TakeControls(1))
+    s.submit(SetSpeed(2.0, client=2))               # a watcher's edit: refused, told, nothing changes
+    s.advance(0)
+    assert s.pilot.holder == 1 and s.speed == 1.0
+    assert s.notices[-1].client == 2 and "client 1 holds the controls; you are watching" in s.notices[-1].text
+    s.submit(TakeControls(2))                        # taking held controls is refused too
+    s.submit(AskForControls(2))
+    s.submit(ReleaseControls(1))                     # handed to the one who asked
+    s.submit(SetSpeed(0.5, client=1))
+    s.submit(SetSpeed(2.0, client=2))
+    s.submit(SetSpeed(3.0))                          # the server itself is never refused
+    s.advance(0)
+    assert s.pilot.holder == 2 and s.speed == 3.0 and s.settings.pilot == 2
+    s.submit(ReleaseControls(2, reason="left"))      # its browser went
+    s.advance(0)
+    assert s.pilot.holder is None
+    text = log.getvalue()
+    for line in ("client 1: take the controls", "client 2: refused speed x2", "client 2: refused take the controls",
+                 "client 2: ask for the controls", "client 1: release the controls", "client 1: refused speed x0.5",
+                 "client 2: speed x2", "server: speed x3", "client 2: browser left"):
+        assert line in text, (line, text)
+
+
 def test_start_and_reset_say_which_edits_they_keep_or_drop(region) -> None:
     s = _session(region, "setpoint", "duration=0.1", "metrics.start=0.05")
     s.submit(SwitchController("baseline1"))

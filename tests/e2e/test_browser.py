@@ -152,3 +152,41 @@ def test_a_screenshot_is_not_blank(page: Any) -> None:
     assert img.std() > 20.0
     assert len(np.unique(img.reshape(-1, 3).astype(int) // 8, axis=0)) > 100
 
+
+def _ids(console: Any) -> set[int]:
+    return set(console.server.get_clients())
+
+
+def test_the_pilot_holds_the_controls_an_observer_is_refused_and_the_lock_moves(browser: Any, page: Any,
+                                                                                console: Any) -> None:
+    session = console.session
+    session.log_stream = log = io.StringIO()
+    click(page.get_by_role("button", name="Take", exact=True))
+    _until(lambda: session.pilot.holder is not None, 60.0, "the first browser to hold the controls")
+    pilot = session.pilot.holder
+    other = open_console(browser, console.url)
+    try:
+        (watcher,) = _until(lambda: _ids(console) - {pilot} or None, what="the second browser's client")
+        assert session.state == "running"
+        click(other.get_by_role("tab", name="Mission"))
+        click(other.get_by_role("button", name="Pause", exact=True))        # a watcher's edit: refused, told
+        other.get_by_text(f"client {pilot} holds the controls; you are watching").first.wait_for(
+            state="visible", timeout=20_000)
+        assert session.state == "running"
+        click(other.get_by_role("button", name="Ask for them", exact=True))
+        page.get_by_text(f"client {watcher} asks client {pilot} for the controls").first.wait_for(
+            state="visible", timeout=20_000)
+        click(page.get_by_role("button", name="Release", exact=True))        # handed to the one who asked
+        _until(lambda: session.pilot.holder == watcher, 60.0, "the lock to move to the second browser")
+        click(page.get_by_role("tab", name="Mission"))
+        click(page.get_by_role("button", name="Pause", exact=True))
+        page.get_by_text(f"client {watcher} holds the controls; you are watching").first.wait_for(
+            state="visible", timeout=20_000)
+        assert session.state == "running"
+    finally:
+        other.close()
+    _until(lambda: session.pilot.holder is None, 30.0, "the controls to be free once their pilot left")
+    text = log.getvalue()       # every change of hands, with the client that made it
+    for line in (f"client {pilot}: take the controls", f"client {watcher}: ask for the controls",
+                 f"client {pilot}: release the controls", f"client {watcher}: refused", f"client {pilot}: refused"):
+        assert line in text, (line, text)
