@@ -96,7 +96,7 @@ def _open_pages(browser: Any, url: str, uav_node: str, clients: int) -> tuple[li
     with, per page, a counter of the websocket messages it received."""
     pages, received = [], []
     for i in range(clients):
-        page = browser.new_page(viewport={"width": 800, "height": 600})
+        page = browser.new_page(viewport={"width": 1280, "height": 800})   # the size the layout is made for
         counter = {"n": 0}
         received.append(counter)
 

@@ -98,7 +98,9 @@ class StatusPanel:
         for key, y in (("plot_ee", p.ee_err_mm), ("plot_uav", p.uav_err_mm), ("plot_solve", p.solve_us)):
             h[key].data = (t, np.nan_to_num(np.asarray(y, np.float64)), marks)
         text = "; ".join(f"{te:.1f} s {label}" for te, label in events)
-        h["plot_events"].content = f"Markers (orange points): {text}" if text else ""
+        caption = f"Markers (orange points): {text}" if text else ""
+        if h["plot_events"].content != caption:      # unchanged: nothing sent to the browsers
+            h["plot_events"].content = caption
 
 
 EVENT_LEVEL = 0.92
