@@ -23,7 +23,8 @@ snapshot copies.
 seconds (and only while the telemetry still holds their rows: a branch keeps the plots' rows
 before it), and `branch(k)` brings the runner back to tick k: it restores the newest snapshot at or
 before k and flies the ticks in between again (identical, so nothing is approximated), without the
-runner's `on_tick` listeners. The continuation that was flown from k on is returned (the ghost the
+runner's `on_tick` listeners but those of the history's extras (the referee's watch: its state
+follows the flight, so snapshots copy it with the runner). The continuation that was flown from k on is returned (the ghost the
 console draws) and its snapshots are dropped: the next flight from k is a new branch.
 
 The telemetry's rows from k on are dropped (`Telemetry.rewind`); the wall-time columns (tick_us,
@@ -34,7 +35,7 @@ of the first flight.
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import BuiltinFunctionType, FunctionType, ModuleType
 from typing import TYPE_CHECKING, Any, Iterator
 
@@ -116,7 +117,8 @@ def _memo(roots: list[Any], runner: "Runner") -> dict[int, Any]:
     """deepcopy's memo for a copy of `roots`: every shared object maps to itself, and every other
     numpy array to a copy, views rebuilt as views of their owner's copy (deepcopy alone would cut
     them loose: the MPC writes its decision vector through a view, the ESN its regressor)."""
-    memo: dict[int, Any] = {id(o): o for o in (runner, runner.lab, runner.lab.model, runner.telemetry, runner.on_tick)}
+    memo: dict[int, Any] = {id(o): o for o in (runner, runner.lab, runner.lab.model, runner.lab.data, runner.telemetry,
+                                               runner.on_tick)}
     owners: dict[int, np.ndarray] = {}
     for o in _reachable(roots):
         if _is_shared(o):
@@ -167,9 +169,16 @@ def _forget(memo: dict[int, Any]) -> None:
             forget()
 
 
-def capture(runner: "Runner") -> Snapshot:
-    """A snapshot of the runner now."""
+_EXTRAS = "__extras__"
+"""The key of the extras (objects beside the runner that watch its flight) in a snapshot's state."""
+
+
+def capture(runner: "Runner", extras: dict[str, Any] | None = None) -> Snapshot:
+    """A snapshot of the runner now, and of `extras`: objects beside the runner whose state follows
+    the flight (the peg-in-hole referee's watch), copied together with it."""
     state = {k: v for k, v in runner.__dict__.items() if k not in _NOT_STATE}
+    if extras:
+        state[_EXTRAS] = dict(extras)
     memo = _memo([state], runner)
     _forget(memo)
     model = runner.lab.model
@@ -177,10 +186,12 @@ def capture(runner: "Runner") -> Snapshot:
                     lab=runner.lab.clone(), model={f: getattr(model, f).copy() for f in _MODEL_FIELDS})
 
 
-def restore(runner: "Runner", snap: Snapshot) -> bool:
+def restore(runner: "Runner", snap: Snapshot, extras: dict[str, Any] | None = None) -> tuple[bool, dict[str, Any]]:
     """Bring the runner back to the snapshot's tick (the snapshot stays usable: it is copied again).
-    The telemetry must still hold the rows before it (see `Telemetry.rewind`). Returns True when
-    the model's placements changed (the task objects are back where they were: redraw them)."""
+    The telemetry must still hold the rows before it (see `Telemetry.rewind`). `extras`: the
+    current objects of the snapshot's extras, whose listeners on the runner are pointed at their
+    restored copies. Returns (True when the model's placements changed: the task objects are back
+    where they were, redraw them; the restored extras)."""
     runner.telemetry.rewind(snap.k)
     model = runner.lab.model
     moved = False
@@ -194,13 +205,18 @@ def restore(runner: "Runner", snap: Snapshot) -> bool:
     memo = _memo([snap.state], runner)
     _forget(memo)
     state = copy.deepcopy(snap.state, memo)
+    restored: dict[str, Any] = state.pop(_EXTRAS, {})
     runner.__dict__.update(state)
-    # the telemetry's block listener is the statistics' bound method: point it at the restored ones
-    on_block = runner.telemetry.on_block
-    for i, fn in enumerate(on_block):
-        if getattr(fn, "__self__", None) is old_stats:
-            on_block[i] = getattr(runner.stats, fn.__name__)
-    return moved
+    # listeners are bound methods (the telemetry's of the statistics, the runner's of the extras):
+    # point them at the restored objects
+    renamed = {id(old_stats): runner.stats}
+    renamed.update({id(o): restored[k] for k, o in (extras or {}).items() if k in restored})
+    for listeners in (runner.telemetry.on_block, runner.on_tick):
+        for i, fn in enumerate(listeners):
+            new = renamed.get(id(getattr(fn, "__self__", None)))
+            if new is not None:
+                listeners[i] = getattr(new, fn.__name__)
+    return moved, restored
 
 
 @dataclass
@@ -217,16 +233,23 @@ class Branch:
     """The UAV positions flown from k on before the branch, world frame [m], (m, 3)."""
     moved: bool = False
     """The task objects moved back (the model's placements changed)."""
+    extras: dict[str, Any] = field(default_factory=dict)
+    """The history's extras as restored (they replace the ones before the branch)."""
 
 
 class History:
     """Snapshots of a runner every `every_s` seconds over the last `keep_s` seconds (see the module
     docstring). Call `after_tick()` after each tick (it is cheap between snapshots)."""
 
-    def __init__(self, runner: "Runner", every_s: float = 2.0, keep_s: float = 300.0) -> None:
+    def __init__(self, runner: "Runner", every_s: float = 2.0, keep_s: float = 300.0,
+                 extras: dict[str, Any] | None = None) -> None:
         if not every_s > 0 or not keep_s >= every_s:
             raise ValueError(f"history every_s = {every_s}, keep_s = {keep_s}: need 0 < every_s <= keep_s")
         self.runner = runner
+        self.extras: dict[str, Any] = dict(extras or {})
+        """Objects beside the runner that watch its flight (on_tick listeners with state of their
+        own): snapshots copy them with the runner, a branch restores them and keeps their listeners
+        during the re-flight."""
         self.every = max(1, int(round(every_s / runner.dt)))
         """Ticks between snapshots."""
         self.keep = max(self.every, int(round(keep_s / runner.dt)))
@@ -246,7 +269,7 @@ class History:
         k = self.runner.telemetry.k
         if k < self._next:
             return
-        self.snapshots.append(capture(self.runner))
+        self.snapshots.append(capture(self.runner, self.extras))
         self._next = (k // self.every + 1) * self.every
         first = self.runner.telemetry.first_in_memory
         while self.snapshots and (self.snapshots[0].k < k - self.keep
@@ -269,14 +292,16 @@ class History:
         tel = runner.telemetry
         ghost_ee = tel.column("ee_pos", k, now) if k < now else np.zeros((0, 3))
         ghost_uav = tel.column("uav_pos", k, now) if k < now else np.zeros((0, 3))
-        moved = restore(runner, base)
+        moved, self.extras = restore(runner, base, self.extras)
         listeners = runner.on_tick[:]
-        runner.on_tick.clear()
+        watching = {id(o) for o in self.extras.values()}
+        runner.on_tick[:] = [f for f in listeners if id(getattr(f, "__self__", None)) in watching]
         try:
             while runner.telemetry.k < k and runner.tick():
                 pass
         finally:
-            runner.on_tick.extend(listeners)
+            runner.on_tick[:] = listeners
         self.snapshots = [s for s in self.snapshots if s.k <= k]
         self._next = (base.k // self.every + 1) * self.every
-        return Branch(k=runner.telemetry.k, from_snapshot=base.k, ghost_ee=ghost_ee, ghost_uav=ghost_uav, moved=moved)
+        return Branch(k=runner.telemetry.k, from_snapshot=base.k, ghost_ee=ghost_ee, ghost_uav=ghost_uav, moved=moved,
+                      extras=dict(self.extras))

@@ -10,8 +10,10 @@ What runs where (docs: /work/shared/ARCHITECTURE.md, "Threads in the web app"):
   (scene_view.py, batched), the panels' values (so every browser shows the same state) and the
   notifications.
 
-`ConsoleApp` only wires the pieces: the scene (scene_view.py), the panels (status_panel.py above
-and below the tabs, timeline_panel.py under the status; mission_tab.py, recording_panel.py and targets_panel.py in the Mission tab;
+`ConsoleApp` only wires the pieces: the scene (scene_view.py), the panels (status_panel.py in a
+panel docked left, so the status and the plots stay in view beside the scene, with the timeline
+(timeline_panel.py) between them; the tabs docked right: mission_tab.py, recording_panel.py and
+targets_panel.py in the Mission tab;
 control_tab.py, disturb_tab.py, view_tab.py) and what they share (context.py).
 
 Every GUI handle is created on `server.gui` / `server.scene`, so all connected browsers share it.
@@ -29,6 +31,7 @@ import threading
 import time
 from typing import Any
 
+from amc.console.live.commands import ReleaseControls
 from amc.console.live.session import Session
 from amc.console.live.targets import targets
 from amc.console.live.views import Settings
@@ -38,6 +41,7 @@ from amc.console.web.context import PanelContext
 from amc.console.web.control_tab import ControlTab
 from amc.console.web.disturb_tab import DisturbTab
 from amc.console.web.mission_tab import MissionTab
+from amc.console.web.pilot_panel import PilotPanel
 from amc.console.web.recording_panel import RecordingPanel
 from amc.console.web.scene_view import OVERVIEW, SceneView
 from amc.console.web.server import NO_AUTH_WARNING, is_loopback, make_server
@@ -50,6 +54,10 @@ __all__ = ["ConsoleApp", "serve", "RENDER_HZ"]
 
 RENDER_HZ = 40.0
 """Rate of the render loop [Hz]."""
+STATUS_WIDTH = 330
+"""Width of the status and plots panel docked on the left [px]."""
+CONTROLS_WIDTH = 330
+"""Width of the controls panel docked on the right [px]."""
 
 
 class ConsoleApp:
@@ -87,6 +95,7 @@ class ConsoleApp:
             self.server.initial_camera.look_at = OVERVIEW[1]
             self.view = SceneView(server, session, workspace)
             self.status_panel = StatusPanel(self.ctx)
+            self.pilot_panel = PilotPanel(self.ctx)
             self.timeline_panel = TimelinePanel(self.ctx)
             self.mission_tab = MissionTab(self.ctx)
             self.recording_panel = RecordingPanel(self.ctx)
@@ -96,6 +105,8 @@ class ConsoleApp:
             self.view_tab = ViewTab(self.ctx, self.view)
             self._build_gui(session.settings)
         self.sync(force=True)
+        # a pilot whose browser goes releases the controls (a watcher that goes asks no more)
+        server.on_client_disconnect(lambda client: session.submit(ReleaseControls(client.client_id, reason="left")))
 
     # -- lifecycle -------------------------------------------------------------------------------
     def start(self) -> None:
@@ -151,8 +162,20 @@ class ConsoleApp:
 
     # -- GUI -------------------------------------------------------------------------------------
     def _build_gui(self, st: Settings) -> None:
-        self.status_panel.build_status()
-        self.timeline_panel.build()
+        gui = self.server.gui
+        # the layout: the status and the live plots in a panel docked left, the controls docked
+        # right, the 3-D view between them (1280 px wide: about 600 px of scene)
+        gui.main_panel.dock_right()
+        gui.main_panel.set_width(CONTROLS_WIDTH)
+        self.status_dock = gui.add_panel()
+        """The docked panel holding the status and the live plots."""
+        with self.status_dock.add_tab("Status and live plots"):
+            self.status_panel.build_status()
+            self.timeline_panel.build()
+            self.status_panel.build_plots()
+        self.status_dock.dock_left()
+        self.status_dock.set_width(STATUS_WIDTH)
+        self.pilot_panel.build()
         tabs = self.server.gui.add_tab_group()
         with tabs.add_tab("Mission"):
             self.mission_tab.build(st)
@@ -164,7 +187,6 @@ class ConsoleApp:
             self.disturb_tab.build(st)
         with tabs.add_tab("View"):
             self.view_tab.build()
-        self.status_panel.build_plots()
 
     def _revert(self) -> None:
         """After a rejected input: the forms too show the session's values at the next sync."""
@@ -182,6 +204,7 @@ class ConsoleApp:
             if st.mission is not self._shown_mission:
                 self._remake(self._shown_mission, st)
                 self._shown_mission = st.mission
+            self.pilot_panel.sync(st)
             self.mission_tab.sync(st)
             self.recording_panel.sync(st)
             self.control_tab.sync(st)
@@ -197,6 +220,8 @@ class ConsoleApp:
             self.targets_panel.build(st)
         if new_name or len(m.wind.fans) != len(old.wind.fans):
             self.disturb_tab.build_fans(st)
+        if new_name or [(f.position, f.target) for f in m.wind.fans] != [(f.position, f.target) for f in old.wind.fans]:
+            self.view.place_fans(m)
         if new_name or m.hover != old.hover or m.yaw != old.yaw:
             self.view.place_workspace()
         self.mission_tab.offer(m.name)
@@ -211,7 +236,7 @@ class ConsoleApp:
         while q:
             n = q.popleft()
             self.ctx.notify(n.level, n.title, n.text, n.client)
-            if n.level == "error" and n.title.startswith("SetTarget"):
+            if n.level == "error" and n.title == "Target refused":
                 self.targets_panel.forget()   # a refused target: fields and gizmos back to the mission's
                 self.ctx.invalidate()
 

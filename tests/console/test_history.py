@@ -4,6 +4,8 @@ baselines, the peg-in-hole sequencer, the metrics' statistics), and telemetry re
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -179,6 +181,30 @@ def test_restore_puts_moved_task_objects_back() -> None:
     moved_hole = (ref.hole[0], ref.hole[1] + 0.03, ref.hole[2])
     place_task_objects(model, r.lab.data, ref.pick, moved_hole, ref.tip_below_grasp)   # the operator's drag
     assert not np.array_equal(model.body_pos[hole], before)
-    assert restore(r, snap) is True
+    assert restore(r, snap)[0] is True
     np.testing.assert_array_equal(model.body_pos[hole], before)
-    assert restore(r, snap) is False                           # nothing left to put back
+    assert restore(r, snap)[0] is False                          # nothing left to put back
+
+
+def test_the_referees_watch_goes_back_with_the_flight(monkeypatch: pytest.MonkeyPatch) -> None:
+    from amc.console.run.task_watch import attach_task
+    from amc.sim.task import TaskMonitor
+
+    r = _runner("peg-in-hole", [], duration=1.6)
+    watch = attach_task(r)
+    h = History(r, every_s=0.5, extras={"task": watch})
+    _fly(r, h, r.n_ticks)
+    first = watch.task()
+    calls: list[float] = []
+    update = TaskMonitor.update
+    monkeypatch.setattr(TaskMonitor, "update", lambda self, t=None: (calls.append(t), update(self, t))[1])
+    b = h.branch(611)
+    monkeypatch.setattr(TaskMonitor, "update", update)
+    assert len(calls) == 111                              # it watched the re-flown ticks (500 -> 611)
+    new = b.extras["task"]
+    assert new is not watch and h.extras["task"] is new
+    assert new.sequencer is r.trajectory                  # copied with the runner: one object
+    assert new.monitor.d is r.lab.data                    # the live lab's data, not a copy
+    assert [f.__self__ for f in r.on_tick if getattr(f, "__self__", None) is not None] == [new]
+    _fly(r, h, r.n_ticks)
+    assert json.dumps(new.task(), sort_keys=True) == json.dumps(first, sort_keys=True)   # NaN for NaN
