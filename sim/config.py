@@ -19,6 +19,9 @@ __all__ = [
     "GainPhase",
     "ServoConfig",
     "LabConfig",
+    "RealismConfig",
+    "REALISM_PROFILES",
+    "REALISM_MECHANISMS",
 ]
 
 
@@ -238,6 +241,98 @@ class ServoConfig:
         check_range("servo.profile_velocity", self.profile_velocity, 0.1, 20.0)
 
 
+REALISM_PROFILES = ("ideal", "paper")
+"""`ideal`: today's lab (clean links, no vibration, no gear play); `paper`: the mechanisms of a real
+lab (sim/realism.py) with the magnitudes below."""
+
+REALISM_MECHANISMS = ("mocap_link", "estimator_delay", "vibration", "backlash", "current_limit",
+                      "thrust_spectrum", "fan_unsteadiness")
+"""The `paper` profile's mechanisms, each switchable off by name (`lab.off`)."""
+
+
+@dataclass(frozen=True)
+class RealismConfig:
+    """The lab's realism profile (mission section `[lab]`). Under `paper`, each mechanism of
+    sim/realism.py acts with the magnitudes below (their sources: the README's "Realism profile");
+    under `ideal` none acts and the magnitudes are unused."""
+
+    realism: str = "ideal"
+    """Profile: "ideal" (today's lab) or "paper" (a real lab's imperfections)."""
+    off: tuple[str, ...] = ()
+    """Mechanisms of the `paper` profile switched off, by name: mocap_link, estimator_delay, vibration,
+    backlash, current_limit, thrust_spectrum, fan_unsteadiness."""
+    mocap_rate: float = 120.0
+    """Motion-capture frame rate [Hz] (OptiTrack Flex/Prime default 120 Hz)."""
+    mocap_latency: float = 0.010
+    """Capture-to-vehicle latency of a mocap frame [s]: camera 5.56 ms at <= 180 Hz (OptiTrack), Motive's
+    solve and streaming, the ground station's WiFi hop (fitted: the paper gives no figure)."""
+    mocap_jitter: float = 0.003
+    """Mean of the exponential extra delay of a frame [s] (WiFi queueing)."""
+    mocap_drop: float = 0.01
+    """Probability that a frame is lost [-] (WiFi packet loss)."""
+    estimator_delay: float = 0.004
+    """Delay of the IMU board's roll, pitch and rates at the autopilot [s] (STM32F4 filter + UART)."""
+    vibration_gyro: float = 0.05
+    """RMS per axis of the rotor-harmonic vibration in the gyro [rad/s]."""
+    vibration_accel: float = 2.0
+    """RMS per axis of the rotor-harmonic vibration in the accelerometer [m/s^2]."""
+    vibration_joint: float = 7.7e-4
+    """RMS of the rotor-harmonic vibration of each joint angle seen by its encoder [rad] (half a count)."""
+    backlash: float = math.radians(0.25)
+    """Gear play of each XM430, full width [rad] (DYNAMIXEL X-series: 15 arcmin)."""
+    stall_torque: float = 4.1
+    """XM430-W350 stall torque [N.m] (paper Section V-B; at 12 V)."""
+    no_load_speed: float = 46.0 * 2.0 * math.pi / 60.0
+    """XM430-W350 no-load speed [rad/s] (46 rpm at 12 V)."""
+    current_limit: float = 1193 * 2.69e-3
+    """XM430 Current Limit register [A] (default 1193 x 2.69 mA)."""
+    torque_constant: float = 4.1 / 2.3
+    """Output torque per ampere [N.m/A] (4.1 N.m at the 2.3 A stall current)."""
+    thrust_noise: float = 0.02
+    """Broadband rotor thrust noise, standard deviation as a fraction of hover thrust [-]."""
+    thrust_noise_hz: float = 8.0
+    """Its corner [Hz] (the ESC + motor speed loop's bandwidth)."""
+    fan_meander: float = 0.08
+    """Standard deviation of the wander of each fan jet's axis [rad]."""
+    fan_meander_hz: float = 0.3
+    """Corner of the wander [Hz]."""
+    fan_pulsation: float = 0.1
+    """Standard deviation of each fan's speed pulsation, relative [-]."""
+    fan_pulsation_hz: float = 0.2
+    """Corner of the pulsation [Hz]."""
+
+    def __post_init__(self) -> None:
+        if self.realism not in REALISM_PROFILES:
+            raise SimConfigError("lab.realism", self.realism, f"must be one of {', '.join(REALISM_PROFILES)}")
+        if not isinstance(self.off, tuple) or any(m not in REALISM_MECHANISMS for m in self.off):
+            raise SimConfigError("lab.off", self.off, f"must be a list of mechanism names from {', '.join(REALISM_MECHANISMS)}")
+        check_range("lab.mocap_rate", self.mocap_rate, 30.0, 1000.0)
+        check_range("lab.mocap_latency", self.mocap_latency, 0.0, 0.1)
+        check_range("lab.mocap_jitter", self.mocap_jitter, 0.0, 0.05)
+        check_range("lab.mocap_drop", self.mocap_drop, 0.0, 0.5)
+        check_range("lab.estimator_delay", self.estimator_delay, 0.0, 0.05)
+        check_range("lab.vibration_gyro", self.vibration_gyro, 0.0, 1.0)
+        check_range("lab.vibration_accel", self.vibration_accel, 0.0, 30.0)
+        check_range("lab.vibration_joint", self.vibration_joint, 0.0, 0.01)
+        check_range("lab.backlash", self.backlash, 0.0, 0.05)
+        check_range("lab.stall_torque", self.stall_torque, 0.1, 20.0)
+        check_range("lab.no_load_speed", self.no_load_speed, 0.5, 50.0)
+        check_range("lab.current_limit", self.current_limit, 0.05, 10.0)
+        check_range("lab.torque_constant", self.torque_constant, 0.1, 10.0)
+        check_range("lab.thrust_noise", self.thrust_noise, 0.0, 0.2)
+        check_range("lab.thrust_noise_hz", self.thrust_noise_hz, 0.1, 100.0)
+        check_range("lab.fan_meander", self.fan_meander, 0.0, 0.5)
+        check_range("lab.fan_meander_hz", self.fan_meander_hz, 0.01, 10.0)
+        check_range("lab.fan_pulsation", self.fan_pulsation, 0.0, 0.5)
+        check_range("lab.fan_pulsation_hz", self.fan_pulsation_hz, 0.01, 10.0)
+
+    def active(self) -> frozenset[str]:
+        """The mechanisms that act: none under `ideal`, all but `off` under `paper`."""
+        if self.realism == "ideal":
+            return frozenset()
+        return frozenset(REALISM_MECHANISMS) - frozenset(self.off)
+
+
 @dataclass(frozen=True)
 class LabConfig:
     """Everything the simulated world needs for one run."""
@@ -261,6 +356,8 @@ class LabConfig:
     servo: ServoConfig = field(default_factory=ServoConfig)
     nominal_mass_error: float = 0.0
     """Relative error of the autopilot's nominal mass [-] (the real vehicle is never weighed exactly)."""
+    realism: RealismConfig = field(default_factory=RealismConfig)
+    """The lab's realism profile (`ideal` by default)."""
 
     def __post_init__(self) -> None:
         check_vec("hover", self.hover, 3, -20.0, 20.0)

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from amc.sim.config import FanConfig, GainPhase, WindConfig
+from amc.sim.config import FanConfig, GainPhase, RealismConfig, WindConfig
 from amc.sim.noise import ColouredNoise
 
 __all__ = ["Fan", "WindField", "GainSchedule"]
@@ -28,6 +28,8 @@ class Fan:
 
     def __init__(self, cfg: FanConfig, rng: np.random.Generator, dt: float) -> None:
         self.cfg = cfg
+        self.meander: ColouredNoise | None = None
+        self.pulsation: ColouredNoise | None = None
         self.origin = np.asarray(cfg.position, float)
         target = np.asarray(cfg.target, float)
         self.axis = _unit(target - self.origin)
@@ -40,13 +42,20 @@ class Fan:
         self.enabled = cfg.enabled
         self.speed = cfg.speed
 
-    def mean_speed(self, p: np.ndarray) -> float:
-        """Mean jet speed [m/s] at world point p."""
+    def make_unsteady(self, realism: RealismConfig, rng: np.random.Generator, dt: float) -> None:
+        """A real fan's jet (realism profile `paper`): its axis wanders (two angles, coloured) and its
+        speed pulsates, each from `rng` (its own generator, so the gusts' stream is unchanged)."""
+        self.meander = ColouredNoise(rng, 2, realism.fan_meander, realism.fan_meander_hz, dt)
+        self.pulsation = ColouredNoise(rng, 1, realism.fan_pulsation, realism.fan_pulsation_hz, dt)
+
+    def mean_speed(self, p: np.ndarray, axis: np.ndarray | None = None) -> float:
+        """Mean jet speed [m/s] at world point p (along `axis`, the jet's own by default)."""
+        axis = self.axis if axis is None else axis
         rel = p - self.origin
-        s = float(rel @ self.axis)
+        s = float(rel @ axis)
         if s <= 0.0:
             return 0.0
-        r = float(np.linalg.norm(rel - s * self.axis))
+        r = float(np.linalg.norm(rel - s * axis))
         centre = self.speed * self.s_target / max(s, self.core)
         width = self.cfg.radius + 0.12 * s
         return centre * math.exp(-((r / width) ** 2))
@@ -54,19 +63,35 @@ class Fan:
     def velocity(self, p: np.ndarray) -> np.ndarray:
         """Wind velocity [m/s] at p for the current gust sample, shape (3,)."""
         g = self.gusts.step()
+        if self.meander is not None:
+            return self._unsteady_velocity(p, g)
         if not self.enabled or self.speed <= 0.0:
             return np.zeros(3)
         u = self.mean_speed(p)
         return u * ((1.0 + g[0]) * self.axis + g[1] * self.e1 + g[2] * self.e2)
 
+    def _unsteady_velocity(self, p: np.ndarray, g: np.ndarray) -> np.ndarray:
+        m = self.meander.step()
+        k = 1.0 + float(self.pulsation.step()[0])
+        if not self.enabled or self.speed <= 0.0:
+            return np.zeros(3)
+        axis = _unit(self.axis + m[0] * self.e1 + m[1] * self.e2)
+        u = max(k, 0.0) * self.mean_speed(p, axis)
+        return u * ((1.0 + g[0]) * axis + g[1] * self.e1 + g[2] * self.e2)
+
 
 class WindField:
     """Steady wind plus fans; `drag` gives the force on the airframe from the relative airflow."""
 
-    def __init__(self, cfg: WindConfig, rng: np.random.Generator, dt: float) -> None:
+    def __init__(self, cfg: WindConfig, rng: np.random.Generator, dt: float,
+                 unsteady: tuple[RealismConfig, np.random.Generator] | None = None) -> None:
         self.cfg = cfg
         self.steady = np.asarray(cfg.steady, float)
         self.fans = [Fan(f, np.random.default_rng(rng.integers(2**63)), dt) for f in cfg.fans]
+        if unsteady is not None:     # the realism profile's fans: from their own generator
+            realism, urng = unsteady
+            for fan in self.fans:
+                fan.make_unsteady(realism, np.random.default_rng(urng.integers(2**63)), dt)
         self.k_xy = 0.5 * cfg.air_density * cfg.drag_area_xy
         self.k_z = 0.5 * cfg.air_density * cfg.drag_area_z
         self.last_wind = np.zeros(3)

@@ -22,6 +22,7 @@ from amc.sim.autopilot import GRAVITY, Autopilot, NominalVehicle
 from amc.sim.config import LabConfig, RotorNoiseConfig, SensorConfig
 from amc.sim.disturbances import GainSchedule, WindField
 from amc.sim.noise import ColouredNoise
+from amc.sim.realism import Realism
 from amc.sim.sensors import Readings, SensorSuite
 from amc.sim.servo import ServoBus
 
@@ -172,7 +173,14 @@ class Lab:
         rn = cfg.rotor_noise
         self.rotor_noise = ColouredNoise(rng_rotors, 4, rn.relative_std * hover_each if rn.enabled else 0.0,
                                          rn.corner_hz, self.dt)
-        self.wind = WindField(cfg.wind, rng_wind, self.dt)
+        # the realism profile draws from a fifth child of the seed: the ideal lab's streams stay as they were
+        self.realism: Realism | None = None
+        if cfg.realism.active():
+            act = idx.act_servos
+            self.realism = Realism(cfg.realism, root.spawn(1)[0], self.dt, hover_each,
+                                   kp=m.actuator_gainprm[act, 0].copy(), kv=-m.actuator_biasprm[act, 2].copy())
+        fans = self.realism.fan_rng if self.realism is not None else None
+        self.wind = WindField(cfg.wind, rng_wind, self.dt, None if fans is None else (cfg.realism, fans))
         self.schedule = GainSchedule(cfg.gain_schedule)
         self.gain_phase = -1
         self.servos = ServoBus(cfg.servo, np.array(cfg.q0, float), self.dt)
@@ -291,8 +299,13 @@ class Lab:
         self.autopilot.set_gain_scale(translational, rotational)
 
     def _measure(self) -> Readings:
-        return self.sensors.sample(self.t, self._uav_pos, self._uav_quat, self._gyro, self._accel, self._q, self._qd,
-                                   self._gripper_fast())
+        rl = self.realism
+        if rl is None:
+            return self.sensors.sample(self.t, self._uav_pos, self._uav_quat, self._gyro, self._accel, self._q,
+                                       self._qd, self._gripper_fast())
+        gyro, accel, q = rl.vibrate(self._gyro, self._accel, self._q)
+        r = self.sensors.sample(self.t, self._uav_pos, self._uav_quat, gyro, accel, q, self._qd, self._gripper_fast())
+        return rl.observe(r)
 
     def step(self, q_cmd: np.ndarray, gripper_cmd: float = 0.02) -> Readings:
         """Advance one control tick.
@@ -311,14 +324,28 @@ class Lab:
                 self.gain_phase = k
                 self.autopilot.set_gain_scale(ts, rs)
         r = self.readings
-        thrust = self.autopilot.tick(tuple(r.mocap_pos.tolist()), r.roll, r.pitch, r.mocap_yaw, tuple(r.gyro.tolist()))
+        rl = self.realism
+        if rl is None:
+            thrust = self.autopilot.tick(tuple(r.mocap_pos.tolist()), r.roll, r.pitch, r.mocap_yaw,
+                                         tuple(r.gyro.tolist()))
+        else:
+            roll, pitch, rates = rl.autopilot_view(r.roll, r.pitch, tuple(r.gyro.tolist()))
+            thrust = self.autopilot.tick(tuple(r.mocap_pos.tolist()), roll, pitch, r.mocap_yaw, rates)
         cmd = self.rotor_thrust_cmd
         cmd[:] = thrust
         # noisy thrust, clamped to [0, rotor_max], straight into MjData.ctrl
         # (np.minimum/np.maximum: np.clip's wrapper costs more)
         noisy = np.add(cmd, self.rotor_noise.step(), out=self._ctrl_rotors)
+        if rl is not None and rl.thrust is not None:
+            noisy += rl.rotor_noise()
         np.minimum(np.maximum(noisy, 0.0, out=noisy), idx.rotor_max, out=noisy)
-        self.servos.step(q_cmd, self._q, out=self._ctrl_servos)
+        if rl is None or rl.gearing is None:
+            self.servos.step(q_cmd, self._q, out=self._ctrl_servos)
+        else:
+            self.servos.step(rl.gearing.command(q_cmd), self._q, out=self._ctrl_servos)
+            rl.gearing.actuate(self._ctrl_servos, self._q, self._qd)
+        if rl is not None:
+            rl.after_rotors(self._ctrl_rotors)
         half = 0.5 * min(max(float(gripper_cmd), 0.0), 0.05)
         self._ctrl_fingers[:] = half
         # aerodynamic drag of the airframe from the local wind

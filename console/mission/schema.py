@@ -16,6 +16,7 @@ Layout of a mission file (every table and key optional unless marked):
     [predictor]   name, [predictor.params]
     [metrics]     start, end       # metrics window [s]
     [autopilot] [sensors] [rotor_noise] [wind] [[wind.fans]] [[gain_schedule]] [servo]
+    [lab]         realism = "ideal" | "paper", off = [mechanisms], the paper profile's magnitudes
     [supervisor]  enabled = true, the safe envelope and the hold (amc.control.supervisor)
 """
 
@@ -47,6 +48,7 @@ from amc.sim.config import (
     AutopilotGains,
     GainPhase,
     LabConfig,
+    RealismConfig,
     RotorNoiseConfig,
     SensorConfig,
     ServoConfig,
@@ -147,6 +149,8 @@ class Mission:
     """MJCF scene the sim loads: a file name in assets/ (e.g. lab_peg.xml for the peg-in-hole task)."""
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     """The failsafe's envelope and hold; `enabled = false` flies unsupervised (experiments)."""
+    lab: RealismConfig = field(default_factory=RealismConfig)
+    """The lab's realism profile: `realism = "paper"` adds a real lab's imperfections (sim/realism.py)."""
     envelope: bool = True
     """Refuse operator settings outside the flight envelope (console/mission/envelope.py, the
     README's "Flight envelope"); false flies beyond it on purpose (experiments on the instability)."""
@@ -166,6 +170,7 @@ class Mission:
             hover=self.hover, yaw=self.yaw, q0=tuple(float(v) for v in q0), seed=self.seed,
             autopilot=self.autopilot, sensors=self.sensors, rotor_noise=self.rotor_noise, wind=self.wind,
             gain_schedule=self.gain_schedule, servo=self.servo, nominal_mass_error=self.nominal_mass_error,
+            realism=self.lab,
         )
 
 

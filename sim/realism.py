@@ -1,0 +1,263 @@
+"""The `paper` realism profile: the imperfections of a real lab that the `ideal` lab leaves out
+(README "Realism profile" has each magnitude and its source).
+
+Each mechanism is physical, seeded from its own generator, switchable (`lab.off`) and knows
+nothing of the controller or the reference:
+
+- `mocap_link`: OptiTrack frames at `mocap_rate`, each reaching the companion computer and the
+  autopilot `mocap_latency` plus an exponential jitter after its capture (camera exposure,
+  Motive's solve, the ground station's WiFi link); a frame is lost with `mocap_drop`, and a frame
+  overtaken by a newer one is stale and ignored. Between frames the last pose is held.
+- `estimator_delay`: the autopilot sees the IMU board's roll, pitch and body rates
+  `estimator_delay` late (the STM32F4's filter and the UART to the STM32F7).
+- `vibration`: rotor-rate harmonics (1P imbalance, 2P blade passage of the two-blade props) at each
+  rotor's own speed, from its thrust by the propeller law T = C_T rho n^2 D^4, added to the gyro, the
+  accelerometer and the joint encoders' readings through a per-run random mount coupling.
+- `backlash`: the XM430's gear play: no restoring torque while the joint sits within +-backlash/2
+  of where the motor drives it; and its command deadband: Goal Position is an integer count.
+- `current_limit`: the XM430's torque-speed line: torque available falls from the stall torque at
+  rest to 0 at the no-load speed, and the current limit caps it.
+- `thrust_spectrum`: a broadband per-rotor thrust noise at the ESC/motor bandwidth on top of the
+  slow (recirculation) noise of `rotor_noise`.
+- `fan_unsteadiness`: the fans' jets meander (their axes wander) and their speed pulsates slowly.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import replace
+
+import numpy as np
+
+from amc.sim.config import RealismConfig
+from amc.sim.noise import ColouredNoise
+from amc.sim.servo import COUNTS_PER_RAD
+
+__all__ = ["Realism", "MocapLink", "Vibration", "ServoGearing", "rotor_rate_hz"]
+
+PROP_DIAMETER = 0.3048
+"""Propeller diameter [m] (12 inch, paper's Sunnysky 3510-class motors with 12" props)."""
+PROP_CT = 0.11
+"""Static thrust coefficient C_T of a 12x4.5 two-blade propeller [-] (UIUC propeller database range
+0.10-0.12)."""
+AIR_DENSITY = 1.2
+
+
+def rotor_rate_hz(thrust: np.ndarray) -> np.ndarray:
+    """Rotor speed [rev/s] giving `thrust` [N] by T = C_T rho n^2 D^4, shape of thrust."""
+    return np.sqrt(np.maximum(thrust, 0.0) / (PROP_CT * AIR_DENSITY * PROP_DIAMETER ** 4))
+
+
+class MocapLink:
+    """Motion-capture frames between the cameras and the vehicle: sample-and-hold at the frame
+    rate, latency + jitter, lost frames.
+
+    Args:
+        cfg: the profile's magnitudes.
+        rng: this mechanism's generator.
+        dt: control tick [s].
+    """
+
+    def __init__(self, cfg: RealismConfig, rng: np.random.Generator, dt: float) -> None:
+        self.period = 1.0 / cfg.mocap_rate
+        self.latency = cfg.mocap_latency
+        self.jitter = cfg.mocap_jitter
+        self.drop = cfg.mocap_drop
+        self.rng = rng
+        self.dt = dt
+        self._next_capture = 0.0
+        self._pending: deque[tuple[float, float, tuple[np.ndarray, np.ndarray, float]]] = deque()
+        self._held: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._held_capture = -math.inf
+        self.frames = 0
+        """Frames captured so far [-]."""
+        self.dropped = 0
+        """Frames lost so far [-]."""
+
+    def _delay(self) -> float:
+        return self.latency + (self.rng.exponential(self.jitter) if self.jitter > 0 else 0.0)
+
+    def pass_through(self, t: float, pos: np.ndarray, quat: np.ndarray, yaw: float
+                     ) -> tuple[np.ndarray, np.ndarray, float]:
+        """The pose the vehicle has at tick time t [s] given the cameras' current (noisy) pose."""
+        if self._held is None:
+            # on the ground before take-off the link has been streaming: start from the current pose
+            self._held = (pos.copy(), quat.copy(), yaw)
+            self._held_capture = t
+        while t + 1e-12 >= self._next_capture:
+            cap = self._next_capture
+            self._next_capture += self.period
+            self.frames += 1
+            lost = self.drop > 0 and self.rng.random() < self.drop
+            delay = self._delay()
+            if lost:
+                self.dropped += 1
+                continue
+            self._pending.append((cap + delay, cap, (pos.copy(), quat.copy(), yaw)))
+        if self._pending:
+            keep: deque = deque()
+            for arrival, cap, frame in self._pending:
+                if arrival <= t + 1e-12:
+                    if cap > self._held_capture:     # an older frame that arrives late is stale
+                        self._held, self._held_capture = frame, cap
+                else:
+                    keep.append((arrival, cap, frame))
+            self._pending = keep
+        return self._held
+
+
+class Vibration:
+    """Rotor-rate harmonics seen by the IMU and the joint encoders.
+
+    Args:
+        cfg: the profile's magnitudes (RMS per axis of the sum over rotors and harmonics).
+        rng: this mechanism's generator (phases and mount couplings, drawn once).
+        dt: control tick [s].
+    """
+
+    HARMONICS = (1, 2)
+    """1P (rotor imbalance) and 2P (blade passage of a two-blade propeller)."""
+
+    def __init__(self, cfg: RealismConfig, rng: np.random.Generator, dt: float) -> None:
+        self.dt = dt
+        nh = len(self.HARMONICS)
+        # each (rotor, harmonic) sinusoid reaches each channel with a N(0, 1) coupling; the sum of
+        # 4 * nh of them with amplitude a has an expected mean square 4 nh a^2 / 2
+        a = math.sqrt(2.0 / (4 * nh))
+        self.coupling = {
+            "gyro": rng.standard_normal((4, nh, 3)) * a * cfg.vibration_gyro,
+            "accel": rng.standard_normal((4, nh, 3)) * a * cfg.vibration_accel,
+            "joints": rng.standard_normal((4, nh, 4)) * a * cfg.vibration_joint,
+        }
+        self.phase = rng.uniform(0.0, 2.0 * math.pi, 4)
+        """Rotor angles [rad], shape (4,)."""
+        self.offset = rng.uniform(0.0, 2.0 * math.pi, (4, nh))
+        self._h = np.array(self.HARMONICS, float)
+
+    def advance(self, thrust: np.ndarray) -> None:
+        """Turn the rotors one tick at the speeds their thrusts [N], shape (4,), give."""
+        self.phase = (self.phase + 2.0 * math.pi * rotor_rate_hz(thrust) * self.dt) % (2.0 * math.pi)
+
+    def _waves(self) -> np.ndarray:
+        return np.sin(self.phase[:, None] * self._h[None, :] + self.offset)   # (4, nh)
+
+    def sample(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(gyro [rad/s], accelerometer [m/s^2], joint angle [rad]) vibration now, shapes (3,), (3,), (4,)."""
+        w = self._waves()
+        c = self.coupling
+        return (np.einsum("rh,rhk->k", w, c["gyro"]), np.einsum("rh,rhk->k", w, c["accel"]),
+                np.einsum("rh,rhk->k", w, c["joints"]))
+
+
+class ServoGearing:
+    """The XM430's gearbox and motor between the servo bus and MuJoCo's position actuators:
+    backlash (a dead zone of the position spring), the Goal Position's integer counts, and the
+    torque-speed line with the current limit.
+
+    Args:
+        cfg: the profile's magnitudes.
+        kp, kv: the position actuators' gains [N.m/rad], [N.m s/rad], shape (4,).
+        backlash, current_limit: which of the two mechanisms act.
+    """
+
+    def __init__(self, cfg: RealismConfig, kp: np.ndarray, kv: np.ndarray, backlash: bool, current_limit: bool) -> None:
+        self.half_play = 0.5 * cfg.backlash if backlash else 0.0
+        self.quantise = backlash
+        self.kp = np.asarray(kp, float)
+        self.kv = np.asarray(kv, float)
+        self.limit = current_limit
+        torque_at_limit = cfg.torque_constant * cfg.current_limit
+        self.stall = min(cfg.stall_torque, torque_at_limit)
+        self.no_load = cfg.no_load_speed
+
+    def command(self, q_cmd: np.ndarray) -> np.ndarray:
+        """The command as the bus carries it: integer Goal Position counts [rad]."""
+        if not self.quantise:
+            return q_cmd
+        return np.rint(q_cmd * COUNTS_PER_RAD) / COUNTS_PER_RAD
+
+    def torque_limit(self, qd: np.ndarray) -> np.ndarray:
+        """Largest torque [N.m] at joint speed qd [rad/s] (torque-speed line, capped), shape (4,)."""
+        return self.stall * np.clip(1.0 - np.abs(qd) / self.no_load, 0.0, 1.0)
+
+    def actuate(self, target: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Rewrite the actuator targets [rad] (in place) so that MuJoCo's position servo,
+        kp (target - q) - kv qd, gives the torque the real gearbox and motor would."""
+        err = target - q
+        if self.half_play > 0.0:
+            hp = self.half_play
+            err = np.where(err > hp, err - hp, np.where(err < -hp, err + hp, 0.0))
+        if self.limit:
+            tau = self.kp * err - self.kv * qd
+            lim = self.torque_limit(qd)
+            # the motor can brake (drive against the motion) up to the stall torque
+            lo = np.where(qd > 0.0, -self.stall, -lim)
+            hi = np.where(qd < 0.0, self.stall, lim)
+            tau = np.minimum(np.maximum(tau, lo), hi)
+            err = (tau + self.kv * qd) / self.kp
+        target[:] = q + err
+        return target
+
+
+class Realism:
+    """Every mechanism of the `paper` profile for one run (none for `ideal`: the lab holds None).
+
+    Args:
+        cfg: the profile and its magnitudes.
+        seed_seq: a seed sequence of its own (the ideal lab's generators never see it).
+        dt: control tick [s].
+        hover_thrust: hover thrust per rotor [N].
+        kp, kv: the servo actuators' gains, shape (4,).
+    """
+
+    def __init__(self, cfg: RealismConfig, seed_seq: np.random.SeedSequence, dt: float, hover_thrust: float,
+                 kp: np.ndarray, kv: np.ndarray) -> None:
+        self.cfg = cfg
+        on = cfg.active()
+        self.on = on
+        rngs = [np.random.default_rng(s) for s in seed_seq.spawn(5)]
+        self.mocap = MocapLink(cfg, rngs[0], dt) if "mocap_link" in on else None
+        self.vibration = Vibration(cfg, rngs[1], dt) if "vibration" in on else None
+        self.gearing = (ServoGearing(cfg, kp, kv, "backlash" in on, "current_limit" in on)
+                        if {"backlash", "current_limit"} & on else None)
+        self.thrust = (ColouredNoise(rngs[2], 4, cfg.thrust_noise * hover_thrust, cfg.thrust_noise_hz, dt)
+                       if "thrust_spectrum" in on else None)
+        self.fan_rng = rngs[3] if "fan_unsteadiness" in on else None
+        n = round(cfg.estimator_delay / dt) if "estimator_delay" in on else 0
+        self._est: deque | None = deque(maxlen=n + 1) if n > 0 else None
+
+    # ---------------------------------------------------------------- sensors
+    def vibrate(self, gyro: np.ndarray, accel: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The true rates [rad/s], specific force [m/s^2] and joint angles [rad] plus the vibration
+        the sensors pick up (the inputs themselves when vibration is off)."""
+        if self.vibration is None:
+            return gyro, accel, q
+        g, a, j = self.vibration.sample()
+        return gyro + g, accel + a, q + j
+
+    def observe(self, r):  # noqa: ANN001, ANN201 - sim.sensors.Readings in and out
+        """The readings as the companion computer gets them (the mocap link applied)."""
+        if self.mocap is None:
+            return r
+        pos, quat, yaw = self.mocap.pass_through(r.t, r.mocap_pos, r.mocap_quat, r.mocap_yaw)
+        return replace(r, mocap_pos=pos, mocap_quat=quat, mocap_yaw=yaw)
+
+    def autopilot_view(self, roll: float, pitch: float, gyro: tuple[float, float, float]
+                       ) -> tuple[float, float, tuple[float, float, float]]:
+        """What the autopilot sees of the IMU board's roll, pitch [rad] and rates [rad/s]: the
+        sample `estimator_delay` old."""
+        if self._est is None:
+            return roll, pitch, gyro
+        self._est.append((roll, pitch, gyro))
+        return self._est[0]
+
+    # ---------------------------------------------------------------- actuators
+    def rotor_noise(self) -> np.ndarray | None:
+        """This tick's broadband thrust noise [N], shape (4,), or None."""
+        return None if self.thrust is None else self.thrust.step()
+
+    def after_rotors(self, thrust: np.ndarray) -> None:
+        """The rotors turned one tick at these thrusts [N]."""
+        if self.vibration is not None:
+            self.vibration.advance(thrust)
