@@ -1,0 +1,230 @@
+"""The realism profile (sim/realism.py): each mechanism does what its magnitude says and nothing
+else, `paper` with every mechanism off is the ideal lab bit for bit, and the profile is validated."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from amc.sim.config import REALISM_MECHANISMS, FanConfig, LabConfig, RealismConfig, SimConfigError, WindConfig
+from amc.sim.disturbances import WindField
+from amc.sim.lab import Lab
+from amc.sim.realism import MocapLink, Realism, ServoGearing, Vibration, rotor_rate_hz
+from amc.sim.servo import COUNTS_PER_RAD
+
+DT = 0.002
+
+
+def only(mechanism: str, **magnitudes: float) -> RealismConfig:
+    """The paper profile with one mechanism on."""
+    return RealismConfig(realism="paper", off=tuple(m for m in REALISM_MECHANISMS if m != mechanism), **magnitudes)
+
+
+def fly(realism: RealismConfig, ticks: int, seed: int = 3, states: list | None = None) -> tuple[Lab, list]:
+    lab = Lab(LabConfig(seed=seed, realism=realism))
+    q0 = lab.q.copy()
+    out = [lab.readings]
+    if states is not None:
+        states.append(lab.data.qpos.copy())
+    for _ in range(ticks):
+        out.append(lab.step(q0))
+        if states is not None:
+            states.append(lab.data.qpos.copy())
+    return lab, out
+
+
+# ---------------------------------------------------------------------------- profile and seeds
+def test_validation_names_the_field():
+    with pytest.raises(SimConfigError, match="lab.realism"):
+        RealismConfig(realism="lab")
+    with pytest.raises(SimConfigError, match="lab.off"):
+        RealismConfig(realism="paper", off=("vibrations",))
+    with pytest.raises(SimConfigError, match=r"lab.mocap_latency .*\[0, 0.1\]"):
+        RealismConfig(mocap_latency=0.5)
+    assert RealismConfig().active() == frozenset()
+    assert RealismConfig(realism="paper", off=("backlash",)).active() == frozenset(REALISM_MECHANISMS) - {"backlash"}
+
+
+def test_paper_with_every_mechanism_off_is_the_ideal_lab_bit_for_bit():
+    ideal, ri = fly(RealismConfig(), 300)
+    none, rn = fly(RealismConfig(realism="paper", off=REALISM_MECHANISMS), 300)
+    assert none.realism is None
+    np.testing.assert_array_equal(ideal.data.qpos, none.data.qpos)
+    for a, b in zip(ri, rn):
+        np.testing.assert_array_equal(a.mocap_pos, b.mocap_pos)
+        np.testing.assert_array_equal(a.gyro, b.gyro)
+
+
+def test_realism_does_not_draw_from_the_ideal_streams():
+    """The sensors', rotors' and wind's generators give the same numbers with the profile on."""
+    ideal = Lab(LabConfig(seed=5))
+    paper = Lab(LabConfig(seed=5, realism=RealismConfig(realism="paper")))
+    np.testing.assert_array_equal(ideal.sensors.gyro_bias, paper.sensors.gyro_bias)
+    np.testing.assert_array_equal(ideal.rotor_noise.step(), paper.rotor_noise.step())
+    np.testing.assert_array_equal(ideal.sensors.rng.random(4), paper.sensors.rng.random(4))
+
+
+@pytest.mark.parametrize("mechanism, changed", [
+    ("mocap_link", {"mocap_pos", "mocap_quat", "mocap_yaw"}),
+    ("vibration", {"gyro", "accel", "q", "roll", "pitch"}),
+])
+def test_a_sensor_mechanism_changes_only_its_readings(mechanism, changed):
+    """While the true state is still the same in both labs (before the autopilot's feedback carries
+    the corrupted readings into the physics), a sensor mechanism changes only the readings it corrupts."""
+    si: list = []
+    sm: list = []
+    _, ri = fly(RealismConfig(), 6, states=si)
+    _, rm = fly(only(mechanism), 6, states=sm)
+    fields = ("mocap_pos", "mocap_quat", "mocap_yaw", "roll", "pitch", "gyro", "accel", "q", "qd", "gripper")
+    seen = set()
+    same_state = [k for k in range(7) if np.array_equal(si[k], sm[k])]
+    assert same_state
+    for k in same_state:
+        for f in fields:
+            if not np.array_equal(np.asarray(getattr(ri[k], f)), np.asarray(getattr(rm[k], f))):
+                seen.add(f)
+    assert seen and seen <= changed, seen
+
+
+# ---------------------------------------------------------------------------- mocap link
+def test_mocap_link_delays_by_the_configured_latency():
+    cfg = RealismConfig(realism="paper", mocap_rate=500.0, mocap_latency=0.010, mocap_jitter=0.0, mocap_drop=0.0)
+    link = MocapLink(cfg, np.random.default_rng(0), DT)
+    q = np.array([1.0, 0, 0, 0])
+    got = [link.pass_through(k * DT, np.array([k * DT, 0, 0]), q, 0.0)[0][0] for k in range(200)]
+    ages = [k * DT - g for k, g in enumerate(got)][10:]
+    np.testing.assert_allclose(ages, 0.010, atol=1e-9)
+
+
+def test_mocap_link_frames_jitter_and_drops():
+    cfg = RealismConfig(realism="paper", mocap_rate=120.0, mocap_latency=0.008, mocap_jitter=0.003, mocap_drop=0.1)
+    link = MocapLink(cfg, np.random.default_rng(1), DT)
+    q = np.array([1.0, 0, 0, 0])
+    n = 20000
+    ages = np.array([k * DT - link.pass_through(k * DT, np.array([k * DT, 0, 0]), q, 0.0)[0][0] for k in range(n)])[50:]
+    assert link.dropped / link.frames == pytest.approx(0.1, abs=0.02)
+    assert ages.min() >= 0.008 - 1e-9                      # never fresher than the latency
+    # sample-and-hold at 120 Hz: the age runs up to a frame period past the latency (plus jitter, drops)
+    assert ages.mean() == pytest.approx(0.008 + 0.5 / 120.0 + 0.003 + 0.1 / 120.0, abs=0.0015)
+    steady = RealismConfig(realism="paper", mocap_rate=120.0, mocap_latency=0.008, mocap_jitter=0.0, mocap_drop=0.0)
+    link0 = MocapLink(steady, np.random.default_rng(1), DT)
+    ages0 = np.array([k * DT - link0.pass_through(k * DT, np.array([k * DT, 0, 0]), q, 0.0)[0][0] for k in range(n)])
+    assert ages0[50:].max() <= 0.008 + 1 / 120.0 + DT + 1e-9   # without jitter: a plain staircase
+    assert ages.max() > ages0.max() + 0.01                      # jitter and drops age some frames more
+
+
+# ---------------------------------------------------------------------------- estimator delay
+def test_estimator_delay_gives_the_autopilot_an_old_sample():
+    rl = Realism(only("estimator_delay", estimator_delay=0.006), np.random.SeedSequence(0), DT, 5.0,
+                 np.full(4, 12.0), np.full(4, 0.35))
+    seen = [rl.autopilot_view(0.01 * k, -0.01 * k, (k, 0.0, 0.0))[2][0] for k in range(20)]
+    assert seen[10:] == list(range(7, 17))                  # 6 ms = 3 ticks
+
+
+# ---------------------------------------------------------------------------- servo gearing
+def test_backlash_is_a_dead_zone_of_the_configured_width():
+    b = math.radians(0.25)
+    g = ServoGearing(RealismConfig(realism="paper", backlash=b), np.full(4, 12.0), np.full(4, 0.35),
+                     backlash=True, current_limit=False)
+    q = np.zeros(4)
+    for err in (0.0, 0.3 * b, -0.49 * b, 0.49 * b):
+        t = g.actuate(np.full(4, err), q, np.zeros(4))
+        np.testing.assert_array_equal(t, q)                 # inside the play: no spring torque
+    t = g.actuate(np.full(4, b), q, np.zeros(4))
+    np.testing.assert_allclose(t, 0.5 * b)                 # beyond it: the spring acts on the rest
+    t = g.actuate(np.full(4, -2 * b), q, np.zeros(4))
+    np.testing.assert_allclose(t, -1.5 * b)
+    cmd = g.command(np.array([0.1, -0.2, 0.3, 1e-4]))
+    np.testing.assert_allclose(cmd * COUNTS_PER_RAD, np.rint(cmd * COUNTS_PER_RAD), atol=1e-9)
+    assert cmd[3] == 0.0                                    # under half a count: the goal does not move
+
+
+def test_backlash_in_the_lab_lets_a_joint_sit_anywhere_in_the_play():
+    """Pushed by the wrist's own weight, a joint held at its target sags by half the play more than
+    without backlash (the integrator off, to see the spring alone)."""
+    from amc.sim.config import ServoConfig
+
+    def sag(realism):
+        lab = Lab(LabConfig(seed=0, q0=(0.0, 0.6, -0.4, 0.0), servo=ServoConfig(integral_rate=0.0), realism=realism))
+        q0 = np.array(lab.cfg.q0)
+        for _ in range(400):
+            lab.step(q0)
+        return lab.q - q0
+    b = math.radians(2.0)   # wide, to stand out of the flight's own motion
+    extra = sag(only("backlash", backlash=b)) - sag(only("current_limit", stall_torque=20.0))
+    assert abs(abs(extra[1]) - b / 2) < 0.3 * b / 2, extra
+
+
+def test_current_limit_follows_the_torque_speed_line():
+    cfg = RealismConfig(realism="paper")
+    g = ServoGearing(cfg, np.full(4, 12.0), np.full(4, 0.35), backlash=False, current_limit=True)
+    lim = g.torque_limit(np.array([0.0, 0.5 * cfg.no_load_speed, cfg.no_load_speed, 2 * cfg.no_load_speed]))
+    np.testing.assert_allclose(lim, [4.1, 2.05, 0.0, 0.0])
+    q, qd = np.zeros(4), np.array([0.0, 1.0, -1.0, 0.0])
+    t = g.actuate(np.array([10.0, 10.0, 10.0, 0.1]), q, qd)
+    tau = 12.0 * (t - q) - 0.35 * qd
+    np.testing.assert_allclose(tau[:3], [4.1, 4.1 * (1 - 1.0 / cfg.no_load_speed), 4.1])   # braking: stall
+    assert tau[3] == pytest.approx(1.2)                     # under the limit: untouched
+    low = ServoGearing(RealismConfig(realism="paper", current_limit=1.0), np.full(4, 12.0), np.full(4, 0.35),
+                       backlash=False, current_limit=True)
+    assert low.stall == pytest.approx(4.1 / 2.3)            # the current limit caps the stall torque
+
+
+# ---------------------------------------------------------------------------- vibration
+def test_vibration_appears_at_the_rotor_harmonics_in_the_imu_spectrum():
+    _, ri = fly(RealismConfig(), 1000)
+    lab, rv = fly(only("vibration"), 1000)
+    rates = rotor_rate_hz(lab.rotor_thrust_cmd)             # each rotor turns at its own speed
+    lo, hi = float(rates.min()) - 4.0, float(rates.max()) + 4.0
+    freqs = np.fft.rfftfreq(800, DT)
+
+    def spectrum(rs):
+        g = np.array([r.gyro for r in rs[201:]])
+        return np.abs(np.fft.rfft(g - g.mean(0), axis=0)).sum(1)
+    sv, si = spectrum(rv), spectrum(ri)
+    high = freqs > 20.0                                     # above the flight's own motion
+    top = freqs[high][np.argsort(sv[high])[-4:]]
+    assert all(lo <= p <= hi or 2 * lo <= p <= 2 * hi for p in top), (rates, top)
+    for k in (1, 2):
+        band = (freqs >= k * lo) & (freqs <= k * hi)
+        assert sv[band].max() > 10 * si[band].max()         # the ideal IMU has no such line
+
+
+def test_vibration_rms_matches_its_magnitude():
+    cfg = RealismConfig(realism="paper", vibration_accel=3.0)
+    rms = []
+    for seed in range(40):
+        v = Vibration(cfg, np.random.default_rng(seed), DT)
+        a = []
+        for _ in range(300):
+            v.advance(np.array([5.0, 5.2, 4.9, 5.1]))
+            a.append(v.sample()[1])
+        rms.append(np.mean(np.square(a)))
+    assert math.sqrt(np.mean(rms)) == pytest.approx(3.0, rel=0.2)
+
+
+# ---------------------------------------------------------------------------- rotors and fans
+def test_thrust_spectrum_adds_broadband_noise_of_its_level():
+    rl = Realism(only("thrust_spectrum", thrust_noise=0.03, thrust_noise_hz=8.0), np.random.SeedSequence(2), DT, 5.0,
+                 np.full(4, 12.0), np.full(4, 0.35))
+    x = np.array([rl.rotor_noise() for _ in range(20000)])
+    assert x.std() == pytest.approx(0.03 * 5.0, rel=0.15)
+    lag = round(1.0 / (2 * math.pi * 8.0) / DT)            # one time constant: correlation 1/e
+    c = np.mean([np.corrcoef(x[:-lag, i], x[lag:, i])[0, 1] for i in range(4)])
+    assert c == pytest.approx(math.exp(-1.0), abs=0.1)
+
+
+def test_fan_unsteadiness_wanders_the_jet_and_keeps_the_gusts():
+    wind = WindConfig(fans=(FanConfig(position=(0.0, -1.0, 1.0), turbulence=0.0),))
+    steady = WindField(wind, np.random.default_rng(0), DT)
+    cfg = RealismConfig(realism="paper", fan_meander=0.1, fan_pulsation=0.0)
+    wandering = WindField(wind, np.random.default_rng(0), DT, (cfg, np.random.default_rng(9)))
+    p = np.array([0.0, 0.0, 1.0])
+    ws = np.array([steady.wind_at(p) for _ in range(5000)])
+    ww = np.array([wandering.wind_at(p) for _ in range(5000)])
+    assert np.ptp(ws, axis=0).max() < 1e-9                 # no turbulence: the plain jet is steady
+    angle = np.arctan2(ww[:, 2], ww[:, 1])                  # the jet's tilt seen in the y-z plane
+    assert 0.03 < angle.std() < 0.2
+    np.testing.assert_array_equal(steady.fans[0].gusts.value, wandering.fans[0].gusts.value)
