@@ -11,7 +11,7 @@
     amc replay SESSION [--port P]     play a recorded session (viser's player on 127.0.0.1)
     amc report SESSION [--out DIR]    plots (PNG) and summary.md of a recorded session
     amc train [--stage-seconds S] [--seed N] [--out DIR]   fit the ESN/AR predictor (paper IV-A)
-    amc experiments [table3..table7|all] [--quick] [--out DIR] [--seeds N]   tables + figures
+    amc experiments [table3..table7|all] [--quick] [--out DIR] [--seeds N] [--realism P]   tables + figures
     amc recording repair SESSION      give a recording cut short by a kill its MCAP summary back
     amc mission schema|docs [--out DIR]   the mission file's JSON Schema, its field list
 
@@ -511,7 +511,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_experiments(args: argparse.Namespace) -> int:
     from amc.console.studies.experiments import main_experiments
 
-    return main_experiments(args.which, quick=args.quick, out=args.out, seeds=args.seeds)
+    return main_experiments(args.which, quick=args.quick, out=args.out, seeds=args.seeds, realism=args.realism)
 
 
 def _controllers() -> str:
@@ -720,6 +720,8 @@ def _add_experiments_parser(sub: Any) -> None:
     ex.add_argument("--out", metavar="DIR", help="output folder: tables (Markdown, CSV), figures, experiments.md, "
                                                  "results.json (default runs/experiments or runs/experiments-quick)")
     ex.add_argument("--seeds", type=int, help="seeds per Table VI/VII cell (default 3; --quick: 2)")
+    ex.add_argument("--realism", choices=["ideal", "paper"], default="ideal",
+                    help="the lab's realism profile of the Table VI/VII flights (lab.realism; default ideal)")
     ex.set_defaults(func=_cmd_experiments)
 
 

@@ -117,6 +117,8 @@ class Status:
     """Why the run ended, if it was aborted."""
     arm_held: bool = False
     """The supervisor holds the arm (the operator may resume it)."""
+    realism: str = "ideal"
+    """The lab's realism profile that is flying (`lab.realism`: 'ideal' or 'paper')."""
 
 
 @dataclass(frozen=True)
@@ -277,7 +279,7 @@ def make_status(r: Any, m: Mission, state: str, reason: str, rtf: float, missed_
         uav_stats=uav_stats, qp_status=str(getattr(ctrl, "last_status", "-")),
         solve_us=float(getattr(ctrl, "last_solve_us", math.nan)), pred_err_mm=pred_err,
         controller=r.controller_name, predictor=r.predictor_name, reason=reason,
-        arm_held=getattr(getattr(r, "supervisor", None), "mode", "fly") == "hold",
+        arm_held=getattr(getattr(r, "supervisor", None), "mode", "fly") == "hold", realism=m.lab.realism,
     )
 
 def solve_ring(dt: float) -> np.ndarray:

@@ -117,7 +117,8 @@ def _experiments_head(res: _Results, which: list[str], cfg: ExperimentConfig, wa
         "# Paper tables regenerated in simulation",
         "",
         f"`amc experiments {' '.join(which) if len(which) < len(TABLES) else 'all'}"
-        f"{' --quick' if cfg.mode == 'quick' else ''} --seeds {len(cfg.seeds)}`: {cfg.describe()}.",
+        f"{' --quick' if cfg.mode == 'quick' else ''} --seeds {len(cfg.seeds)}"
+        f"{'' if cfg.realism == 'ideal' else ' --realism ' + cfg.realism}`: {cfg.describe()}.",
         f"Wall time {wall:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in data['timings_s'].items() if k != 'total')}).",
         *extra,
         "",
@@ -161,7 +162,8 @@ def run_experiments(which: Sequence[str], cfg: ExperimentConfig, out: Path | str
     return res.data
 
 
-def main_experiments(which: str = "all", quick: bool = False, out: str | None = None, seeds: int | None = None) -> int:
+def main_experiments(which: str = "all", quick: bool = False, out: str | None = None, seeds: int | None = None,
+                     realism: str = "ideal") -> int:
     """`amc experiments`: returns the exit status (0, or 2 for an invalid option)."""
     if which != "all" and which not in TABLES:
         print(f"amc: error: experiments {which!r}: must be one of {', '.join(TABLES)}, all", file=sys.stderr)
@@ -169,9 +171,10 @@ def main_experiments(which: str = "all", quick: bool = False, out: str | None = 
     if seeds is not None and not 1 <= seeds <= 50:
         print(f"amc: error: --seeds = {seeds!r}: must be an integer in [1, 50]", file=sys.stderr)
         return 2
-    cfg = quick_config(seeds) if quick else full_config(seeds)
+    cfg = replace(quick_config(seeds) if quick else full_config(seeds), realism=realism)
     try:   # an earlier output is never written over (console/paths.py)
-        target, note = fresh_output(out or Path("runs") / ("experiments-quick" if quick else "experiments"))
+        target, note = fresh_output(out or Path("runs") / (("experiments-quick" if quick else "experiments")
+                                                            + ("" if realism == "ideal" else f"-{realism}")))
     except OutputPathError as exc:
         print(f"amc: error: {exc}", file=sys.stderr)
         return 2

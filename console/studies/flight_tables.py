@@ -28,7 +28,7 @@ from amc.control.metrics import error_stats
 
 # ---------------------------------------------------------------------------- Tables VI, VII
 def _overrides(cfg: ExperimentConfig, seed: int) -> list[str]:
-    out = [f"seed={seed}"]
+    out = [f"seed={seed}", *cfg.lab_overrides()]
     if cfg.run_duration is not None:
         out += [f"duration={cfg.run_duration!r}", f"metrics.start={cfg.metrics_start!r}"]
     return out
@@ -150,6 +150,8 @@ def table6(t6: dict[str, Any], cfg: ExperimentConfig) -> tuple[str, list[str], l
                             cell(2, "sigma"), fmt(uav[0], 1), f"{ok}/{len(rs)}"])
     aborted = [f"- {titles[m]}, {k}, seed {r['seed']}: {r.get('reason', r['status'])}"
                for m, cells in runs.items() for k, rs in cells.items() for r in rs if r["status"] != "ok"]
+    agree = _agreement(data, cfg)
+    data["agreement"] = agree
     md = "\n".join([
         "## Table VI: end-effector tracking, Experiments I and II [mm]",
         "",
@@ -162,9 +164,42 @@ def table6(t6: dict[str, Any], cfg: ExperimentConfig) -> tuple[str, list[str], l
         "",
         md_table(["experiment", "method", "κ", "μ", "σ", "UAV μ (ours)", "seeds ok"], md_rows),
         "",
+        f"Lab realism **{cfg.realism}**. Within ±35 % of the paper: **{agree['within']} of {agree['figures']}** "
+        f"κ/μ/σ figures of the three methods; the paper's orderings of the three methods held: "
+        f"**{agree['orderings_held']} of {agree['orderings']}**"
+        + (f" (missed: {', '.join(agree['orderings_missed'])})." if agree["orderings_missed"] else "."),
+        "",
         *(["Aborted runs (left out of the statistics):", *aborted] if aborted else []),
     ])
     return md, header, rows, data
+
+
+_PAPER_METHODS = ("proposed", "baseline1", "baseline2")
+
+
+def _agreement(data: dict[str, Any], cfg: ExperimentConfig) -> dict[str, Any]:
+    """How close Table VI is to the paper's: the kappa/mu/sigma means within +-35 % of the paper's, and
+    for each experiment and index the paper's order of every pair of its three methods."""
+    within = figures = held = orderings = 0
+    missed: list[str] = []
+    for mname in cfg.missions:
+        paper = PAPER_TABLE6_CM.get(mname, {})
+        ours = data.get(mname, {})
+        if not all(k in paper and k in ours for k in _PAPER_METHODS):
+            continue
+        for j, idx in enumerate(("kappa", "mu", "sigma")):
+            for k in _PAPER_METHODS:
+                v = ours[k]["ee_mm"][idx]["mean"]
+                figures += 1
+                within += bool(math.isfinite(v) and abs(v / (10.0 * paper[k][j]) - 1.0) <= 0.35)
+            for a, b in (("proposed", "baseline1"), ("proposed", "baseline2"), ("baseline1", "baseline2")):
+                orderings += 1
+                if (paper[a][j] < paper[b][j]) == (ours[a]["ee_mm"][idx]["mean"] < ours[b]["ee_mm"][idx]["mean"]):
+                    held += 1
+                else:
+                    missed.append(f"{mname} {idx} {a} vs {b}")
+    return {"within": within, "figures": figures, "orderings_held": held, "orderings": orderings,
+            "orderings_missed": missed}
 
 
 def _phase_windows(m: Any) -> list[tuple[str, float, float, float, float]]:
@@ -184,7 +219,7 @@ def table7_runs(cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
     n = len(base.gain_schedule)
     out: dict[str, Any] = {"segments": [], "runs": []}
     for seed in cfg.seeds:
-        ov = [f"seed={seed}"]
+        ov = [f"seed={seed}", *cfg.lab_overrides()]
         if cfg.phase_seconds != 10.0 or cfg.phase_settle != 10.0:
             ov += [f"gain_schedule.{i}.start={cfg.phase_settle + i * cfg.phase_seconds!r}" for i in range(n)]
             ov += [f"duration={cfg.phase_settle + n * cfg.phase_seconds!r}", f"metrics.start={cfg.phase_settle!r}"]

@@ -111,16 +111,24 @@ class ExperimentConfig:
     """GPR / SVR: training ticks kept (seeded subsample of the training stages) [-]."""
     learn_hyper_points: int = 500
     """GPR: ticks of those on which the kernel hyperparameters are optimised [-]."""
+    realism: str = "ideal"
+    """The lab's realism profile the Table VI / VII flights fly (`lab.realism`: ideal or paper)."""
     workers: int = 2
     """Processes that fly the Table VI runs side by side (as `amc run --trials` does); 1: in this
     process. The runs are independent and seeded: the tables do not depend on it."""
+
+    def lab_overrides(self) -> list[str]:
+        """The mission overrides of the profile: none for ideal; for paper the profile, and the
+        supervisor off (the paper's flights had none, and its baselines' errors, e.g. Baseline II's
+        kappa of 6-11 cm, are beyond the failsafe's trip levels)."""
+        return [] if self.realism == "ideal" else [f"lab.realism={self.realism}", "supervisor.enabled=false"]
 
     def describe(self) -> str:
         runs = ("the missions' own duration (40 s), metrics from 10 s" if self.run_duration is None
                 else f"{self.run_duration:g} s runs, metrics from {self.metrics_start:g} s")
         model = ("ESN/AR model fitted on the flights' training stages (0.45-1.2 rad/s)" if self.train
                  else "the shipped model assets/esn_default.npz (no training)")
-        return (f"mode **{self.mode}**; seeds {list(self.seeds)} (oracle: the first {self.oracle_seeds}); "
+        return (f"mode **{self.mode}**; lab realism **{self.realism}**; seeds {list(self.seeds)} (oracle: the first {self.oracle_seeds}); "
                 f"Tables VI: {runs}, {self.workers} run(s) at a time; "
                 f"Table VII: phases of {self.phase_seconds:g} s from {self.phase_settle:g} s; "
                 f"Tables III-V: collection flights of {self.stage_seconds:g} s per stage (both planes), "

@@ -55,7 +55,7 @@ class StatusPanel:
         text = (
             f"**sim time {s.t:.2f} s** of {s.duration:g} s &nbsp; {state}  \n"
             f"real-time factor {rtf} &nbsp; missed ticks {s.missed_ticks}  \n"
-            f"phase: {s.phase}  \n\n"
+            f"phase: {s.phase} &nbsp; lab realism **{s.realism}**  \n\n"
             f"| [mm] | now | kappa | mu | sigma |\n|---|---|---|---|---|\n"
             f"| EE | {fmt(s.ee_err_mm)} | {fmt(e['kappa'])} | {fmt(e['mu'])} | {fmt(e['sigma'])} |\n"
             f"| UAV | {fmt(s.uav_err_mm)} | {fmt(u['kappa'])} | {fmt(u['mu'])} | {fmt(u['sigma'])} |\n\n"
