@@ -263,9 +263,10 @@ class RealismConfig:
     backlash, current_limit, thrust_spectrum, fan_unsteadiness."""
     mocap_rate: float = 120.0
     """Motion-capture frame rate [Hz] (OptiTrack Flex/Prime default 120 Hz)."""
-    mocap_latency: float = 0.010
+    mocap_latency: float = 0.015
     """Capture-to-vehicle latency of a mocap frame [s]: camera 5.56 ms at <= 180 Hz (OptiTrack), Motive's
-    solve and streaming, the ground station's WiFi hop (fitted: the paper gives no figure)."""
+    solve and streaming, the ground station's WiFi hop. The profile's one fitted figure (the paper
+    gives none): 10, 15 and 20 ms were flown against Table VI, 15 ms kept (README "Realism profile")."""
     mocap_jitter: float = 0.003
     """Mean of the exponential extra delay of a frame [s] (WiFi queueing)."""
     mocap_drop: float = 0.01

@@ -27,8 +27,8 @@ from amc.control.metrics import error_stats
 
 
 # ---------------------------------------------------------------------------- Tables VI, VII
-def _overrides(cfg: ExperimentConfig, seed: int) -> list[str]:
-    out = [f"seed={seed}", *cfg.lab_overrides()]
+def _overrides(cfg: ExperimentConfig, seed: int, controller: str = "mpc") -> list[str]:
+    out = [f"seed={seed}", *cfg.lab_overrides(controller)]
     if cfg.run_duration is not None:
         out += [f"duration={cfg.run_duration!r}", f"metrics.start={cfg.metrics_start!r}"]
     return out
@@ -77,7 +77,7 @@ def table6_runs(cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
         for key, label, ctrl, pred in T6_ROWS:
             for seed in (cfg.seeds[: cfg.oracle_seeds] if pred == "oracle" else cfg.seeds):
                 cells.append((mname, key, label))
-                jobs.append((mname, _overrides(cfg, seed), ctrl, pred, seed == cfg.seeds[0]))
+                jobs.append((mname, _overrides(cfg, seed, ctrl), ctrl, pred, seed == cfg.seeds[0]))
     # the slow oracle runs first, so that the two workers finish together
     order = sorted(range(len(jobs)), key=lambda i: jobs[i][3] != "oracle")
     done: dict[int, tuple[dict[str, Any], dict[str, np.ndarray] | None, float]] = {}

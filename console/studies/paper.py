@@ -78,6 +78,13 @@ T6_ROWS = (  # key, label, controller, predictor (the baselines ignore forecasts
 HORIZONS = (5, 10, 15, 20)
 
 
+PAPER_LAB_BASELINE2_ALPHA = 0.3
+"""Baseline II's alpha [rad^2/s] in the `paper` lab: with the ideal lab's 1.0 it tilts the vehicle
+79 deg in wind (setpoint too, with a 15 ms mocap latency) once the mocap link's latency is in
+the loop; 0.3 flies every Table VI mission (`amc run wind --controller baseline2 --predictor none
+--set lab.realism=paper --set supervisor.enabled=false --set controller.params.alpha=0.3`)."""
+
+
 # ---------------------------------------------------------------------------- configuration
 @dataclass(frozen=True)
 class ExperimentConfig:
@@ -117,11 +124,19 @@ class ExperimentConfig:
     """Processes that fly the Table VI runs side by side (as `amc run --trials` does); 1: in this
     process. The runs are independent and seeded: the tables do not depend on it."""
 
-    def lab_overrides(self) -> list[str]:
+    def lab_overrides(self, controller: str = "mpc") -> list[str]:
         """The mission overrides of the profile: none for ideal; for paper the profile, and the
         supervisor off (the paper's flights had none, and its baselines' errors, e.g. Baseline II's
-        kappa of 6-11 cm, are beyond the failsafe's trip levels)."""
-        return [] if self.realism == "ideal" else [f"lab.realism={self.realism}", "supervisor.enabled=false"]
+        kappa of 6-11 cm, are beyond the failsafe's trip levels). Baseline II flies the real lab with
+        its potential-gradient gain alpha at 0.3 (PAPER_LAB_BASELINE2_ALPHA), as the paper's baselines
+        were tuned on the paper's hardware."""
+        if self.realism == "ideal":
+            return []
+        out = [f"lab.realism={self.realism}", "supervisor.enabled=false"]
+        if controller == "baseline2":
+            out += ['controller.name="baseline2"', "controller.params={}",
+                    f"controller.params.alpha={PAPER_LAB_BASELINE2_ALPHA!r}"]
+        return out
 
     def describe(self) -> str:
         runs = ("the missions' own duration (40 s), metrics from 10 s" if self.run_duration is None
