@@ -134,6 +134,9 @@ class Vibration:
         """Rotor angles [rad], shape (4,)."""
         self.offset = rng.uniform(0.0, 2.0 * math.pi, (4, nh))
         self._h = np.array(self.HARMONICS, float)
+        self.started = False
+        """False until the first sample: the attitude filter levels itself from the averaged gravity
+        (vibration averages out), so the lab's first reading carries none."""
 
     def advance(self, thrust: np.ndarray) -> None:
         """Turn the rotors one tick at the speeds their thrusts [N], shape (4,), give."""
@@ -232,6 +235,9 @@ class Realism:
         """The true rates [rad/s], specific force [m/s^2] and joint angles [rad] plus the vibration
         the sensors pick up (the inputs themselves when vibration is off)."""
         if self.vibration is None:
+            return gyro, accel, q
+        if not self.vibration.started:      # the filter's levelling sample: gravity averaged over many
+            self.vibration.started = True
             return gyro, accel, q
         g, a, j = self.vibration.sample()
         return gyro + g, accel + a, q + j

@@ -228,3 +228,12 @@ def test_fan_unsteadiness_wanders_the_jet_and_keeps_the_gusts():
     angle = np.arctan2(ww[:, 2], ww[:, 1])                  # the jet's tilt seen in the y-z plane
     assert 0.03 < angle.std() < 0.2
     np.testing.assert_array_equal(steady.fans[0].gusts.value, wandering.fans[0].gusts.value)
+
+
+def test_vibration_leaves_the_filters_levelling_alone():
+    """The attitude filter levels itself from the averaged gravity before take-off: the lab's first
+    reading carries no vibration, so the autopilot starts level (no start-up kick)."""
+    _, ri = fly(RealismConfig(), 0)
+    _, rv = fly(only("vibration"), 1)
+    assert (rv[0].roll, rv[0].pitch) == (ri[0].roll, ri[0].pitch)
+    assert not np.array_equal(rv[1].accel, ri[0].accel)
