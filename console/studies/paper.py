@@ -81,8 +81,9 @@ HORIZONS = (5, 10, 15, 20)
 PAPER_LAB_BASELINE2_ALPHA = 0.3
 """Baseline II's alpha [rad^2/s] in the `paper` lab: with the ideal lab's 1.0 it tilts the vehicle
 79 deg in wind (setpoint too, with a 15 ms mocap latency) once the mocap link's latency is in
-the loop; 0.3 flies every Table VI mission (`amc run wind --controller baseline2 --predictor none
---set lab.realism=paper --set supervisor.enabled=false --set controller.params.alpha=0.3`)."""
+the loop; 0.3 flew every Table VI mission at 15 ms (20 s, seed 0: `amc run wind --controller baseline2
+--predictor none --set lab.realism=paper --set supervisor.enabled=false --set controller.params.alpha=0.3
+--duration 20`), but crashed the 40 s wind flight of seed 0: it is marginal there."""
 
 
 # ---------------------------------------------------------------------------- configuration
