@@ -121,6 +121,8 @@ class Status:
     """The peg-in-hole referee's verdict in words once decided ('SUCCESS: ...', 'FAILED: ...'), else ''."""
     recording: str = ""
     """The recording in words: 'recording to DIR', 'saving DIR ...', armed, or '' (none)."""
+    realism: str = "ideal"
+    """The lab's realism profile that is flying (`lab.realism`: 'ideal' or 'paper')."""
 
 
 @dataclass(frozen=True)
@@ -289,6 +291,7 @@ def make_status(r: Any, m: Mission, state: str, reason: str, rtf: float, missed_
         solve_us=float(getattr(ctrl, "last_solve_us", math.nan)), pred_err_mm=pred_err,
         controller=r.controller_name, predictor=r.predictor_name, reason=reason,
         arm_held=getattr(getattr(r, "supervisor", None), "mode", "fly") == "hold", task=task, recording=recording,
+        realism=m.lab.realism,
     )
 
 def solve_ring(dt: float) -> np.ndarray:

@@ -78,6 +78,14 @@ T6_ROWS = (  # key, label, controller, predictor (the baselines ignore forecasts
 HORIZONS = (5, 10, 15, 20)
 
 
+PAPER_LAB_BASELINE2_ALPHA = 0.3
+"""Baseline II's alpha [rad^2/s] in the `paper` lab: with the ideal lab's 1.0 it tilts the vehicle
+79 deg in wind (setpoint too, with a 15 ms mocap latency) once the mocap link's latency is in
+the loop; 0.3 flew every Table VI mission at 15 ms (20 s, seed 0: `amc run wind --controller baseline2
+--predictor none --set lab.realism=paper --set supervisor.enabled=false --set controller.params.alpha=0.3
+--duration 20`), but crashed the 40 s wind flight of seed 0: it is marginal there."""
+
+
 # ---------------------------------------------------------------------------- configuration
 @dataclass(frozen=True)
 class ExperimentConfig:
@@ -111,16 +119,32 @@ class ExperimentConfig:
     """GPR / SVR: training ticks kept (seeded subsample of the training stages) [-]."""
     learn_hyper_points: int = 500
     """GPR: ticks of those on which the kernel hyperparameters are optimised [-]."""
+    realism: str = "ideal"
+    """The lab's realism profile the Table VI / VII flights fly (`lab.realism`: ideal or paper)."""
     workers: int = 2
     """Processes that fly the Table VI runs side by side (as `amc run --trials` does); 1: in this
     process. The runs are independent and seeded: the tables do not depend on it."""
+
+    def lab_overrides(self, controller: str = "mpc") -> list[str]:
+        """The mission overrides of the profile: none for ideal; for paper the profile, and the
+        supervisor off (the paper's flights had none, and its baselines' errors, e.g. Baseline II's
+        kappa of 6-11 cm, are beyond the failsafe's trip levels). Baseline II flies the real lab with
+        its potential-gradient gain alpha at 0.3 (PAPER_LAB_BASELINE2_ALPHA), as the paper's baselines
+        were tuned on the paper's hardware."""
+        if self.realism == "ideal":
+            return []
+        out = [f"lab.realism={self.realism}", "supervisor.enabled=false"]
+        if controller == "baseline2":
+            out += ['controller.name="baseline2"', "controller.params={}",
+                    f"controller.params.alpha={PAPER_LAB_BASELINE2_ALPHA!r}"]
+        return out
 
     def describe(self) -> str:
         runs = ("the missions' own duration (40 s), metrics from 10 s" if self.run_duration is None
                 else f"{self.run_duration:g} s runs, metrics from {self.metrics_start:g} s")
         model = ("ESN/AR model fitted on the flights' training stages (0.45-1.2 rad/s)" if self.train
                  else "the shipped model assets/esn_default.npz (no training)")
-        return (f"mode **{self.mode}**; seeds {list(self.seeds)} (oracle: the first {self.oracle_seeds}); "
+        return (f"mode **{self.mode}**; lab realism **{self.realism}**; seeds {list(self.seeds)} (oracle: the first {self.oracle_seeds}); "
                 f"Tables VI: {runs}, {self.workers} run(s) at a time; "
                 f"Table VII: phases of {self.phase_seconds:g} s from {self.phase_settle:g} s; "
                 f"Tables III-V: collection flights of {self.stage_seconds:g} s per stage (both planes), "

@@ -72,7 +72,7 @@ class StatusPanel:
             + (f"**task {s.task}**  \n" if s.task else "")
             + (f"**{s.recording}**  \n" if s.recording else "")
             + f"real-time factor {rtf}; {missed}  \n"
-            f"phase: {s.phase}  \n\n"
+            f"phase: {s.phase} &nbsp; lab realism **{s.realism}**  \n\n"
             f"| [mm] | now | kappa | mu | sigma |\n|---|---|---|---|---|\n"
             f"| EE | {fmt(s.ee_err_mm)} | {fmt(e['kappa'])} | {fmt(e['mu'])} | {fmt(e['sigma'])} |\n"
             f"| UAV | {fmt(s.uav_err_mm)} | {fmt(u['kappa'])} | {fmt(u['mu'])} | {fmt(u['sigma'])} |\n\n"
