@@ -1,6 +1,6 @@
 """The timeline in a real browser: the operator drags the flight-time slider back, the flight
-pauses at that moment with the following flight drawn as a grey ghost in the scene, and Start flies
-on from there."""
+pauses at that moment with the following flight drawn as a grey ghost in the scene, changes the
+MPC's tracking weight in the Control tab and flies on from there with it."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from typing import Any, Callable, Iterator
 import pytest
 
 from amc.console.live.commands import Pause, Start
-from tests.e2e.conftest import open_console
+from amc.console.web.control_tab import mpc_label
+from tests.e2e.conftest import click, open_console
 
 pytestmark = pytest.mark.slow
 
@@ -32,7 +33,8 @@ def page(browser: Any, console: Any) -> Iterator[Any]:
     p.close()
 
 
-def test_dragging_the_timeline_back_pauses_there_with_a_ghost_and_start_flies_on(page: Any, console: Any) -> None:
+def test_dragging_the_timeline_back_pauses_there_with_a_ghost_and_flies_on_with_a_new_weight(page: Any,
+                                                                                               console: Any) -> None:
     s = console.session
     s.submit(Start())
     _until(lambda: s.status.t > 3.0, 120.0, "3 s of flight")
@@ -55,6 +57,14 @@ def test_dragging_the_timeline_back_pauses_there_with_a_ghost_and_start_flies_on
     nodes = _until(lambda: {n for n in page.evaluate("Object.keys(window.__viserSceneTree.getState())")
                             if n.startswith("/timeline/ghost")} or None, 30.0, "the ghost in the page's scene")
     assert nodes == {"/timeline/ghost_ee", "/timeline/ghost_uav"}
-    s.submit(Start())
+    weight = 2.0 * s.mpc_config.track_weight
+    click(page.get_by_role("tab", name="Control"))
+    field = page.locator(f"xpath=//label[normalize-space(.)='{mpc_label('track_weight')}']"
+                         "/ancestor::div[contains(@class, 'mantine-Flex-root')][1]//input").first
+    field.fill(f"{weight:g}")
+    click(page.get_by_role("button", name="Apply MPC settings"))
+    click(page.get_by_role("tab", name="Mission"))
+    click(page.get_by_role("button", name="Start", exact=True))
     _until(lambda: s.status.t > t_back + 0.5, 60.0, "the flight to go on from there")
     assert s.status.t < hi                                # from the moment gone back to, not from the end
+    assert s.runner.controller.cfg.track_weight == weight  # with the weight typed after going back
