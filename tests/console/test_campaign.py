@@ -170,7 +170,7 @@ def _wait_lines(index: Path, n: int, proc: subprocess.Popen, timeout: float = 12
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="finds the worker process through /proc")
 def test_a_killed_worker_and_a_stop_leave_a_folder_that_resumes(tmp_path) -> None:
     f = tmp_path / "small.toml"
-    f.write_text(SMALL.format(count=5, grid="[0.2]", record="none"))
+    f.write_text(SMALL.format(count=12, grid="[0.2]", record="none"))   # enough left to fly when Ctrl-C comes
     out = tmp_path / "out"
     env = dict(os.environ, COLUMNS="100")
     proc = _amc("campaign", str(f), "--out", str(out), "--workers", "1", "--quiet", env=env)
@@ -188,17 +188,17 @@ def test_a_killed_worker_and_a_stop_leave_a_folder_that_resumes(tmp_path) -> Non
     crashed = [r for r in rows if r["status"] == "crashed"]
     assert len(crashed) == 1 and "SIGKILL" in crashed[0]["error"] and crashed[0]["attempt"] == 1
     partial = json.loads((out / "summary.json").read_text())
-    assert not partial["complete"] and 1 <= partial["trials_done"] < 5
+    assert not partial["complete"] and 1 <= partial["trials_done"] < 12
     resumed = _amc("campaign", str(f), "--out", str(out), "--resume", "--workers", "2", "--quiet")
     _, err = resumed.communicate(timeout=180)
     assert resumed.returncode == 0, err
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["complete"] and summary["trials_done"] == 5 and summary["conditions"][0]["successes"] == 5
+    assert summary["complete"] and summary["trials_done"] == 12 and summary["conditions"][0]["successes"] == 12
     oks = [json.loads(x)["id"] for x in (out / "index.jsonl").read_text().splitlines() if '"status": "ok"' in x]
-    assert sorted(oks) == sorted(set(oks)) and len(oks) == 5      # no trial flown twice
-    assert summary["run"]["trials_flown_now"] == 5 - partial["trials_done"]
+    assert sorted(oks) == sorted(set(oks)) and len(oks) == 12      # no trial flown twice
+    assert summary["run"]["trials_flown_now"] == 12 - partial["trials_done"]
     # another campaign file is not resumed into this folder
-    f.write_text(SMALL.format(count=6, grid="[0.2]", record="none"))
+    f.write_text(SMALL.format(count=13, grid="[0.2]", record="none"))
     other = _amc("campaign", str(f), "--out", str(out), "--resume", "--quiet")
     _, err = other.communicate(timeout=60)
     assert other.returncode == 2 and "holds another campaign" in err

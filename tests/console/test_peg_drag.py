@@ -110,7 +110,8 @@ def test_a_refused_move_reports_why_and_moves_nothing(session, shift, words) -> 
     s.submit(SetTarget(HOLE, p))
     s.advance(0)
     (text,) = _errors(s)
-    assert text.startswith("reference.hole = ") and words in text, text
+    assert text.startswith("hole at [") and words in text, text        # the operator's words, not a field name
+    assert "the hole stays at [" in text, text                                  # and where the hole is now
     _unchanged(s, before)
 
 
@@ -205,7 +206,7 @@ def test_dragging_the_hole_in_the_console_moves_the_drawn_cylinder(server, works
     s = Session(_mission(), safe_region=workspace.region, paced=False)
     app = ConsoleApp(server, s, workspace)
     names = [f.label for _, f in app.target_handles]
-    assert names == ["pick (pen grasp point)", "hole (rim centre)"]
+    assert names == ["pick (pen grasp point) x, y, z [m]", "hole (rim centre) x, y, z [m]"]
     gizmo, field = app.target_handles[HOLE]
     model = s.runner.lab.model
     hole_body, bracket_body = model.body("hole").id, model.body("bracket").id
@@ -235,7 +236,7 @@ def test_dragging_the_hole_in_the_console_moves_the_drawn_cylinder(server, works
     s.advance(0)
     app.tick_ui()
     assert tuple(s.mission.reference.hole) == new
-    assert app.messages[-1][0] == "error" and "reference.hole" in app.messages[-1][2]
+    assert app.messages[-1][0] == "error" and "the hole stays at" in app.messages[-1][2]
     np.testing.assert_allclose(gizmo.position, new, atol=1e-6)
     # typed out of reach and applied: refused, and the field shows where the cylinder is again
     field.value = tuple(np.asarray(new) + (0.3, 0.0, 0.0))
