@@ -18,6 +18,7 @@ import pytest
 from amc.console.mission.schema import MissionError
 from amc.console.studies.campaign_file import CampaignError, campaign_schema, load_campaign, parse_campaign, schema_text
 from amc.console.studies.campaign_results import bootstrap_mean
+from tests.console.test_signals import default_stop_signals
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -112,8 +113,10 @@ supervisor limit (a failure, recorded) and not the default 200 mm one (a success
 
 
 def _amc(*args: str, **kw) -> subprocess.Popen:
+    # the child's stop signals at their defaults: started from a background job (SIGINT ignored, which
+    # a child keeps), the Ctrl-C below would be lost and the campaign fly to its end
     return subprocess.Popen([sys.executable, "-m", "amc.console.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=default_stop_signals, **kw)
 
 
 @pytest.mark.slow
