@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from amc.console.foreground import serve_until_interrupted
 from amc.console.record.mcap_io import read_mcap
 from amc.console.record.scene_file import SceneFrames, write_scene
 
@@ -186,18 +187,11 @@ def serve_replay(session: Path | str, port: int = 0, block: bool = True, out: An
     """Serve a session folder's scene (or a .viser file) on loopback and print the URL (opening
     at `at` seconds if given); with block=True until Ctrl-C."""
     out = sys.stdout if out is None else out   # the stream of the call, not of the import
-    import time
 
     p = Path(session)
     scene = p if p.suffix == ".viser" else ensure_scene(p)
     srv = ReplayServer(scene, port=port, at=at).start()
     print(f"amc replay: {srv.url}  ({scene}; Ctrl-C to stop)", file=out, flush=True)
     if block:
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            srv.stop()
+        serve_until_interrupted(srv.stop)
     return srv

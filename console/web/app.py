@@ -31,6 +31,7 @@ import threading
 import time
 from typing import Any
 
+from amc.console.foreground import serve_until_interrupted
 from amc.console.live.commands import ReleaseControls
 from amc.console.live.session import Session
 from amc.console.live.targets import targets
@@ -298,12 +299,5 @@ def serve(mission_name: str = "setpoint", host: str = "127.0.0.1", port: int = 8
     print(f"amc console: http://{shown}:{server.get_port()}  (mission {mission.name}; Ctrl-C to stop)", file=out,
           flush=True)
     if block:
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            app.stop()
-            server.stop()
+        serve_until_interrupted(app.stop, server.stop)
     return server, app

@@ -24,10 +24,10 @@ import socket
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
+from amc.console.foreground import serve_until_interrupted
 from amc.console.record.replay import ReplayServer, ensure_scene
 
 __all__ = ["CampaignApp", "CampaignAppError", "serve_campaign"]
@@ -219,12 +219,5 @@ def serve_campaign(folder: Path | str, host: str = "127.0.0.1", port: int = 8090
         raise
     print(f"amc campaign serve: http://{host}:{server.get_port()}  ({folder}; Ctrl-C to stop)", file=out, flush=True)
     if block:
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            app.stop()
-            server.stop()
+        serve_until_interrupted(app.stop, server.stop)
     return server, app

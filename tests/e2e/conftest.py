@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 import time
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import pytest
 
@@ -63,6 +63,18 @@ _FRAMES_JS = """() => new Promise(done => {
   const frame = () => { if (++n >= 3) done(performance.now() - t0); else requestAnimationFrame(frame); };
   requestAnimationFrame(frame);
 })"""
+
+
+def until(cond: Callable[[], Any], timeout: float, what: str = "condition") -> Any:
+    """Poll `cond` every 50 ms until it returns something truthy (returned) or `timeout` seconds
+    pass (an AssertionError naming `what`): each module passes the patience its console needs."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        v = cond()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
 
 
 def click(locator: Any) -> None:

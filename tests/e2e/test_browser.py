@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from amc.console.live.targets import targets
-from tests.e2e.conftest import VIEWPORT, click, open_console
+from tests.e2e.conftest import VIEWPORT, click, open_console, until
 
 pytestmark = pytest.mark.slow
 
@@ -21,14 +21,8 @@ TRACK = "Tracking weight [1/m^2] (stable 1e5 to 1e12)"
 
 
 def _until(cond: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < timeout:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-
+    """`until` with this module's patience."""
+    return until(cond, timeout, what)
 
 def _input(page: Any, label: str) -> Any:
     """The input in the GUI row labelled `label` (viser's text inputs are not tied to their label's

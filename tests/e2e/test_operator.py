@@ -18,20 +18,14 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import pytest
 
-from tests.e2e.conftest import VIEWPORT, click, open_console
+from tests.e2e.conftest import VIEWPORT, click, open_console, until
 
 pytestmark = pytest.mark.slow
 
 
 def _until(cond: Callable[[], Any], timeout: float = 20.0, what: str = "condition") -> Any:
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < timeout:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-
+    """`until` with this module's patience."""
+    return until(cond, timeout, what)
 
 @pytest.fixture(scope="module")
 def op(browser: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[SimpleNamespace]:

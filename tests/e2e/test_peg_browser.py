@@ -10,7 +10,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import pytest
 
-from tests.e2e.conftest import click, open_console
+from tests.e2e.conftest import click, open_console, until
 
 pytestmark = pytest.mark.slow
 
@@ -42,14 +42,8 @@ def peg_console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
 
 
 def _until(cond: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < timeout:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-
+    """`until` with this module's patience."""
+    return until(cond, timeout, what)
 
 def _drawn(page: Any, node: str) -> np.ndarray:
     """The first batched position of a mesh node as the browser has it [m], shape (3,)."""

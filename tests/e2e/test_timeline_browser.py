@@ -4,26 +4,15 @@ MPC's tracking weight in the Control tab and flies on from there with it."""
 
 from __future__ import annotations
 
-import time
-from typing import Any, Callable, Iterator
+from typing import Any, Iterator
 
 import pytest
 
 from amc.console.live.commands import Pause, Start
 from amc.console.web.control_tab import mpc_label
-from tests.e2e.conftest import click, open_console
+from tests.e2e.conftest import click, open_console, until
 
 pytestmark = pytest.mark.slow
-
-
-def _until(cond: Callable[[], Any], timeout: float, what: str) -> Any:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
 
 
 @pytest.fixture(scope="module")
@@ -37,10 +26,10 @@ def test_dragging_the_timeline_back_pauses_there_with_a_ghost_and_flies_on_with_
                                                                                                console: Any) -> None:
     s = console.session
     s.submit(Start())
-    _until(lambda: s.status.t > 3.0, 120.0, "3 s of flight")
+    until(lambda: s.status.t > 3.0, 120.0, "3 s of flight")
     s.submit(Pause())
-    _until(lambda: s.status.state == "paused", 10.0, "the pause")
-    _until(lambda: s.timeline[1] > 3.0, 10.0, "the timeline to reach 3 s")
+    until(lambda: s.status.state == "paused", 10.0, "the pause")
+    until(lambda: s.timeline[1] > 3.0, 10.0, "the timeline to reach 3 s")
     lo, hi = s.timeline
     # the slider's track: a click at a fifth of its width goes back to about a fifth of the flight
     track = page.locator("xpath=//label[normalize-space(.)='Flight time [s]']"
@@ -49,12 +38,12 @@ def test_dragging_the_timeline_back_pauses_there_with_a_ghost_and_flies_on_with_
     box = track.bounding_box()
     assert box is not None
     page.mouse.click(box["x"] + 0.2 * box["width"], box["y"] + box["height"] / 2)
-    _until(lambda: s.ghost is not None, 60.0, "the session to go back")
+    until(lambda: s.ghost is not None, 60.0, "the session to go back")
     t_back = s.status.t
     assert s.status.state == "paused"
     assert lo < t_back < 0.6 * hi, (t_back, lo, hi)
     assert abs(s.ghost[0] - t_back) < 0.01 and len(s.ghost[1]) > 100
-    nodes = _until(lambda: {n for n in page.evaluate("Object.keys(window.__viserSceneTree.getState())")
+    nodes = until(lambda: {n for n in page.evaluate("Object.keys(window.__viserSceneTree.getState())")
                             if n.startswith("/timeline/ghost")} or None, 30.0, "the ghost in the page's scene")
     assert nodes == {"/timeline/ghost_ee", "/timeline/ghost_uav"}
     weight = 2.0 * s.mpc_config.track_weight
@@ -65,6 +54,6 @@ def test_dragging_the_timeline_back_pauses_there_with_a_ghost_and_flies_on_with_
     click(page.get_by_role("button", name="Apply MPC settings"))
     click(page.get_by_role("tab", name="Mission"))
     click(page.get_by_role("button", name="Start", exact=True))
-    _until(lambda: s.status.t > t_back + 0.5, 60.0, "the flight to go on from there")
+    until(lambda: s.status.t > t_back + 0.5, 60.0, "the flight to go on from there")
     assert s.status.t < hi                                # from the moment gone back to, not from the end
     assert s.runner.controller.cfg.track_weight == weight  # with the weight typed after going back
