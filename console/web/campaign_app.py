@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import html
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -28,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from amc.console.foreground import serve_until_interrupted
+from amc.console.mission.describe import mission_fields
 from amc.console.record.replay import ReplayServer, ensure_scene
 
 __all__ = ["CampaignApp", "CampaignAppError", "serve_campaign"]
@@ -55,6 +57,23 @@ def _free_port(host: str) -> int:
     with socket.socket() as s:
         s.bind((host, 0))
         return int(s.getsockname()[1])
+
+
+TABLE_WIDTH = 800
+"""Width of the conditions table's panel, docked left [px]."""
+TRIAL_WIDTH = 440
+"""Width of the trial panel, docked right [px]."""
+
+
+def swept_label(key: str) -> str:
+    """A swept key as the table heads it: the `--set` name the campaign file uses, with the field's
+    unit from the mission's docs (`wind.fans.*.speed [m/s]`)."""
+    generic = re.sub(r"\.(\d+|\*)(?=\.)", "[]", key)
+    for f in mission_fields():
+        path = re.sub(r" \(.*?\)", "", f.path)
+        if path == generic and f.unit and f.unit != "-":
+            return f"{key} [{f.unit}]"
+    return key
 
 
 def _fmt(v: Any, digits: int = 2) -> str:
@@ -85,7 +104,15 @@ class CampaignApp:
         others = [r["id"] for r in self.rows.values() if r["id"] not in failed]
         self.order = sorted(failed) + sorted(others)
         gui = server.gui
-        gui.add_html(self._table_html())
+        # the table docked left, as wide as a 1280 px page allows beside the trial panel (the page
+        # has no 3-D content of its own: the replays open in viser's player)
+        gui.main_panel.dock_right()
+        gui.main_panel.set_width(TRIAL_WIDTH)
+        self.table_dock = gui.add_panel()
+        with self.table_dock.add_tab("Conditions"):
+            gui.add_html(self._table_html())
+        self.table_dock.dock_left()
+        self.table_dock.set_width(TABLE_WIDTH)
         if not self.order:
             gui.add_html("<p>No trial has ended yet.</p>")
             return
@@ -101,26 +128,32 @@ class CampaignApp:
     def _table_html(self) -> str:
         s = self.summary
         keys = list(s.get("grid", {}))
-        head = ["mission", "variant", *keys, "successes", "rate (Wilson 95 %)", "EE μ [mm] (95 %)", "failures"]
+        missions = sorted({Path(c["mission"]).stem for c in s["conditions"]})
+        head = ([] if len(missions) == 1 else ["mission"]) + ["variant", *(swept_label(k) for k in keys),
+                                                              "successes", "rate (Wilson 95 %)", "EE μ [mm] (95 %)",
+                                                              "failures"]
         rows = []
         for c in s["conditions"]:
             lo, hi = c["wilson95"]
             mu = c["ee_mm"]["mu"]
             ci = mu.get("ci95") or [None, None]
             rate = c["success_rate"]
-            rows.append([Path(c["mission"]).stem, c["variant"] or "-", *[c["values"].get(k) for k in keys],
-                         f"{c['successes']}/{c['trials']}",
-                         f"{rate:.2f} ({lo:.2f}-{hi:.2f})" if rate is not None else "-",
-                         f"{_fmt(mu['mean'])} ({_fmt(ci[0])}-{_fmt(ci[1])})",
-                         "; ".join(f"{k}: {v}" for k, v in c["failures"].items()) or "none"])
-        cell = "padding:2px 6px;border-bottom:1px solid #ddd;text-align:left"
-        table = "".join(f"<tr>{''.join(f'<td style={chr(34)}{cell}{chr(34)}>{_fmt(v)}</td>' for v in r)}</tr>"
-                        for r in rows)
+            rows.append(([] if len(missions) == 1 else [Path(c["mission"]).stem])
+                        + [c["variant"] or "-", *[c["values"].get(k) for k in keys],
+                           f"{c['successes']}/{c['trials']}",
+                           f"{rate:.2f} ({lo:.2f}-{hi:.2f})" if rate is not None else "-",
+                           f"{_fmt(mu['mean'])} ({_fmt(ci[0])}-{_fmt(ci[1])})",
+                           "; ".join(f"{k}: {v}" for k, v in c["failures"].items()) or "none"])
+        cell = "padding:2px 8px;border-bottom:1px solid #ddd;text-align:left;vertical-align:top"
+        nowrap = cell + ";white-space:nowrap"
+        table = "".join("<tr>" + "".join(f"<td style='{cell if i == len(r) - 1 else nowrap}'>{_fmt(v)}</td>"
+                                         for i, v in enumerate(r)) + "</tr>" for r in rows)
         state = "complete" if s["complete"] else "incomplete"
+        what = f"mission {html.escape(missions[0])}, " if len(missions) == 1 else ""
         return (f"<h3 style='margin:4px 0'>Campaign {html.escape(s['campaign'])}</h3>"
-                f"<p style='margin:2px 0'>{s['trials_done']} of {s['trials_total']} trials ({state})</p>"
+                f"<p style='margin:2px 0'>{what}{s['trials_done']} of {s['trials_total']} trials ({state})</p>"
                 f"<div style='overflow-x:auto'><table id='amc-campaign-table' style='border-collapse:collapse;"
-                f"font-size:0.8em'><tr>{''.join(f'<th style={chr(34)}{cell}{chr(34)}>{html.escape(h)}</th>' for h in head)}"
+                f"font-size:0.85em'><tr>{''.join(f'<th style={chr(34)}{cell}{chr(34)}>{html.escape(h)}</th>' for h in head)}"
                 f"</tr>{table}</table></div>")
 
     def show(self, tid: str) -> None:

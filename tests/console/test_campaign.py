@@ -219,3 +219,13 @@ def test_campaign_serve_refuses_a_folder_without_a_summary(tmp_path, capsys) -> 
 
     assert main(["campaign", "serve", str(tmp_path), "--port", "0"]) == 2
     assert "no summary.json (not a campaign folder?" in capsys.readouterr().err
+
+
+def test_the_served_table_heads_a_swept_key_with_its_unit_from_the_mission_docs() -> None:
+    from amc.console.web.campaign_app import swept_label
+
+    assert swept_label("wind.fans.*.speed") == "wind.fans.*.speed [m/s]"
+    assert swept_label("wind.fans.1.speed") == "wind.fans.1.speed [m/s]"
+    assert swept_label("controller.params.horizon") == "controller.params.horizon [steps]"
+    assert swept_label("controller.name") == "controller.name"          # no unit: the name alone
+    assert swept_label("no.such.field") == "no.such.field"
