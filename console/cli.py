@@ -221,8 +221,9 @@ def _fly(args: argparse.Namespace, runner: Any, record: Path | None) -> Any:
     from amc.console.run.runner import RunResult
     from amc.console.studies.trials import attach_task
 
-    recorder = _start_recording(record, runner) if record is not None else None
     task = attach_task(runner)      # the peg-in-hole referee, when the scene has the task objects
+    # after the referee: the recorder's snapshots copy its watch as of the tick just flown
+    recorder = _start_recording(record, runner, task) if record is not None else None
     progress = None if args.quiet else sim_progress(runner.mission.name, runner.mission.duration)
     t0 = time.perf_counter()
     try:
@@ -314,12 +315,13 @@ def _add_executor_options(p: Any, what: str) -> None:
                    help="ray: the cluster to join (`ray start --head` prints it; default: start a local instance)")
 
 
-def _start_recording(folder: Path, runner: Any) -> Any:
+def _start_recording(folder: Path, runner: Any, task: Any = None) -> Any:
     """A SessionRecorder on the runner; a failure is printed and the run goes on."""
     from amc.console.record.recorder import SessionRecorder
 
-    rec = SessionRecorder(on_error=lambda msg: print(f"amc: recording failed: {msg}", file=sys.stderr, flush=True))
-    rec.start(folder, runner)
+    rec = SessionRecorder(on_error=lambda msg: print(f"amc: recording failed: {msg}", file=sys.stderr, flush=True),
+                          snapshots=True)
+    rec.start(folder, runner, extras={"task": task} if task is not None else None)
     return rec
 
 
@@ -509,7 +511,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     from amc.console.web.server import ConsoleError
 
     try:
-        serve(args.mission, host=args.host, port=args.port)
+        serve(args.mission, host=args.host, port=args.port, fly_from=args.fly_from, at=args.at)
     except MissionError as exc:
         print(f"amc: invalid mission: {exc}", file=sys.stderr)
         return EXIT_INVALID
@@ -810,6 +812,10 @@ def _add_serve_parser(sub: Any) -> None:
     sv.add_argument("--host", default="127.0.0.1",
                     help="address to bind (default 127.0.0.1; any other has no authentication: a warning is printed)")
     sv.add_argument("--port", type=int, default=8080, help="port (default 8080; a busy port is an error)")
+    sv.add_argument("--fly-from", metavar="RECORDING", help="start paused at a moment of a recording that carries "
+                    "snapshots (its mission, not MISSION); Start flies on from there")
+    sv.add_argument("--at", type=float, default=0.0, metavar="T",
+                    help="with --fly-from: the recording's flight time to start at [s] (default 0)")
     sv.set_defaults(func=_cmd_serve)
 
 

@@ -33,14 +33,17 @@ class LiveRecording:
         self.saving: list[str] = []
         """Folders still being written after their recording was stopped."""
 
-    def start(self, runner: Any, mission_name: str, root: Path, workspace: Any) -> None:
+    def start(self, runner: Any, mission_name: str, root: Path, workspace: Any, history: Any = None) -> None:
         """Record `runner` into a new timestamped folder under `root` (nothing if already
-        recording); the scene file carries `workspace`'s cloud. Raises CommandError."""
+        recording); the scene file carries `workspace`'s cloud, the folder the snapshots of
+        `history` (the timeline) at the telemetry's block boundaries, to fly on from in a replay.
+        Raises CommandError."""
         if self.recorder is not None:
             return
-        rec = SessionRecorder(on_error=lambda msg: self.notify("error", "Recording failed", msg), workspace=workspace)
+        rec = SessionRecorder(on_error=lambda msg: self.notify("error", "Recording failed", msg), workspace=workspace,
+                              snapshots=True)
         folder = default_session_folder(mission_name, root=root)
-        if not rec.start(folder, runner):
+        if not rec.start(folder, runner, history=history):
             raise CommandError("record", str(folder), f"cannot record there: {rec.error}")
         self.recorder = rec
         self.folder = folder

@@ -62,7 +62,7 @@ from amc.console.live.views import (
 )
 from amc.console.mission.schema import Mission
 from amc.console.record.recorder import SessionRecorder, mission_diff
-from amc.console.run.history import History
+from amc.console.run.history import HISTORY_EVERY_S, History, restore
 from amc.console.run.runner import Runner
 from amc.console.run.task_watch import TaskWatch, attach_task, verdict_text
 from amc.control.mpc.controller import MPCConfig, MPCController
@@ -76,9 +76,9 @@ STATUS_PERIOD = 0.25
 """Wall time between two published status objects [s]."""
 PLOT_PERIOD = 0.5
 """Wall time between two published plot data sets [s]."""
-HISTORY_EVERY_S = 5.0
-"""Flight time between two timeline snapshots [s]: going back re-flies at most this much (a
-snapshot holds about 1.4 MB and takes 10-20 ms, which the pacing catches up)."""
+# HISTORY_EVERY_S (console/run/history.py): flight time between two timeline snapshots [s]; going
+# back re-flies at most this much (a snapshot holds about 1.4 MB and takes 10-20 ms, which the
+# pacing catches up); a recording stores every second one (console/record/recorder.py).
 HISTORY_KEEP_S = 300.0
 """How far back the timeline reaches [s] (the telemetry keeps as much in memory, about 140 MB)."""
 
@@ -329,7 +329,7 @@ class Session:
 
     def start_recording(self) -> None:
         """Record this run into a new folder under `recordings_root`. Raises CommandError."""
-        self.recording.start(self.runner, self.mission.name, self.recordings_root, self.workspace)
+        self.recording.start(self.runner, self.mission.name, self.recordings_root, self.workspace, self.history)
 
     def stop_recording(self, background: bool = True) -> None:
         """Close the recording; its scene file takes a second or two, so by default off this thread."""
@@ -386,16 +386,7 @@ class Session:
         kept = [e for e in self.events if e[0] <= k * r.dt]     # the plots' markers of the flight gone back over
         self.events.clear()
         self.events.extend(kept)
-        self.state = "paused"
-        self._reason = ""
-        self.pacer.owed = 0.0
-        # the session's own copies of what the run flies, as they were then
-        self.mission = r.mission
-        self.controller_params[r.controller_name] = dict(r.controller_params)
-        ctrl = getattr(r.controller, "inner", r.controller)
-        if isinstance(ctrl, MPCController):
-            self.mpc_config = ctrl.cfg
-        self.gain_scale = (r.lab.autopilot.trans_scale, r.lab.autopilot.rot_scale)
+        self._adopt_flight()
         self.ghost = (k * r.dt, b.ghost_ee, b.ghost_uav) if len(b.ghost_ee) else self.ghost
         if b.moved:
             self.layout += 1
@@ -403,6 +394,68 @@ class Session:
                     f"{b.from_snapshot * r.dt:.2f} s). Start flies on from here; the flight that followed is "
                     "drawn in grey")
         self.publish(force=True)
+
+    def _adopt_flight(self) -> None:
+        """Paused, with the session's own copies of what the run flies taken from the runner (after
+        it was brought to another moment)."""
+        r = self.runner
+        self.state = "paused"
+        self._reason = ""
+        self.pacer.owed = 0.0
+        self.mission = r.mission
+        self.controller_params[r.controller_name] = dict(r.controller_params)
+        ctrl = getattr(r.controller, "inner", r.controller)
+        if isinstance(ctrl, MPCController):
+            self.mpc_config = ctrl.cfg
+        self.gain_scale = (r.lab.autopilot.trans_scale, r.lab.autopilot.rot_scale)
+
+    def fly_from_recording(self, folder: Path | str, t: float) -> float:
+        """Load moment t [s] of a recording that carries snapshots (`snapshots/`: console/record/
+        recorder.py) and pause there: the newest snapshot at or before t is read into a new run of
+        the mission it names (console/run/snapshot_file.py) and flown on to t, so that Start flies
+        on exactly as the recorded flight did (or with whatever the operator changes meanwhile).
+        Returns the flight time reached [s]. Raises CommandError (no snapshots, t before the first,
+        a snapshot this console cannot read)."""
+        from amc.console.mission.schema import MissionError, parse_mission
+        from amc.console.run.snapshot_file import SnapshotFileError, list_snapshots, read_snapshot
+
+        infos = list_snapshots(folder)
+        if not infos:
+            raise CommandError("recording", str(folder), "carries no snapshots to fly from (recordings made by "
+                               "`amc run --record` or the console's Record carry them)")
+        before = [i for i in infos if i.t <= t + 1e-9]
+        if not math.isfinite(t) or not before:
+            raise CommandError("fly from time", t, f"must be at least {infos[0].t:.2f} s, the recording's first "
+                               "snapshot")
+        info = before[-1]
+        try:
+            mission = parse_mission(info.mission_toml, str(info.path))
+            if self.recorder is not None:
+                self.stop_recording()
+            self.load(mission)
+            r = self.runner
+            r.telemetry.start_at(info.k)
+            extras = {"task": self.task} if self.task is not None else None
+            snap = read_snapshot(info.path, r, extras)
+            moved, restored = restore(r, snap, extras, rewind=False)
+        except (MissionError, SnapshotFileError, ValueError) as exc:
+            self.load(self.mission_file)
+            raise CommandError("recording", str(info.path), f"cannot be flown from: {exc}") from exc
+        self.task = restored.get("task", self.task)
+        self.history = History(r, HISTORY_EVERY_S, HISTORY_KEEP_S,
+                               extras={"task": self.task} if self.task is not None else None)
+        self.mission_file = mission
+        k = min(int(round(t / r.dt)), r.n_ticks)
+        while r.telemetry.k < k and self.tick():
+            pass
+        if self.state not in ("aborted", "finished", "error"):
+            self._adopt_flight()
+        self.layout += 1
+        self.notify("info", "Flying from the recording", f"{Path(folder).name} at t = {r.telemetry.k * r.dt:.2f} s "
+                    f"(from its snapshot at {info.t:.2f} s), paused: Start flies on from here")
+        self.publish(force=True)
+        self._publish_settings()
+        return r.telemetry.k * r.dt
 
     def publish(self, force: bool = False) -> None:
         """Publish a new snapshot, status and plot data, each when its period has passed (all

@@ -8,6 +8,9 @@
     telemetry.mcap      every control tick, JSON channels: see TOPICS; Foxglove-native /tf, /scene,
                         /scene/paths, /log and the flat /plot (console/record/foxglove.py)
     scene.viser         the 3-D scene at 30 Hz for viser's player (`amc replay`)
+    snapshots/          with `snapshots=True`: the run's exact state at each telemetry block boundary
+                        (every 8.2 s at 500 Hz), snapshot-<tick>.npz (console/run/snapshot_file.py),
+                        from which `amc replay` flies on ("Fly from here")
 
 How it stays cheap (STYLE item 9, "batch what moves"): the runner already keeps every tick in
 its pre-allocated telemetry buffer, so a tick only copies what the buffer lacks (measured
@@ -45,6 +48,7 @@ from amc.console.record.scene_file import SCENE_HZ
 from amc.console.record.session_files import zip_folder
 from amc.console.record.sinks import InlineSink, ProcessSink
 from amc.console.record.topics import TOPICS
+from amc.console.run.history import HISTORY_EVERY_S, History, Snapshot, capture, forget_shared
 from amc.console.run.runner import Runner, json_safe, write_metrics
 from amc.console.run.telemetry import PREDICTION_HORIZONS, Telemetry
 
@@ -133,11 +137,21 @@ class SessionRecorder:
             `amc.console.mission.workspace.compute_workspace()`; False: no cloud).
         background: encode and write in a separate process (default); False: in the thread
             that flushes (tests; the control loop then pays for the encoding).
+        snapshots: also store the run's snapshots (`snapshots/`): those of the `history` given to
+            `start` (the console's timeline) that fall on a telemetry block boundary, or without a
+            history its own, taken at the history's ticks (every `snapshot_every_s`: the shared
+            objects forget at the same ticks as a console flying on from them, so that its flight
+            is this one, bit for bit) and stored at the block boundaries. Written by a thread.
     """
 
     def __init__(self, on_error: Callable[[str], None] | None = None, scene: bool = True,
-                 workspace: Any = None, background: bool = True) -> None:
+                 workspace: Any = None, background: bool = True, snapshots: bool = False,
+                 snapshot_every_s: float = HISTORY_EVERY_S) -> None:
         self.on_error = on_error
+        self.snapshots = snapshots
+        self.snapshot_every_s = snapshot_every_s
+        self.snapshot_error: str | None = None
+        """Why a snapshot could not be stored (the recording goes on without it)."""
         self.scene = scene
         self.workspace = workspace
         self.background = background
@@ -150,8 +164,11 @@ class SessionRecorder:
         self.flushes = 0
         self.info: dict[str, Any] = {}
         """What the writer reported at stop (rows, mcap_bytes, scene_bytes, scene_s)."""
-        self.timing = {"tick_s": 0.0, "flush_s": 0.0, "stop_s": 0.0}
-        """Wall time spent in on_tick (copies and hand-overs), of which in flushes, and in stop [s]."""
+        self.timing = {"tick_s": 0.0, "flush_s": 0.0, "stop_s": 0.0, "capture_s": 0.0, "snapshot_write_s": 0.0}
+        """Wall time spent in on_tick (copies and hand-overs), of which in flushes and in captures of
+        snapshots, in stop, and (on the snapshot thread) in writing snapshots [s]."""
+        self.snapshot_count = 0
+        self.snapshot_bytes = 0
         self._lock = threading.RLock()
         self._active = False
         self._sink: Any = None
@@ -164,10 +181,13 @@ class SessionRecorder:
         """Recording now."""
         return self._active
 
-    def start(self, folder: Path | str, runner: Runner) -> bool:
+    def start(self, folder: Path | str, runner: Runner, history: History | None = None,
+              extras: dict[str, Any] | None = None) -> bool:
         """Start recording `runner` (from its next tick) into `folder` (created). Returns False,
         with `error` set (and `on_error` called), if the folder or the files cannot be written;
-        the flight is unaffected either way."""
+        the flight is unaffected either way. `history`: the run's timeline, whose snapshots are
+        stored (with `snapshots`); `extras`: without a history, what its snapshots copy beside the
+        runner (the referee's watch)."""
         with self._lock:
             if self._active:
                 raise RecordingError(f"already recording into {self.folder}")
@@ -204,10 +224,30 @@ class SessionRecorder:
                 meta = self._meta(runner)
                 path = self.folder / "telemetry.mcap"
                 self._sink = ProcessSink(path, meta) if self.background else InlineSink(path, meta)
+                if self.snapshots:
+                    (self.folder / "snapshots").mkdir(exist_ok=True)
             except OSError as exc:
                 self._fail(f"cannot write the session folder {str(self.folder)!r}: {exc.strerror or exc}")
                 return False
             self._active = True
+            self._history = history
+            self._extras = dict(extras or {})
+            self._snap_every = max(1, int(round(self.snapshot_every_s / runner.dt)))
+            self.snapshot_count = self.snapshot_bytes = 0
+            self.snapshot_error = None
+            if self.snapshots:
+                import queue
+
+                self._snap_queue: Any = queue.SimpleQueue()
+                self._snap_thread = threading.Thread(target=self._write_snapshots, args=(self._snap_queue, runner),
+                                                     name="amc-snapshots", daemon=True)
+                self._snap_thread.start()
+                if history is not None:
+                    history.on_snapshot.append(self._on_snapshot)
+                    if history.snapshots and history.snapshots[-1].k == runner.telemetry.k:
+                        self._on_snapshot(history.snapshots[-1])
+                elif runner.telemetry.k % runner.telemetry.block_rows == 0:
+                    self._on_snapshot(capture(runner, self._extras))
             self._add_event(lab.t, "start", f"recording {runner.mission.name} with {runner.controller_name}", {})
             self._refs.append((float(lab.t), _reference_path(runner)))
             runner.on_tick = runner.on_tick + [self._hook]   # a new list: a running loop keeps its own
@@ -241,6 +281,7 @@ class SessionRecorder:
                 return self.folder
             runner = self.runner
             runner.on_tick = [f for f in runner.on_tick if f is not self._hook]
+            self._end_snapshots()
             t = float(runner.lab.t)
             if runner.status != "ok":
                 self._add_event(t, "failure", runner.reason, {"status": runner.status})
@@ -252,6 +293,8 @@ class SessionRecorder:
             if self.error is None and sink is not None:
                 try:
                     self.info = sink.finish(scene=self.scene)
+                    if self.snapshots:
+                        self.info.update(snapshots=self.snapshot_count, snapshot_bytes=self.snapshot_bytes)
                 except OSError as exc:
                     self._fail(f"cannot finish the recording: {exc.strerror or exc}")
             elif sink is not None:
@@ -322,11 +365,63 @@ class SessionRecorder:
                 self._detect_changes(runner)
             if lab.t >= self._next_frame:
                 self._capture_frame(runner, ctrl)
+            if self.snapshots and self._history is None and runner.telemetry.k % self._snap_every == 0:
+                s0 = time.perf_counter()
+                if runner.telemetry.k % runner.telemetry.block_rows == 0:
+                    self._on_snapshot(capture(runner, self._extras))
+                else:
+                    forget_shared(runner, self._extras)
+                self.timing["capture_s"] += time.perf_counter() - s0
             if c0 - self._last_flush >= FLUSH_PERIOD:
                 f0 = time.perf_counter()
                 self._flush()
                 self.timing["flush_s"] += time.perf_counter() - f0
         self.timing["tick_s"] += time.perf_counter() - c0
+
+    # -- snapshots -----------------------------------------------------------------------------------
+    def _on_snapshot(self, snap: Snapshot) -> None:
+        """A snapshot of the run (the history's or the recorder's own): queued for writing when it
+        falls on a telemetry block boundary."""
+        r = self.runner
+        if not self._active or r is None or snap.k % r.telemetry.block_rows or r.telemetry.k != snap.k:
+            return
+        start, rows = r.telemetry.pending     # the block just filled, which the statistics fold at the next row
+        if len(rows["t"]):                    # a run flown on from the file has no rows: fold them in now
+            state = dict(snap.state)
+            state["stats"] = state["stats"].with_pending(start, rows)
+            snap = Snapshot(k=snap.k, t=snap.t, state=state, lab=snap.lab, model=snap.model)
+        self._snap_queue.put(snap)
+
+    def _write_snapshots(self, q: Any, runner: Runner) -> None:
+        from amc.console.run.snapshot_file import SnapshotFileError, snapshot_name, write_snapshot
+
+        while True:
+            snap = q.get()
+            if snap is None:
+                return
+            if self.snapshot_error is not None or self.folder is None:
+                continue
+            w0 = time.perf_counter()
+            try:
+                p = write_snapshot(snap, runner, self.folder / "snapshots" / snapshot_name(snap.k))
+                self.snapshot_bytes += p.stat().st_size
+                self.snapshot_count += 1
+            except (OSError, SnapshotFileError) as exc:
+                self.snapshot_error = f"cannot store the snapshot at t = {snap.t:.2f} s: {exc}"
+            self.timing["snapshot_write_s"] += time.perf_counter() - w0
+
+    def _end_snapshots(self) -> None:
+        """Stop taking snapshots and wait for the queued ones to be written."""
+        if not self.snapshots or not hasattr(self, "_snap_queue"):
+            return
+        h = self._history
+        if h is not None and self._on_snapshot in h.on_snapshot:
+            h.on_snapshot.remove(self._on_snapshot)
+        self._snap_queue.put(None)
+        self._snap_thread.join()
+        if self.snapshot_error is not None:
+            self._add_event(float(self.runner.lab.t) if self.runner else 0.0, "snapshot_failed",
+                            self.snapshot_error, {})
 
     # -- internals -----------------------------------------------------------------------------------
     def _grow(self) -> None:

@@ -46,7 +46,12 @@ if TYPE_CHECKING:
     from amc.console.run.runner import Runner
     from amc.sim.lab import Lab
 
-__all__ = ["Branch", "History", "Snapshot", "capture", "restore"]
+__all__ = ["Branch", "History", "Snapshot", "capture", "restore", "forget_shared", "HISTORY_EVERY_S"]
+
+HISTORY_EVERY_S = 4.096
+"""Flight time between two snapshots of the console's timeline [s]: half a telemetry block at 500 Hz
+(2048 ticks), so every second snapshot falls on a block boundary, where a recording stores it
+(console/record/recorder.py: nothing of the telemetry's rows needs storing with it)."""
 
 _NOT_STATE = ("telemetry", "on_tick", "lab")
 """Runner attributes a snapshot does not deep-copy: the telemetry (rewound instead), the listeners
@@ -186,13 +191,29 @@ def capture(runner: "Runner", extras: dict[str, Any] | None = None) -> Snapshot:
                     lab=runner.lab.clone(), model={f: getattr(model, f).copy() for f in _MODEL_FIELDS})
 
 
-def restore(runner: "Runner", snap: Snapshot, extras: dict[str, Any] | None = None) -> tuple[bool, dict[str, Any]]:
+def forget_shared(runner: "Runner", extras: dict[str, Any] | None = None) -> None:
+    """What `capture` does to the run without the copy: the shared objects forget what they may
+    (a recorder without a history calls it at the history's ticks, so that its flight is the one a
+    console flying from its snapshots has)."""
+    state = {k: v for k, v in runner.__dict__.items() if k not in _NOT_STATE}
+    if extras:
+        state[_EXTRAS] = dict(extras)
+    _forget(_memo([state], runner))
+
+
+def restore(runner: "Runner", snap: Snapshot, extras: dict[str, Any] | None = None,
+            rewind: bool = True) -> tuple[bool, dict[str, Any]]:
     """Bring the runner back to the snapshot's tick (the snapshot stays usable: it is copied again).
-    The telemetry must still hold the rows before it (see `Telemetry.rewind`). `extras`: the
+    The telemetry must still hold the rows before it (see `Telemetry.rewind`), or, with
+    rewind=False, stand at the snapshot's tick already with no row in memory (`Telemetry.start_at`: a snapshot read from
+    a recording into a new runner, console/run/snapshot_file.py). `extras`: the
     current objects of the snapshot's extras, whose listeners on the runner are pointed at their
     restored copies. Returns (True when the model's placements changed: the task objects are back
     where they were, redraw them; the restored extras)."""
-    runner.telemetry.rewind(snap.k)
+    if rewind:
+        runner.telemetry.rewind(snap.k)
+    elif runner.telemetry.k != snap.k:
+        raise ValueError(f"restore: the telemetry stands at row {runner.telemetry.k}, the snapshot at {snap.k}")
     model = runner.lab.model
     moved = False
     for f, saved in snap.model.items():
@@ -256,6 +277,8 @@ class History:
         """Ticks of history kept."""
         self.snapshots: list[Snapshot] = []
         """Oldest first: one now, then one at every multiple of `every` ticks."""
+        self.on_snapshot: list[Any] = []
+        """Called with each new snapshot (a recording stores some: console/record/recorder.py)."""
         self._next = runner.telemetry.k
         self.after_tick()
 
@@ -269,7 +292,10 @@ class History:
         k = self.runner.telemetry.k
         if k < self._next:
             return
-        self.snapshots.append(capture(self.runner, self.extras))
+        snap = capture(self.runner, self.extras)
+        self.snapshots.append(snap)
+        for fn in self.on_snapshot:
+            fn(snap)
         self._next = (k // self.every + 1) * self.every
         first = self.runner.telemetry.first_in_memory
         while self.snapshots and (self.snapshots[0].k < k - self.keep

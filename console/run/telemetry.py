@@ -145,6 +145,14 @@ class Telemetry:
             self._blocks[-1][self._fill:] = np.nan
         self.k = k
 
+    def start_at(self, k: int) -> None:
+        """Stand at row k with no row in memory, as if k rows had been recorded and handed to the
+        listeners (a run restored from a recorded snapshot: console/run/snapshot_file.py); its
+        first block starts there. Only an empty telemetry can."""
+        if self.k != 0 or self._blocks or not 0 <= k <= self.n:
+            raise ValueError(f"telemetry cannot start at row {k}: needs an empty telemetry and a row in [0, {self.n}]")
+        self.k = self._first = k
+
     # ------------------------------------------------------------------ reading
     @property
     def first_in_memory(self) -> int:

@@ -29,9 +29,10 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
-from amc.console.live.commands import ReleaseControls
+from amc.console.live.commands import CommandError, ReleaseControls
 from amc.console.live.session import Session
 from amc.console.live.targets import targets
 from amc.console.live.views import Settings
@@ -275,9 +276,11 @@ class ConsoleApp:
 
 # ------------------------------------------------------------------------------ entry points
 def serve(mission_name: str = "setpoint", host: str = "127.0.0.1", port: int = 8080, block: bool = True,
-          out: Any = None) -> tuple[Any, ConsoleApp]:
+          out: Any = None, fly_from: str | Path | None = None, at: float = 0.0) -> tuple[Any, ConsoleApp]:
     """Start the console: load the mission, bind the server, start the threads, print the URL.
-    With block=True, run until Ctrl-C. Raises MissionError or ConsoleError."""
+    With `fly_from` (a recording folder with snapshots), start paused at its moment `at` [s]
+    instead (`Session.fly_from_recording`). With block=True, run until Ctrl-C. Raises
+    MissionError or ConsoleError."""
     out = sys.stdout if out is None else out   # the stream of the call, not of the import
     from amc.console.mission.schema import resolve_mission
     from amc.console.mission.workspace import compute_workspace
@@ -289,6 +292,14 @@ def serve(mission_name: str = "setpoint", host: str = "127.0.0.1", port: int = 8
     try:
         ws = compute_workspace()
         session = Session(mission, safe_region=ws.region)
+        if fly_from is not None:
+            try:
+                session.fly_from_recording(fly_from, at)
+            except CommandError as exc:
+                from amc.console.web.server import ConsoleError
+
+                raise ConsoleError(f"fly from {str(fly_from)!r} at {at:g} s: {exc}") from exc
+            mission = session.mission
         app = ConsoleApp(server, session, ws)
         app.start()
     except BaseException:

@@ -208,3 +208,106 @@ def test_the_referees_watch_goes_back_with_the_flight(monkeypatch: pytest.Monkey
     assert [f.__self__ for f in r.on_tick if getattr(f, "__self__", None) is not None] == [new]
     _fly(r, h, r.n_ticks)
     assert json.dumps(new.task(), sort_keys=True) == json.dumps(first, sort_keys=True)   # NaN for NaN
+
+
+def _small_blocks(r: Runner, rows: int = 256) -> None:
+    """Telemetry blocks of `rows` rows (a recording stores snapshots at block boundaries: 8.2 s
+    apart with the runner's 4096-row blocks, too long a flight for a test)."""
+    r.telemetry = Telemetry(r.n_ticks, keep="recent", memory_rows=16 * rows, block_rows=rows)
+    r.telemetry.on_block.append(r.stats.fold)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stack", ["mpc-esn-rls-piqp", "peg-sequencer"])
+def test_a_recorded_snapshot_flies_on_bit_for_bit(stack: str, tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fly from a recording: the snapshot a recording stored at t, read into a new runner built from
+    the snapshot's own mission text, flies on to the same telemetry as the recorded flight, bit for
+    bit (in memory and in the two recordings' files), and the same scores."""
+    from amc.console.mission.schema import parse_mission
+    from amc.console.record.recorder import SessionRecorder
+    from amc.console.record.session_files import read_telemetry
+    from amc.console.run.snapshot_file import list_snapshots, read_snapshot
+    from amc.console.run.task_watch import attach_task
+
+    mission, extra, _, _ = STACKS[stack]
+    r = _runner(mission, extra, 1.6)
+    _small_blocks(r)
+    watch = attach_task(r)
+    extras = {"task": watch} if watch is not None else None
+    rec = SessionRecorder(scene=False, workspace=False, background=False, snapshots=True, snapshot_every_s=0.256)
+    assert rec.start(tmp_path / "first", r, extras=extras)
+    _fly(r, None, r.n_ticks)
+    rec.stop()
+    assert rec.snapshot_error is None and r.status == "ok", (rec.snapshot_error, r.reason)
+    infos = list_snapshots(tmp_path / "first")
+    assert [i.k for i in infos] == [0, 256, 512, 768]         # at the block boundaries
+    info = infos[2]
+    r2 = Runner(parse_mission(info.mission_toml), telemetry="recent")
+    _small_blocks(r2)
+    watch2 = attach_task(r2)
+    extras2 = {"task": watch2} if watch2 is not None else None
+    r2.telemetry.start_at(info.k)
+    snap = read_snapshot(info.path, r2, extras2)
+    _, restored = restore(r2, snap, extras2, rewind=False)
+    h = History(r2, every_s=0.256, extras=restored)         # the console's timeline: it forgets at the same ticks
+    rec2 = SessionRecorder(scene=False, workspace=False, background=False)
+    assert rec2.start(tmp_path / "again", r2)
+    _fly(r2, h, r2.n_ticks)
+    rec2.stop()
+    assert r2.status == "ok", r2.reason
+    first, again = _physical(r, info.k, r.n_ticks), _physical(r2, info.k, r2.n_ticks)
+    for c in PHYSICAL:
+        np.testing.assert_array_equal(again[c], first[c], err_msg=c)
+    assert _scores(r2) == _scores(r)
+    a, b = read_telemetry(tmp_path / "first" / "telemetry.mcap"), read_telemetry(tmp_path / "again" / "telemetry.mcap")
+    assert len(b["t"]) == r.n_ticks - info.k
+    for c in ("t", "uav_pos", "uav_quat", "ee_pos", "q", "q_cmd", "rotor_cmd", "forecast_pos"):
+        np.testing.assert_array_equal(b[c], a[c][info.k:], err_msg=c)
+    if watch is not None:
+        assert json.dumps(restored["task"].task(), sort_keys=True) == json.dumps(watch.task(), sort_keys=True)
+        return
+    # the console: Session.fly_from_recording at 1.2 s (the snapshot at 1.024 s, flown on to 1.2 s), paused
+    # there; Start flies on as the recording did (the console's telemetry has its own 4096-row blocks)
+    import amc.console.live.session as session_module
+    from amc.console.live.commands import CommandError, Start
+    from amc.console.live.session import Session
+
+    monkeypatch.setattr(session_module, "HISTORY_EVERY_S", 0.256)
+    s = Session(parse_mission(infos[0].mission_toml), safe_region=r.context.safe_region, paced=False)
+    assert s.fly_from_recording(tmp_path / "first", 1.2) == pytest.approx(1.2)
+    assert s.state == "paused" and s.runner.telemetry.k == 600
+    assert any(n.title == "Flying from the recording" for n in s.notices)
+    s.submit(Start())
+    s.advance(10**6)
+    assert s.state == "finished"
+    np.testing.assert_array_equal(s.runner.telemetry.column("ee_pos", 512, r.n_ticks), first["ee_pos"])
+    with pytest.raises(CommandError, match="carries no snapshots"):
+        s.fly_from_recording(tmp_path / "again", 0.5)         # recorded without them
+
+
+def test_a_snapshot_file_is_refused_when_it_does_not_fit(tmp_path) -> None:
+    """A snapshot file names what it shares with the run it was taken of; read into a run with
+    another controller it is refused with a message saying so, and a file of another format or a
+    version this console does not read is refused by name (nothing in it is unpickled)."""
+    from amc.console.run.snapshot_file import SnapshotFileError, read_snapshot, write_snapshot
+
+    r = _runner("setpoint", [])
+    _fly(r, None, 20)
+    p = write_snapshot(capture(r), r, tmp_path / "s.npz")
+    other = _runner("setpoint", ['controller.name="baseline1"', "controller.params={}"])
+    other.telemetry.start_at(0)
+    with pytest.raises(SnapshotFileError, match="different controller"):
+        read_snapshot(p, other)
+    z = dict(np.load(p, allow_pickle=False))
+    doc = json.loads(bytes(z["graph"]).decode())
+    doc["version"] = 99
+    z["graph"] = np.frombuffer(json.dumps(doc).encode(), dtype=np.uint8)
+    np.savez(tmp_path / "v99.npz", **z)
+    with pytest.raises(SnapshotFileError, match="version 99"):
+        read_snapshot(tmp_path / "v99.npz", _runner("setpoint", []))
+    doc["version"] = 1
+    doc["root"]["state"]["v"][0][1] = {"$": "obj", "cls": ["os", "system"], "a": {}}
+    z["graph"] = np.frombuffer(json.dumps(doc).encode(), dtype=np.uint8)
+    np.savez(tmp_path / "evil.npz", **z)
+    with pytest.raises(SnapshotFileError, match="not of an imported amc module"):
+        read_snapshot(tmp_path / "evil.npz", _runner("setpoint", []))
