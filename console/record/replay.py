@@ -123,31 +123,20 @@ and pauses)."""
 
 
 FLY_SCRIPT = b"""<script>(function () {
-  // "Fly from here": a live console flying on from the moment the player shows
-  var box = document.createElement("div");
-  box.id = "amc-fly";
-  box.style.cssText = "position:fixed;left:12px;bottom:12px;z-index:10000;font:14px sans-serif;" +
-    "background:rgba(255,255,255,0.92);padding:6px 10px;border-radius:6px;box-shadow:0 1px 4px #0004";
-  var b = document.createElement("button");
-  b.id = "amc-fly-button";
-  b.textContent = "Fly from here";
-  b.title = "Open a live console at this moment of the recording (from its nearest snapshot before it)";
-  var msg = document.createElement("span");
-  msg.id = "amc-fly-message";
-  msg.style.marginLeft = "8px";
-  box.appendChild(b); box.appendChild(msg);
-  document.addEventListener("DOMContentLoaded", function () { document.body.appendChild(box); });
-  if (document.body) document.body.appendChild(box);
-  b.onclick = function () {
+  // "Fly from here": a live console flying on from the moment the player shows. viser's page
+  // rewrites its document as it starts, so the button is (re)attached whenever it is missing.
+  function fly(b, msg) {
+    // the player's time: its slider (exact), else its time field
+    var slider = document.querySelector("[role=slider][aria-valuenow]");
     var field = document.querySelector("input.mantine-NumberInput-input");
-    var t = field ? parseFloat(field.value) : 0;
+    var t = slider ? parseFloat(slider.getAttribute("aria-valuenow")) : (field ? parseFloat(field.value) : 0);
     if (!isFinite(t)) t = 0;
     b.disabled = true;
     msg.textContent = "starting a live console at t = " + t.toFixed(2) + " s ...";
     fetch("/fly?t=" + t).then(function (r) { return r.json(); }).then(function (d) {
       b.disabled = false;
       if (d.url) {
-        msg.innerHTML = "";
+        msg.textContent = "";
         var a = document.createElement("a");
         a.id = "amc-fly-link"; a.href = d.url; a.target = "_blank"; a.rel = "noopener";
         a.textContent = "the live console at t = " + d.t.toFixed(2) + " s (press Start there)";
@@ -157,7 +146,26 @@ FLY_SCRIPT = b"""<script>(function () {
         msg.textContent = "Fly from here refused: " + d.error;
       }
     }, function (e) { b.disabled = false; msg.textContent = "Fly from here failed: " + e; });
-  };
+  }
+  function ensure() {
+    if (!document.body || document.getElementById("amc-fly")) return;
+    var box = document.createElement("div");
+    box.id = "amc-fly";
+    box.style.cssText = "position:fixed;left:12px;bottom:12px;z-index:10000;font:14px sans-serif;" +
+      "background:rgba(255,255,255,0.92);padding:6px 10px;border-radius:6px;box-shadow:0 1px 4px #0004";
+    var b = document.createElement("button");
+    b.id = "amc-fly-button";
+    b.textContent = "Fly from here";
+    b.title = "Open a live console at this moment of the recording (flown on from its nearest snapshot before it)";
+    var msg = document.createElement("span");
+    msg.id = "amc-fly-message";
+    msg.style.marginLeft = "8px";
+    box.appendChild(b); box.appendChild(msg);
+    b.onclick = function () { fly(b, msg); };
+    document.body.appendChild(box);
+  }
+  ensure();
+  setInterval(ensure, 500);
 })();</script>"""
 """Added to viser's pages when the recording carries snapshots: the "Fly from here" button (see the
 module docstring)."""

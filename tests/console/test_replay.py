@@ -7,6 +7,7 @@ unless CI=true, where a missing browser is a failure."""
 
 from __future__ import annotations
 
+import json
 import os
 import urllib.error
 import urllib.request
@@ -26,7 +27,7 @@ UAV_NODE = "/mujoco/uav/opaque"
 
 @pytest.fixture(scope="module")
 def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A 2 s recorded setpoint flight (MPC), scene included."""
+    """A 2 s recorded setpoint flight (MPC), scene and snapshots included."""
     from amc.console.mission.workspace import compute_workspace
 
     with pytest.MonkeyPatch.context() as mp:
@@ -34,7 +35,7 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
             mp.setenv("AMC_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "amc-cache"))
         ws = compute_workspace()
         r = Runner(shipped("setpoint", "duration=2", "metrics.start=0.5"), safe_region=ws.region)
-        rec = SessionRecorder(workspace=ws)
+        rec = SessionRecorder(workspace=ws, snapshots=True)      # one snapshot: t = 0
         folder = tmp_path_factory.mktemp("replay") / "setpoint"
         assert rec.start(folder, r)
         r.run()
@@ -60,6 +61,20 @@ def test_the_server_serves_the_client_and_the_scene_on_loopback(session: Path) -
         status, scene = _get(f"http://127.0.0.1:{srv.port}/scene.viser")
         assert status == 200 and scene == (session / "scene.viser").read_bytes()
         assert _get(f"http://127.0.0.1:{srv.port}/../metrics.json")[0] == 404
+        assert _get(f"http://127.0.0.1:{srv.port}/fly?t=1")[0] == 404       # a scene file alone: no snapshots
+    finally:
+        srv.stop()
+    # the session folder, which carries a snapshot: the pages carry "Fly from here", which refuses
+    # a moment before the first snapshot by name (the browser test flies from one)
+    srv = ReplayServer(session / "scene.viser", session=session).start()
+    try:
+        assert srv.fly is not None
+        for path in ("/", "/at"):
+            assert b"amc-fly-button" in _get(f"http://127.0.0.1:{srv.port}{path}")[1]
+        status, body = _get(f"http://127.0.0.1:{srv.port}/fly?t=-1")
+        assert status == 200 and json.loads(body) == {
+            "error": "t = -1.00 s is before the recording's first snapshot (0.00 s)"}
+        assert "is not a time" in json.loads(_get(f"http://127.0.0.1:{srv.port}/fly?t=x")[1])["error"]
     finally:
         srv.stop()
 
@@ -124,7 +139,8 @@ def browser() -> Iterator[Any]:
 
 
 def test_chromium_plays_the_recording_with_the_robot_moving(session: Path, browser: Any) -> None:
-    srv = ReplayServer(session / "scene.viser").start()
+    """The player plays the recording; its "Fly from here" asks for a live console at the moment shown."""
+    srv = ReplayServer(session / "scene.viser", session=session).start()
     page = browser.new_page(viewport={"width": 800, "height": 600})
     try:
         page.goto(srv.url)
@@ -144,6 +160,20 @@ def test_chromium_plays_the_recording_with_the_robot_moving(session: Path, brows
             f"(first) => {{ const n = window.__viserSceneTree.getState()['{UAV_NODE}'];"
             " const p = Array.from(n.message.props.batched_positions);"
             " return p.some((v, i) => Math.abs(v - first[i]) > 1e-6); }", arg=first, timeout=30_000)
+        # "Fly from here" asks the server for a console at the player's moment (the console itself,
+        # `amc serve --fly-from`, is Session.fly_from_recording: tests/console/test_history.py); the
+        # page at 1.25 s, paused there (?at=), as an operator would stop at a moment
+        asked: list[float] = []
+        srv.fly.start = lambda t: (asked.append(t), {"url": srv.url, "t": t})[1]
+        page.goto(f"http://127.0.0.1:{srv.port}/at?playbackPath=/scene.viser&at=1.25")
+        page.wait_for_function("window.__amcReplayAt === 1.25", polling=200, timeout=60_000)
+        page.evaluate("window.__opened = []; window.open = (u) => { window.__opened.push(u); return null; }")
+        page.dispatch_event("#amc-fly-button", "click")   # (a click waits for the WebGL page to settle)
+        page.wait_for_function("!!document.getElementById('amc-fly-link')", polling=200, timeout=30_000)
+        link = page.query_selector("#amc-fly-link")
+        assert "t = 1.25 s (press Start there)" in link.inner_text() and link.get_attribute("href") == srv.url
+        assert asked == [pytest.approx(1.25, abs=0.01)]
+        assert srv.url in page.evaluate("window.__opened")          # and opened in a new tab
     finally:
         page.close()
         srv.stop()
