@@ -371,16 +371,28 @@ class Session:
 
     def go_back(self, t: float) -> None:
         """Bring the run back to flight time t and pause there (see console/run/history.py): the
-        state is the one flown then, bit for bit; the flight that followed becomes the ghost.
-        Raises CommandError outside the timeline, or while a recording runs."""
+        state is the one flown then, bit for bit; the flight that followed becomes the ghost (it
+        replaces the one before: the ghost is always the flight that followed the moment last gone
+        back to). The timeline ends at the flight's present: a moment on the ghost ahead of it is
+        refused (Start flies on), and t = now only pauses. Raises CommandError outside the
+        timeline, or while a recording runs."""
         r, h = self.runner, self.history
         k = int(round(t / r.dt))
         if self.recorder is not None:
             raise CommandError("timeline time", t, "cannot go back while recording: a recording holds one "
                                                    "continuous flight (stop the recording first)")
+        if k > r.telemetry.k and self.ghost is not None and k * r.dt <= self.ghost[0] + len(self.ghost[1]) * r.dt:
+            raise CommandError("timeline time", round(t, 3), f"is on the grey ghost, ahead of the flight (now at "
+                               f"{r.telemetry.k * r.dt:.2f} s): the ghost is the flight before you went back, "
+                               "not a moment to go to; Start flies on from here")
         if not h.earliest <= k <= r.telemetry.k:
             raise CommandError("timeline time", round(t, 3), f"must be in [{h.earliest * r.dt:.2f}, "
                                f"{r.telemetry.k * r.dt:.2f}] s: the timeline keeps the last {HISTORY_KEEP_S:g} s")
+        if k == r.telemetry.k:          # the slider let go at its end: nothing to go back over
+            if self.state == "running":
+                self.state = "paused"
+            self.publish(force=True)
+            return
         b = h.branch(k)
         self.task = b.extras.get("task", self.task)
         kept = [e for e in self.events if e[0] <= k * r.dt]     # the plots' markers of the flight gone back over

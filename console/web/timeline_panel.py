@@ -5,7 +5,10 @@ flight while it runs. Dragging it back sends `GoBack`: the session pauses at tha
 bit for bit (console/run/history.py), so the scene, the overlays and the plots are what they were
 then. Start flies on from there, with whatever the operator changed meanwhile (weights, fans,
 targets); the flight that followed the moment is drawn in grey (the ghost: end-effector and UAV
-paths) until the next mission or reset.
+paths) until the next mission or reset. The slider's range ends at the flight's present: after
+going back it ends at that moment, so the ghost lies beyond it (a moment on the ghost is refused by
+name: Start flies on), and once the new branch flies on the range grows with it; going back again
+within the new branch makes its continuation the ghost.
 """
 
 from __future__ import annotations
@@ -49,8 +52,8 @@ class TimelinePanel:
         s, h = self.ctx.session, self.ctx.handles
         lo, hi = s.timeline
         slider = h["timeline"]
-        if (lo, hi) != self._range:
-            self._range = (lo, hi)
+        if (lo, hi) != self._range or float(slider.value) > slider.max:
+            self._range = (lo, hi)       # the flight's present ends the range: a ghost ahead of it is no moment to go to
             slider.min = float(np.floor(lo * 50) / 50)
             slider.max = float(max(np.ceil(hi * 50) / 50, slider.min + 0.02))
             self.ctx.set(slider, float(min(max(s.status.t, slider.min), slider.max)))

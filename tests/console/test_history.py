@@ -76,6 +76,32 @@ def test_branch_flies_on_bit_for_bit(stack: str) -> None:
         assert qp["shortcuts"] < qp["solves"] // 2, qp       # the test did exercise PIQP's workspaces
 
 
+def test_scrubbing_after_a_branch_stays_on_the_flight_as_it_is_now() -> None:
+    """After going back to k1 the timeline ends at k1: the old continuation (the ghost) is no moment
+    to go to; once the new branch flies on to k3 a moment k2 in between is the new branch's (bit for
+    bit), its continuation the new ghost; going back before k1 is the common past."""
+    r = _runner("setpoint", ['predictor.name="none"'], duration=0.8)
+    h = History(r, every_s=0.1)
+    _fly(r, h, 300)
+    b1 = h.branch(180)
+    assert len(b1.ghost_ee) == 120 and r.telemetry.k == 180
+    with pytest.raises(ValueError, match=r"tick 240 cannot be restored: the history holds ticks \[0, 180\]"):
+        h.branch(240)                                        # on the ghost, ahead of the flight
+    import dataclasses
+
+    r.controller.update_config(dataclasses.replace(r.controller.cfg, track_weight=3.0 * r.controller.cfg.track_weight))
+    _fly(r, h, 330)                                          # the new branch, with another weight
+    new = _physical(r, 180, 330)
+    assert not np.array_equal(new["ee_pos"][:120], b1.ghost_ee)
+    b2 = h.branch(260)                                       # back inside the new branch
+    np.testing.assert_array_equal(b2.ghost_ee, new["ee_pos"][80:])
+    _fly(r, h, 330)
+    np.testing.assert_array_equal(_physical(r, 180, 330)["ee_pos"], new["ee_pos"])   # the new branch, again
+    b3 = h.branch(120)                                       # before the first branch: the common past
+    assert b3.k == 120 and len(b3.ghost_ee) == 210
+    assert [sn.k for sn in h.snapshots] == [0, 50, 100]
+
+
 def test_branch_before_a_crash_flies_again() -> None:
     r = _runner("setpoint", ['predictor.name="none"'])
     h = History(r, every_s=0.4)

@@ -259,6 +259,9 @@ def test_go_back_flies_on_as_before_and_branches_with_edits(region, monkeypatch)
     np.testing.assert_array_equal(s.ghost[1], first[650:])
     assert s.timeline == (0.0, pytest.approx(1.3))
     assert any(n.title == "Back in time" for n in s.notices)
+    s.submit(GoBack(1.8))                               # on the ghost, ahead of the flight: refused by name
+    s.advance(0)
+    assert tel.k == 650 and "is on the grey ghost, ahead of the flight (now at 1.30 s)" in s.notices[-1].text
     s.submit(Start())
     s.advance(350)
     np.testing.assert_array_equal(tel.column("ee_pos", 0, 1000), first)   # the same flight, bit for bit
