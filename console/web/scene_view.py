@@ -121,12 +121,16 @@ class SceneView:
             if not names or not all(n.startswith(FAN_BODY_PREFIX) for n in names):
                 continue
             poses = [fan_pose(f.position, f.target) for f in fans[:len(gr.bodies)]]
+            # the lab's fan bodies beyond the mission's fans are drawn at scale 0 (not at all): one
+            # batched handle holds them all, so the instances stay and only the mission's show
+            scales = np.array([1.0] * len(poses) + [0.0] * (len(gr.bodies) - len(poses)), np.float32)
             for h in gr.handles:
                 h.visible = bool(poses)
                 if poses:
-                    poses_n = poses + [poses[-1]] * (len(gr.bodies) - len(poses))   # one drawn where two coincide
+                    poses_n = poses + [poses[-1]] * (len(gr.bodies) - len(poses))
                     h.batched_wxyzs = np.asarray([q for _, q in poses_n], np.float32)
                     h.batched_positions = np.asarray([p for p, _ in poses_n], np.float32)
+                    h.batched_scales = scales
             shown += len(poses)
         return shown
 

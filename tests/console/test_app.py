@@ -276,6 +276,21 @@ def test_scene_has_the_bodies_and_updates_in_batches(server, workspace) -> None:
     before = app.bodies.updates
     app.render_once()
     assert 5 <= app.bodies.updates - before <= len(app.bodies.groups)
+    # a mission with one fan: one fan in the Disturb tab and one in the scene (the lab's other fan
+    # body, in the same batched handle, drawn at scale 0), none for a mission without fans
+    import dataclasses
+
+    m = s.mission
+    one = dataclasses.replace(m, wind=dataclasses.replace(m.wind, fans=m.wind.fans[1:]))
+    fan_group = next(g for g in app.bodies.groups if len(g.bodies) == 2)
+    assert app.view.place_fans(one) == 1
+    for h in fan_group.handles:
+        assert h.visible and h.batched_scales.tolist() == [1.0, 0.0]
+        np.testing.assert_allclose(h.batched_positions[0], one.wind.fans[0].position, atol=1e-6)
+    assert app.view.place_fans(m) == 2 and all(h.batched_scales.tolist() == [1.0, 1.0] for h in fan_group.handles)
+    app2 = _app(server, workspace, "setpoint")
+    fan_group = next(g for g in app2.bodies.groups if len(g.bodies) == 2)
+    assert app2.view.place_fans() == 0 and not any(h.visible for h in fan_group.handles)
 
 
 def test_concurrent_users_cannot_crash_the_simulation(server, workspace) -> None:
