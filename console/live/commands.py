@@ -205,6 +205,19 @@ class UpdateMPC:
     changes: tuple[tuple[str, Any], ...]
     client: int | None = None
 
+    def __post_init__(self) -> None:
+        changes = self.changes
+        if isinstance(changes, dict):           # {name: value}: the same changes as pairs
+            changes = tuple(changes.items())
+        try:
+            pairs = tuple((k, v) for k, v in changes)
+        except (TypeError, ValueError):
+            pairs = None
+        if pairs is None or not all(isinstance(k, str) for k, _ in pairs):
+            raise CommandError("MPC settings", changes, "must be (field name, value) pairs, e.g. "
+                                                        "(('track_weight', 1e8),)")
+        object.__setattr__(self, "changes", pairs)
+
 
 @dataclass(frozen=True)
 class SetFan:
@@ -336,7 +349,15 @@ def _num(v: Any) -> str:
 
 
 def describe_command(cmd: Command) -> str:
-    """What a command does, in a few words for the server's log (`controller -> baseline1`)."""
+    """What a command does, in a few words for the server's log (`controller -> baseline1`); never
+    raises (a command with arguments it cannot read is named with them as given)."""
+    try:
+        return _describe(cmd)
+    except Exception:   # noqa: BLE001 - the log line must not fail the drain
+        return f"{TITLES.get(type(cmd).__name__, ('', type(cmd).__name__.lower()))[1]} ({cmd!r:.120})"
+
+
+def _describe(cmd: Command) -> str:
     name = type(cmd).__name__
     if isinstance(cmd, Reset):
         return "reset to t = 0 " + ("as the mission file" if cmd.as_file else "as edited")

@@ -41,8 +41,8 @@ class MissionTab:
         text = f"toml = {name!r}: is {size / 1e6:.1f} MB; a mission file may be at most {MAX_UPLOAD_BYTES / 1e6:g} MB"
         handle = self.ctx.handles.get("mission_error")
         if handle is not None:
-            handle.content = f"**Upload rejected:** `{text}`"
-        self.ctx.notify("error", "Upload rejected", text, client_id)
+            handle.content = f"**Upload refused:** {text}"
+        self.ctx.notify("error", "Upload refused", text, client_id)
 
     def build(self, st: Settings) -> None:
         """Create the controls in the current GUI container."""

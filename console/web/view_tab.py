@@ -1,6 +1,7 @@
 """The View tab: each browser's own camera (overview, following the UAV, close on the
 end-effector) and what the scene shows (the workspace cloud, the UAV forecast, the end-effector
-traces). These change only the scene, never the session."""
+traces). These change only the scene, never the session. The scene is one for every browser, so
+while a pilot holds the controls (console/live/pilot.py) only the pilot switches its layers."""
 
 from __future__ import annotations
 
@@ -26,6 +27,8 @@ class ViewTab:
         self.view = view
         self.camera_mode: dict[int, str] = {}
         """Clients whose camera follows something: client id -> "follow" or "ee"."""
+        self._shown: dict[str, bool] = {}
+        """What each layer switch shows in the scene now (a refused toggle goes back to it)."""
 
     def build(self) -> None:
         """Create the tab's controls in the current GUI container."""
@@ -49,9 +52,10 @@ class ViewTab:
         h["cam_overview"].on_click(guard(self._camera("overview"), operates=False))
         h["cam_follow"].on_click(guard(self._camera("follow"), operates=False))
         h["cam_ee"].on_click(guard(self._camera("ee"), operates=False))
-        h["show_workspace"].on_update(self._show_workspace)
-        h["show_forecast"].on_update(self._show_forecast)
-        h["show_trace"].on_update(self._show_trace)
+        for key, apply in (("show_workspace", self._show_workspace), ("show_forecast", self._show_forecast),
+                           ("show_trace", self._show_trace)):
+            self._shown[key] = bool(h[key].value)
+            h[key].on_update(guard(self._layer(key, apply), operates=False))
 
     def _camera(self, mode: str) -> Callable[[Any], None]:
         def cb(ev: Any) -> None:
@@ -65,6 +69,25 @@ class ViewTab:
                     c.camera.position = OVERVIEW[0]
             else:
                 self.camera_mode[c.client_id] = mode
+        return cb
+
+    def _layer(self, key: str, apply: Callable[[Any], None]) -> Callable[[Any], None]:
+        """A layer switch's callback: the scene's layers are one scene for every browser, so while a
+        pilot holds the controls only the pilot switches them; a watcher's switch goes back to what
+        the scene shows, with a message saying why."""
+        def cb(ev: Any) -> None:
+            h = self.ctx.handles[key]
+            client = self.ctx.cid(ev)
+            lock = self.ctx.session.pilot
+            if not lock.allowed(client):
+                self.ctx.set(h, self._shown[key])
+                self.ctx.session.log(client, f"refused: the view layer '{h.label}' (the pilot chooses the layers)")
+                self.ctx.notify("warning", "View layers are the pilot's",
+                                f"'{h.label}' is shown the same in every browser, and {lock.who()} holds the controls: "
+                                "ask for them to change it (your camera is your own)", getattr(ev, "client", None))
+                return
+            self._shown[key] = bool(h.value)
+            apply(ev)
         return cb
 
     def _show_workspace(self, ev: Any) -> None:

@@ -216,6 +216,9 @@ def test_an_oversized_upload_is_refused_before_it_is_buffered(server, workspace)
     asyncio.run(server._websock_server._handle_incoming_message(0, start))
     assert "big" not in server.gui._current_file_upload_states
     assert "huge.toml" in app.handles["mission_error"].content and "at most 1 MB" in app.messages[-1][2]
+    # in the words of every other refusal (a malformed upload's too: "Upload refused: ...")
+    assert app.handles["mission_error"].content.startswith("**Upload refused:**") and app.messages[-1][1] == \
+        "Upload refused"
     assert app.mission_tab.upload_guard.refused == 1
 
 
@@ -291,6 +294,27 @@ def test_scene_has_the_bodies_and_updates_in_batches(server, workspace) -> None:
     app2 = _app(server, workspace, "setpoint")
     fan_group = next(g for g in app2.bodies.groups if len(g.bodies) == 2)
     assert app2.view.place_fans() == 0 and not any(h.visible for h in fan_group.handles)
+
+
+def test_a_watchers_layer_switch_is_refused_and_the_pilots_applies(server, workspace) -> None:
+    """The scene's layers are one scene for every browser: while client 3 holds the controls, client
+    7's untick of the forecast goes back, with a message, and the scene still shows it; the pilot's applies."""
+    app = _app(server, workspace)
+    h, view = app.ctx.handles["show_forecast"], app.view
+    app.session.pilot.take(3)
+
+    def toggle(client: int, value: bool) -> None:
+        app.ctx.set(h, value)                             # what the client's browser did (no callback yet)
+        ev = SimpleNamespace(client=None, client_id=client, target=h)
+        for cb in list(h._impl.update_cb):
+            cb(ev)
+
+    toggle(7, False)
+    assert h.value is True and view.h_forecast.visible and view.h_forecast_axes.visible
+    assert app.ctx.messages[-1][1] == "View layers are the pilot's" and "client 3 holds the controls" in \
+        app.ctx.messages[-1][2]
+    toggle(3, False)
+    assert h.value is False and not view.h_forecast.visible and not view.h_forecast_axes.visible
 
 
 def test_concurrent_users_cannot_crash_the_simulation(server, workspace) -> None:

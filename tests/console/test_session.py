@@ -95,6 +95,20 @@ def test_bad_commands_are_reported_and_the_run_goes_on(region) -> None:
     assert s.status.state == "running" and s.runner.telemetry.k == 20
 
 
+def test_mpc_changes_as_a_dict_are_described_and_garbage_is_refused_by_name() -> None:
+    """UpdateMPC takes (name, value) pairs; a dict of them is the same changes (described in the log
+    as pairs are); anything else is refused when the command is made, naming the field."""
+    from amc.console.live.commands import describe_command
+
+    as_dict = UpdateMPC({"track_weight": 2e8, "horizon": 12})
+    assert as_dict.changes == (("track_weight", 2e8), ("horizon", 12))
+    assert describe_command(as_dict) == describe_command(UpdateMPC((("track_weight", 2e8), ("horizon", 12))))
+    assert "track_weight" in describe_command(as_dict) and "horizon" in describe_command(as_dict)
+    for bad in ("track_weight", ((1, 2.0),), (("track_weight",),), 5):
+        with pytest.raises(CommandError, match=r"MPC settings = .*: must be \(field name, value\) pairs"):
+            UpdateMPC(bad)
+
+
 def test_target_inside_is_taken_outside_is_clamped(region) -> None:
     s = _session(region)
     s.submit(SetTarget(0, (0.36, 0.03, 0.74)))

@@ -173,6 +173,10 @@ def test_the_pilot_holds_the_controls_an_observer_is_refused_and_the_lock_moves(
         other.get_by_text(f"client {pilot} holds the controls; you are watching").first.wait_for(
             state="visible", timeout=20_000)
         assert session.state == "running"
+        click(other.get_by_role("tab", name="View"))                          # the scene's layers are the pilot's
+        click(other.get_by_label("Predicted UAV trajectory"))
+        other.get_by_text("View layers are the pilot's").first.wait_for(state="visible", timeout=20_000)
+        assert console.view.h_forecast.visible and console.handles["show_forecast"].value is True
         click(other.get_by_role("button", name="Ask for them", exact=True))
         page.get_by_text(f"client {watcher} asks client {pilot} for the controls").first.wait_for(
             state="visible", timeout=20_000)
