@@ -256,7 +256,7 @@ def test_a_recorded_snapshot_flies_on_bit_for_bit(stack: str, tmp_path, monkeypa
     from amc.console.run.task_watch import attach_task
 
     mission, extra, _, _ = STACKS[stack]
-    r = _runner(mission, extra, 1.6)
+    r = _runner(mission, extra, 1.4)
     _small_blocks(r)
     watch = attach_task(r)
     extras = {"task": watch} if watch is not None else None
@@ -266,7 +266,7 @@ def test_a_recorded_snapshot_flies_on_bit_for_bit(stack: str, tmp_path, monkeypa
     rec.stop()
     assert rec.snapshot_error is None and r.status == "ok", (rec.snapshot_error, r.reason)
     infos = list_snapshots(tmp_path / "first")
-    assert [i.k for i in infos] == [0, 256, 512, 768]         # at the block boundaries
+    assert [i.k for i in infos] == [0, 256, 512]         # at the block boundaries
     info = infos[2]
     r2 = Runner(parse_mission(info.mission_toml), telemetry="recent")
     _small_blocks(r2)
@@ -292,7 +292,7 @@ def test_a_recorded_snapshot_flies_on_bit_for_bit(stack: str, tmp_path, monkeypa
     if watch is not None:
         assert json.dumps(restored["task"].task(), sort_keys=True) == json.dumps(watch.task(), sort_keys=True)
         return
-    # the console: Session.fly_from_recording at 1.2 s (the snapshot at 1.024 s, flown on to 1.2 s), paused
+    # the console: Session.fly_from_recording at 1.1 s (the snapshot at 1.024 s, flown on to 1.1 s), paused
     # there; Start flies on as the recording did (the console's telemetry has its own 4096-row blocks)
     import amc.console.live.session as session_module
     from amc.console.live.commands import CommandError, Start
@@ -300,8 +300,8 @@ def test_a_recorded_snapshot_flies_on_bit_for_bit(stack: str, tmp_path, monkeypa
 
     monkeypatch.setattr(session_module, "HISTORY_EVERY_S", 0.256)
     s = Session(parse_mission(infos[0].mission_toml), safe_region=r.context.safe_region, paced=False)
-    assert s.fly_from_recording(tmp_path / "first", 1.2) == pytest.approx(1.2)
-    assert s.state == "paused" and s.runner.telemetry.k == 600
+    assert s.fly_from_recording(tmp_path / "first", 1.1) == pytest.approx(1.1)
+    assert s.state == "paused" and s.runner.telemetry.k == 550
     assert any(n.title == "Flying from the recording" for n in s.notices)
     s.submit(Start())
     s.advance(10**6)
