@@ -482,8 +482,18 @@ class _Decoder:
             raise self.fail(f"bad float {n.get('v')!r}")
         return float(n["v"])
 
+    def _dtype(self, spec: Any) -> np.dtype:
+        """A plain numeric, boolean or text dtype (never one holding Python objects)."""
+        try:
+            dt = np.dtype(str(spec))
+        except TypeError as exc:
+            raise self.fail(f"bad dtype {spec!r}") from exc
+        if dt.hasobject or dt.kind not in "biufcSU":
+            raise self.fail(f"dtype {spec!r} is not a plain number or text type")
+        return dt
+
     def _np(self, n: dict) -> Any:
-        return np.dtype(n["dtype"]).type(self.decode(n["v"]))
+        return self._dtype(n["dtype"]).type(self.decode(n["v"]))
 
     def _complex(self, n: dict) -> complex:
         re_, im = n["v"]
@@ -614,7 +624,7 @@ class _Decoder:
     def _view(self, n: dict) -> np.ndarray:
         own = self.array(n["of"])
         try:
-            v = np.ndarray(tuple(int(s) for s in n["shape"]), np.dtype(n["dtype"]), buffer=own,
+            v = np.ndarray(tuple(int(s) for s in n["shape"]), self._dtype(n["dtype"]), buffer=own,
                            offset=int(n["offset"]), strides=tuple(int(s) for s in n["strides"]))
         except (TypeError, ValueError) as exc:
             raise self.fail(f"bad array view ({exc})") from exc

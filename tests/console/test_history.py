@@ -337,3 +337,9 @@ def test_a_snapshot_file_is_refused_when_it_does_not_fit(tmp_path) -> None:
     np.savez(tmp_path / "evil.npz", **z)
     with pytest.raises(SnapshotFileError, match="not of an imported amc module"):
         read_snapshot(tmp_path / "evil.npz", _runner("setpoint", []))
+    # a view that would read raw bytes as Python objects: refused
+    doc["root"]["state"]["v"][0][1] = {"$": "view", "of": 0, "offset": 0, "shape": [1], "strides": [8], "dtype": "|O"}
+    z["graph"] = np.frombuffer(json.dumps(doc).encode(), dtype=np.uint8)
+    np.savez(tmp_path / "evil2.npz", **z)
+    with pytest.raises(SnapshotFileError, match="is not a plain number or text type"):
+        read_snapshot(tmp_path / "evil2.npz", _runner("setpoint", []))
