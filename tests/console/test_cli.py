@@ -291,3 +291,21 @@ def test_train_never_writes_into_the_installed_package(tmp_path: Path, capsys, m
     assert after == assets
     assert main(["run", "hold", "--duration", "0.2", "--quiet", "--predictor", "esn-rls",
                  "--set", f"predictor.params.model_path={model}"]) == 0
+
+
+@pytest.mark.slow
+def test_a_recorded_run_is_the_unrecorded_run_bit_for_bit_and_snapshots_are_opt_in(tmp_path: Path) -> None:
+    """Recording watches the flight; only --snapshots (which clears the QP's warm start at each
+    snapshot) may touch its bits, and only it writes snapshots/."""
+    base = ["run", "setpoint", "--duration", "5", "--quiet", "--seed", "3"]
+    assert main([*base, "--out", str(tmp_path / "plain")]) == 0
+    assert main([*base, "--out", str(tmp_path / "rec"), "--record", str(tmp_path / "r1")]) == 0
+    assert main([*base, "--out", str(tmp_path / "snap"), "--record", str(tmp_path / "r2"), "--snapshots"]) == 0
+    with np.load(tmp_path / "plain" / "telemetry.npz") as a, np.load(tmp_path / "rec" / "telemetry.npz") as b:
+        assert set(a.files) == set(b.files)
+        flown = [n for n in a.files if not n.endswith("_us")]       # not the wall times of the ticks
+        assert len(flown) > 20
+        for name in flown:
+            assert np.array_equal(a[name], b[name], equal_nan=True), name
+    assert not (tmp_path / "r1" / "snapshots").exists()
+    assert list((tmp_path / "r2" / "snapshots").glob("snapshot-*.npz"))       # t = 0 at least
