@@ -24,27 +24,25 @@ class MeasurementAdapter:
     def __init__(self, dt: float, corner_hz: float = 25.0) -> None:
         self.dt = dt
         self.alpha = 1.0 - math.exp(-2.0 * math.pi * corner_hz * dt)
-        self._prev: np.ndarray | None = None
-        self._vel = np.zeros(3)
-        self._d = np.empty(3)
+        self._prev: list[float] | None = None
+        self._vel = [0.0, 0.0, 0.0]
 
     def __call__(self, r: Any) -> Measurement:
         """One tick's measurement from the raw readings `r` (amc.sim.sensors.Readings: mocap_pos [m],
         mocap_quat (w, x, y, z), mocap_yaw [rad], gyro [rad/s], q [rad], qd [rad/s], gripper [m])."""
         p = r.mocap_pos
+        pl = p.tolist()
         if self._prev is not None:
-            d = np.subtract(p, self._prev, out=self._d)     # vel += alpha ((p - prev) / dt - vel)
-            d /= self.dt
-            d -= self._vel
-            d *= self.alpha
-            self._vel += d
-        self._prev = p
+            # vel += alpha ((p - prev) / dt - vel), element by element (the array form's bits)
+            dt, al, prev, vel = self.dt, self.alpha, self._prev, self._vel
+            self._vel = [vel[i] + ((pl[i] - prev[i]) / dt - vel[i]) * al for i in range(3)]
+        self._prev = pl
         rot = quat_to_mat(r.mocap_quat)
         # roll and pitch from the matrix; yaw is the reading's (the same quaternion)
         r20, r21, r22 = rot[2].tolist()
         pitch = math.asin(max(-1.0, min(1.0, -r20)))
         roll = math.atan2(r21, r22)
         return Measurement(
-            t=r.t, uav_pos=p, uav_vel=self._vel.copy(), uav_rot=rot, uav_rpy=np.array((roll, pitch, r.mocap_yaw)),
+            t=r.t, uav_pos=p, uav_vel=np.array(self._vel), uav_rot=rot, uav_rpy=np.array((roll, pitch, r.mocap_yaw)),
             uav_omega=r.gyro, q=r.q, qd=r.qd, gripper=r.gripper,
         )

@@ -212,23 +212,22 @@ class _OscillationDetector:
         self._ms = 0.0
         self._ms_rate = 0.0
 
-    def update(self, x: np.ndarray) -> tuple[float, float]:
+    def update(self, x: "np.ndarray | list[float]") -> tuple[float, float]:
         """(RMS of the band-passed x [x's unit], its frequency [Hz], 0 before any energy).
 
-        The filters in scalar Python (element-wise, the same operations as on arrays); the two
-        mean squares through numpy's dot, as they always were."""
-        xs = x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
+        Scalar Python, element-wise the same operations as on arrays; the mean squares summed
+        x0^2 + x1^2 + x2^2 in order, the bits numpy's dot gives on 3-vectors."""
+        xs = x.tolist() if isinstance(x, np.ndarray) else (x if isinstance(x, list) else [float(v) for v in x])
         xp = xs if self._x is None else self._x
         a_hp, a_lp, dt = self.a_hp, self.a_lp, self.dt
         hp0, hp20, y0 = self._hp, self._hp2, self._y
         hp = [a_hp * (hp0[i] + xs[i] - xp[i]) for i in range(3)]
         hp2 = [a_hp * (hp20[i] + hp[i] - hp0[i]) for i in range(3)]
         y = [y0[i] + a_lp * (hp2[i] - y0[i]) for i in range(3)]
-        yv = np.array(y)
-        rate = np.array([(y[i] - y0[i]) / dt for i in range(3)])
+        r0, r1, r2 = (y[0] - y0[0]) / dt, (y[1] - y0[1]) / dt, (y[2] - y0[2]) / dt
         self._x, self._hp, self._hp2, self._y = xs, hp, hp2, y
-        self._ms += self.a_ms * (float(yv @ yv) - self._ms)
-        self._ms_rate += self.a_ms * (float(rate @ rate) - self._ms_rate)
+        self._ms += self.a_ms * ((y[0] * y[0] + y[1] * y[1] + y[2] * y[2]) - self._ms)
+        self._ms_rate += self.a_ms * ((r0 * r0 + r1 * r1 + r2 * r2) - self._ms_rate)
         hz = math.sqrt(self._ms_rate / self._ms) / (2.0 * math.pi) if self._ms > 0.0 else 0.0
         return math.sqrt(self._ms), hz
 
@@ -286,6 +285,7 @@ class Supervisor:
         self.cfg = cfg
         self.dt = float(dt)
         self.hover_pos = np.array(hover_pos, float)
+        self._hover = tuple(self.hover_pos.tolist())
         self.hover_rot = euler_to_mat(0.0, 0.0, float(hover_yaw))
         self.arm = arm
         self._arm_tool = arm
@@ -333,23 +333,26 @@ class Supervisor:
     # -- the signals -------------------------------------------------------------------------------
     def signals(self, meas: Measurement, ref: ReferenceWindow) -> tuple[SupervisorSignals, np.ndarray]:
         """This tick's signals and the end-effector error vector P_e - P_e^d (world) [m], shape (3,)."""
-        p = self._tool_arm(ref).point(meas.q)
+        x, y, z = self._tool_arm(ref).point_xyz(meas.q)
         # arm_base_pose's origin + R_Delta^W p with R_Delta^W p = R (S p) (S = diag(1, -1, -1): sign flips
         # are exact, so these are the bits of (R S) p)
         rot = meas.uav_rot
-        p *= _S_DIAG
         err = meas.uav_pos + rot @ P_DELTA_FLU
-        err += rot @ p
+        err += rot @ np.array((x, -y, -z))
         err -= ref.pos[0]
         rate, j = -1.0, 0
         for i, v in enumerate(meas.qd.tolist()):     # the largest |rate|, the last joint of equal ones
             if abs(v) >= rate:
                 rate, j = abs(v), i
-        tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(meas.uav_rot[2, 2])))))
-        d = meas.uav_pos - self.hover_pos
-        rms, hz = self._osc.update(err)
-        return SupervisorSignals(ee_error=math.sqrt(float(err @ err)), joint_rate=rate, joint=j + 1, tilt=tilt,
-                                 distance=math.sqrt(float(d @ d)), osc_rms=rms, osc_hz=hz), err
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(rot[2, 2])))))
+        (px, py, pz), (hx, hy, hz) = meas.uav_pos.tolist(), self._hover
+        dx, dy, dz = px - hx, py - hy, pz - hz
+        e = err.tolist()
+        rms, hz = self._osc.update(e)
+        # |v| as sqrt(v0^2 + v1^2 + v2^2), summed in order: the bits of sqrt(v @ v)
+        return SupervisorSignals(ee_error=math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), joint_rate=rate,
+                                 joint=j + 1, tilt=tilt, distance=math.sqrt(dx * dx + dy * dy + dz * dz),
+                                 osc_rms=rms, osc_hz=hz), err
 
     def _persist(self, key: str, over: bool, limit: float) -> bool:
         """Count how long `over` has held [s]; True once that reaches `limit` [s]."""

@@ -106,8 +106,8 @@ class WindField:
 
     def drag(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Aerodynamic drag force [N] on the airframe at position p [m] moving at v [m/s] (world)."""
-        rel = self.wind_at(p) - v
-        hx, hy, vz = float(rel[0]), float(rel[1]), float(rel[2])
+        (wx, wy, wz), (vx, vy, vz) = self.wind_at(p).tolist(), np.asarray(v, float).tolist()
+        hx, hy, vz = wx - vx, wy - vy, wz - vz      # the relative airflow, element by element
         h = math.hypot(hx, hy)
         return np.array([self.k_xy * h * hx, self.k_xy * h * hy, self.k_z * abs(vz) * vz])
 

@@ -31,6 +31,9 @@ class ColouredNoise:
         # start in the stationary distribution, so there is no warm-up transient
         self.value = rng.standard_normal(n) * self.std
         self._block = np.empty((0, n))
+        """The block of white samples being used, shape (1000, n)."""
+        self._scaled = np.empty((0, n))
+        """b times it (the same products the step would form)."""
         self._k = 0
 
     def set_std(self, std: float) -> None:
@@ -40,13 +43,16 @@ class ColouredNoise:
         self.std = float(std)
         self.b = self.std * math.sqrt(1.0 - self.a * self.a)
         self.value = self.value * ratio
+        np.multiply(self._block, self.b, out=self._scaled)
 
     def step(self) -> np.ndarray:
-        """Advance one sample and return the current values, shape (n,)."""
+        """Advance one sample and return the current values, shape (n,) (a new array)."""
         if self._k >= len(self._block):
             # draw in blocks: one generator call per 1000 samples, not per tick
             self._block = self.rng.standard_normal((1000, self.n))
+            self._scaled = self._block * self.b
             self._k = 0
-        self.value = self.a * self.value + self.b * self._block[self._k]
+        v = self.value = self.value * self.a       # value = a value + b w (b w formed per block)
+        v += self._scaled[self._k]
         self._k += 1
-        return self.value
+        return v

@@ -60,14 +60,25 @@ def quat_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float,
     return roll, pitch, yaw
 
 
-def _quantise(v: np.ndarray, step: float) -> np.ndarray:
-    """A new array: v rounded to multiples of step (a copy of v for step 0)."""
+def _quantise(v: list[float], step: float) -> np.ndarray:
+    """A new array: v rounded to multiples of step (v itself for step 0). Element by element the
+    operations of rint(v / step) * step on arrays, the same bits."""
     if step <= 0.0:
-        return v.copy()
-    out = v * (1.0 / step)
-    np.rint(out, out=out)
-    out *= step
-    return out
+        return np.array(v)
+    inv = 1.0 / step
+    out = []
+    for x in v:
+        x *= inv
+        try:
+            r = round(x)                      # half to even, as np.rint
+        except (ValueError, OverflowError):   # NaN / inf go on as in numpy
+            r = x
+        out.append(r * step if r else math.copysign(0.0, x))   # np.rint keeps the sign of a zero
+    return np.array(out)
+
+
+def _add3(p: list[float], n: list[float]) -> tuple[float, float, float]:
+    return p[0] + n[0], p[1] + n[1], p[2] + n[2]
 
 
 class SensorSuite:
@@ -90,6 +101,7 @@ class SensorSuite:
             [cfg.mocap_pos_noise] * 3 + [cfg.mocap_att_noise] * 3 + [cfg.gyro_noise] * 3 + [cfg.accel_noise] * 3
         )
         self.gyro_bias = on * rng.normal(0.0, cfg.gyro_bias, 3) if cfg.gyro_bias > 0 else np.zeros(3)
+        self._bias = tuple(self.gyro_bias.tolist())
         self._alpha = cfg.complementary_tau / (cfg.complementary_tau + dt)
         self._q_step = cfg.encoder_resolution if cfg.enabled else 0.0
         self._qd_step = cfg.encoder_velocity_resolution if cfg.enabled else 0.0
@@ -107,11 +119,12 @@ class SensorSuite:
         new._initialised = self._initialised
         return new
 
-    def _noise(self) -> np.ndarray:
+    def _noise(self) -> list[float]:
+        """This tick's 12 noise samples (a row of the block, as floats)."""
         if self._k >= len(self._block):
             self._block = self.rng.standard_normal((1000, self._CHANNELS)) * self._scale
             self._k = 0
-        n = self._block[self._k]
+        n = self._block[self._k].tolist()
         self._k += 1
         return n
 
@@ -121,9 +134,11 @@ class SensorSuite:
         true body rate [rad/s], true specific force [m/s^2], joint positions [rad] and velocities
         [rad/s], gripper opening [m]."""
         n = self._noise()
-        g = gyro + self.gyro_bias + n[6:9]
-        a = accel + n[9:12]
-        ax, ay, az = a.tolist()
+        # element by element the array sums gyro + bias + n[6:9], accel + n[9:12], pos + n[0:3]
+        (g0, g1, g2), (b0, b1, b2) = gyro.tolist(), self._bias
+        g = [g0 + b0 + n[6], g1 + b1 + n[7], g2 + b2 + n[8]]
+        a0, a1, a2 = accel.tolist()
+        ax, ay, az = a0 + n[9], a1 + n[10], a2 + n[11]
         roll_acc = math.atan2(ay, az)
         pitch_acc = math.atan2(-ax, math.hypot(ay, az))
         w, x, y, z = quat.tolist()
@@ -131,11 +146,10 @@ class SensorSuite:
             self.roll, self.pitch, _ = quat_to_euler(w, x, y, z)
         elif not self._initialised:
             # levelled on the ground before take-off: the filter starts from the averaged gravity
-            a0, a1, a2 = accel.tolist()
             self.roll = math.atan2(a1, a2)
             self.pitch = math.atan2(-a0, math.hypot(a1, a2))
         else:
-            p, qr, r = g.tolist()
+            p, qr, r = g
             sr, cr = math.sin(self.roll), math.cos(self.roll)
             tp = math.tan(self.pitch)
             roll_rate = p + (sr * qr + cr * r) * tp
@@ -145,7 +159,7 @@ class SensorSuite:
             self.pitch = al * (self.pitch + pitch_rate * self.dt) + (1.0 - al) * pitch_acc
         self._initialised = True
         # attitude noise as a small body-frame rotation: q (x) (1, n/2)
-        _, _, _, n3, n4, n5 = n[:6].tolist()
+        n3, n4, n5 = n[3], n[4], n[5]
         hx, hy, hz = 0.5 * n3, 0.5 * n4, 0.5 * n5
         qw, qx = w - x * hx - y * hy - z * hz, w * hx + x + y * hz - z * hy
         qy, qz = w * hy - x * hz + y + z * hx, w * hz + x * hy - y * hx + z
@@ -155,14 +169,14 @@ class SensorSuite:
         yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         return Readings(
             t=t,
-            mocap_pos=pos + n[0:3],
+            mocap_pos=np.array(_add3(pos.tolist(), n)),
             mocap_quat=mq,
             mocap_yaw=yaw,
             roll=self.roll,
             pitch=self.pitch,
-            gyro=g,
-            accel=a,
-            q=_quantise(q, self._q_step),
-            qd=_quantise(qd, self._qd_step),
+            gyro=np.array(g),
+            accel=np.array((ax, ay, az)),
+            q=_quantise(q.tolist(), self._q_step),
+            qd=_quantise(qd.tolist(), self._qd_step),
             gripper=gripper,
         )

@@ -17,6 +17,7 @@ __all__ = ["ServoBus", "COUNTS_PER_RAD"]
 
 COUNTS_PER_RAD = 4096.0 / (2.0 * math.pi)
 """XM430 encoder counts per radian."""
+_RAD_PER_COUNT = 1.0 / COUNTS_PER_RAD
 
 
 class ServoBus:
@@ -29,39 +30,62 @@ class ServoBus:
     """
 
     def __init__(self, cfg: ServoConfig, q0: np.ndarray, dt: float) -> None:
-        q0 = np.array(q0, float)
-        self._ring = np.tile(q0, (cfg.bus_latency_ticks, 1))
-        """Commands on the bus, the oldest at `_slot` (it arrives next) [rad], shape (latency, n)."""
+        q0 = [float(v) for v in q0]
+        self._ring = [list(q0) for _ in range(cfg.bus_latency_ticks)]
+        """Commands on the bus, the oldest at `_slot` (it arrives next) [rad], (latency) lists of n."""
         self._slot = 0
-        self.target = q0.copy()
-        """Where the profile generator currently is [rad]."""
-        self.integral = np.zeros_like(q0)
-        """The firmware integrator's offset on the target [rad]."""
+        self._target = list(q0)
+        self._integral = [0.0] * len(q0)
         self._max_step = cfg.profile_velocity * dt
         self._ki_dt = cfg.integral_rate * dt
-        self._step = np.empty_like(q0)
-        self._enc = np.empty_like(q0)
+
+    @property
+    def target(self) -> np.ndarray:
+        """Where the profile generator currently is [rad], shape (n,) (a new array)."""
+        return np.array(self._target)
+
+    @property
+    def integral(self) -> np.ndarray:
+        """The firmware integrator's offset on the target [rad], shape (n,) (a new array)."""
+        return np.array(self._integral)
 
     def step(self, q_cmd: np.ndarray, q_true: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Send q_cmd [rad]; return the actuator targets [rad] for this tick given the true
         joint positions q_true [rad] (read through the servo's own encoder), written into `out`
-        when given (e.g. MjData.ctrl's servo entries), else a new array."""
-        step = self._step
+        when given (e.g. MjData.ctrl's servo entries), else a new array.
+
+        Scalar Python on the n = 4 joints (numpy's per-call cost dominates on 4 numbers); element by
+        element the operations of the array form: step clipped to the profile's, the encoder's
+        rint(q counts) / counts, the integral clipped to +-0.3 rad."""
+        cmd = q_cmd.tolist() if isinstance(q_cmd, np.ndarray) else [float(v) for v in q_cmd]
         ring = self._ring
-        if len(ring):
+        if ring:
             k = self._slot
-            np.subtract(ring[k], self.target, out=step)     # the command sent `latency` ticks ago
-            ring[k] = q_cmd
+            sent = ring[k]                  # the command sent `latency` ticks ago
+            ring[k] = cmd
             self._slot = (k + 1) % len(ring)
         else:
-            np.subtract(q_cmd, self.target, out=step)
-        # (np.minimum/np.maximum: np.clip's Python wrapper costs more than the work on 4 numbers)
-        self.target += np.minimum(np.maximum(step, -self._max_step, out=step), self._max_step, out=step)
-        enc = np.multiply(q_true, COUNTS_PER_RAD, out=self._enc)
-        np.rint(enc, out=enc)
-        enc *= 1.0 / COUNTS_PER_RAD
-        np.subtract(self.target, enc, out=enc)
-        enc *= self._ki_dt
-        self.integral += enc
-        np.minimum(np.maximum(self.integral, -0.3, out=self.integral), 0.3, out=self.integral)
-        return np.add(self.target, self.integral, out=out)
+            sent = cmd
+        hi = self._max_step
+        lo = -hi
+        ki_dt = self._ki_dt
+        target, integral = self._target, self._integral
+        res = []
+        for i, q in enumerate(q_true.tolist()):
+            step = sent[i] - target[i]
+            t = target[i] + (hi if step > hi else (lo if step < lo else step))
+            target[i] = t
+            counts = q * COUNTS_PER_RAD
+            try:
+                r = round(counts)                      # half to even, as np.rint
+            except (ValueError, OverflowError):        # a diverged state: NaN / inf go on as in numpy
+                r = counts
+            enc = r * _RAD_PER_COUNT if r else math.copysign(0.0, counts)   # np.rint keeps a zero's sign
+            v = integral[i] + (t - enc) * ki_dt
+            v = 0.3 if v > 0.3 else (-0.3 if v < -0.3 else v)
+            integral[i] = v
+            res.append(t + v)
+        if out is None:
+            return np.array(res)
+        out[:] = res
+        return out

@@ -194,6 +194,10 @@ class ArmModel:
         position, the same bits, without the Jacobian (the supervisor's path)."""
         return np.array(self._poe(q, False)[0])
 
+    def point_xyz(self, q: np.ndarray) -> tuple[float, float, float]:
+        """`point` as three floats [m] (the same bits, no array)."""
+        return self._poe(q, False)[0]
+
     def _poe(self, q: np.ndarray, moved_axes: bool) -> tuple[tuple[float, float, float], list, list]:
         """(the controlled point, the moved joint axes omega_i*, points on them r_i*) in F_Delta
         [m] at q [rad] (`position_and_jacobian`); the axes and points only if `moved_axes`."""

@@ -127,10 +127,10 @@ class StateFeatures:
         self.ref_pos = np.zeros(3)
         self.ref_yaw = 0.0
         self.ref_rot_t = np.eye(3)
-        self._qd_prev: np.ndarray | None = None
+        self._qd_prev: list[float] | None = None
         self._fresh = True
-        self._f1 = np.zeros(4)
-        self._f2 = np.zeros(4)
+        self._f1 = [0.0] * 4
+        self._f2 = [0.0] * 4
 
     def reset(self, meas: Measurement) -> None:
         """Take the reference pose from this measurement and clear the filters."""
@@ -139,8 +139,8 @@ class StateFeatures:
         self.ref_rot_t = heading_rot(self.ref_yaw).T
         self._qd_prev = None
         self._fresh = True
-        self._f1[:] = 0.0
-        self._f2[:] = 0.0
+        self._f1 = [0.0] * 4
+        self._f2 = [0.0] * 4
 
     def step(self, meas: Measurement) -> np.ndarray:
         """Features of this tick's measurement (the returned array is `self.x`, reused)."""
@@ -154,21 +154,18 @@ class StateFeatures:
             hist[:-1] = hist[1:]
             hist[-1] = self.pose[0:3]
         est = np.dot(self._fit, hist, out=self._est)  # rows: position, velocity, acceleration
-        x[0:3] = self.pose[0:3]
-        x[3:6] = est[1]
-        x[6:9] = self.pose[3:6]
-        x[9:12] = meas.uav_omega
-        x[12:16] = meas.q
-        x[16:20] = meas.qd
-        qd = meas.qd
-        if self._qd_prev is not None:
-            raw = (qd - self._qd_prev) / self.dt
-            self._f1 += self.alpha * (raw - self._f1)
-            self._f2 += self.alpha * (self._f1 - self._f2)
-        self._qd_prev = np.array(qd, float)
-        x[20:24] = self._f2
-        np.subtract(est[0], self.pose[0:3], out=x[24:27])
-        x[27:30] = est[2]
+        pose = self.pose
+        # the joint accelerations: (qd - qd_prev) / dt through two first-order low-passes, element
+        # by element in scalar Python (the array form's bits; numpy's per-call cost dominates on 4 numbers)
+        qd = meas.qd.tolist()
+        prev, f1, f2, al, dt = self._qd_prev, self._f1, self._f2, self.alpha, self.dt
+        if prev is not None:
+            for i in range(4):
+                f1[i] += al * ((qd[i] - prev[i]) / dt - f1[i])
+                f2[i] += al * (f1[i] - f2[i])
+        self._qd_prev = qd
+        np.concatenate((pose[0:3], est[1], pose[3:6], meas.uav_omega, meas.q, meas.qd, f2, est[0], est[2]), out=x)
+        x[24:27] -= pose[0:3]           # the fitted minus the measured position
         return x
 
 
