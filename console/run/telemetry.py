@@ -99,7 +99,9 @@ class Telemetry:
             raise IndexError(f"telemetry is full ({self.n} rows)")
         if self._fill == self.block_rows:
             self._new_block()
-        np.concatenate(row, out=self._blocks[-1][self._fill, : self._tick_col])
+        r = self._blocks[-1][self._fill]
+        np.concatenate(row, out=r[: self._tick_col])
+        r[self._tick_col] = np.nan             # until set_tick_time
         self._fill += 1
         self.k += 1
 
@@ -117,7 +119,9 @@ class Telemetry:
             if self.keep == "all":
                 self._spill_block(old)
             self._first += self.block_rows
-        self._blocks.append(np.full((self.block_rows, self.WIDTH), np.nan))
+        # rows are written whole as they are recorded (`append`; `rewind` blanks what it drops): no fill,
+        # which would touch the block's 3.5 MB at once in one tick
+        self._blocks.append(np.empty((self.block_rows, self.WIDTH)))
         self._fill = 0
 
     def _spill_block(self, block: np.ndarray) -> None:
