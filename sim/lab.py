@@ -326,8 +326,7 @@ class Lab:
         r = self.readings
         rl = self.realism
         if rl is None:
-            thrust = self.autopilot.tick(tuple(r.mocap_pos.tolist()), r.roll, r.pitch, r.mocap_yaw,
-                                         tuple(r.gyro.tolist()))
+            thrust = self.autopilot.tick(r.mocap_pos.tolist(), r.roll, r.pitch, r.mocap_yaw, r.gyro.tolist())
         else:
             roll, pitch, rates = rl.autopilot_view(r.roll, r.pitch, tuple(r.gyro.tolist()))
             thrust = self.autopilot.tick(tuple(r.mocap_pos.tolist()), roll, pitch, r.mocap_yaw, rates)

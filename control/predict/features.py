@@ -67,15 +67,18 @@ def euler_to_mats(rpy: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     cr, cp, cy = c[:, 0], c[:, 1], c[:, 2]
     sr, sp, sy = s[:, 0], s[:, 1], s[:, 2]
     r = np.empty((len(rpy), 3, 3)) if out is None else out
-    r[:, 0, 0] = cy * cp
-    r[:, 0, 1] = cy * sp * sr - sy * cr
-    r[:, 0, 2] = cy * sp * cr + sy * sr
-    r[:, 1, 0] = sy * cp
-    r[:, 1, 1] = sy * sp * sr + cy * cr
-    r[:, 1, 2] = sy * sp * cr - cy * sr
-    r[:, 2, 0] = -sp
-    r[:, 2, 1] = cp * sr
-    r[:, 2, 2] = cp * cr
+    # each entry's last operation writes into r (out=); cy sp and sy sp are formed once
+    mul, sub, add = np.multiply, np.subtract, np.add
+    cysp, sysp = cy * sp, sy * sp
+    mul(cy, cp, out=r[:, 0, 0])
+    sub(cysp * sr, sy * cr, out=r[:, 0, 1])
+    add(cysp * cr, sy * sr, out=r[:, 0, 2])
+    mul(sy, cp, out=r[:, 1, 0])
+    add(sysp * sr, cy * cr, out=r[:, 1, 1])
+    sub(sysp * cr, cy * sr, out=r[:, 1, 2])
+    np.negative(sp, out=r[:, 2, 0])
+    mul(cp, sr, out=r[:, 2, 1])
+    mul(cp, cr, out=r[:, 2, 2])
     return r
 
 
@@ -97,10 +100,9 @@ def pose_vector(meas: Measurement, ref_pos: np.ndarray, ref_rot_t: np.ndarray, r
     """The measured pose relative to the reference pose: heading-frame position [m], roll, pitch,
     yaw - ref_yaw [rad]; shape (6,). `ref_rot_t` is heading_rot(ref_yaw).T."""
     o = np.empty(6) if out is None else out
-    o[0:3] = ref_rot_t @ (meas.uav_pos - ref_pos)
-    o[3] = meas.uav_rpy[0]
-    o[4] = meas.uav_rpy[1]
-    o[5] = wrap_angle(float(meas.uav_rpy[2]) - ref_yaw)
+    np.matmul(ref_rot_t, meas.uav_pos - ref_pos, out=o[0:3])
+    roll, pitch, yaw = meas.uav_rpy.tolist()
+    o[3:6] = (roll, pitch, wrap_angle(yaw - ref_yaw))
     return o
 
 
