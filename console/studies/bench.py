@@ -18,7 +18,10 @@ machine. Sections:
   scratch copy of the flying vehicle's state, outside the loop's timing), their ratio
   `tick_over_physics` (medians), and the predictor's and the controller's share of the tick
   (sums of their telemetry columns over the sum of `tick_us`; the controller's column includes
-  the supervisor's check);
+  the supervisor's check); `cpu`: the same ratio in this thread's CPU time (medians of the mean
+  tick over each run of `PHYSICS_EVERY` ticks and of the physics steps), which leaves out the time
+  the scheduler gives other processes: on a loaded machine the wall-time ratio counts those pauses
+  against the longer tick far more often than against the 25 us physics step;
 - `targets`: the issue's budgets as ratios to `physics_us` and whether this run met them;
 - `predictor`: per tick, in the proposed stack's run, the wall time of ESN-RLS's update + forecast
   (the N = 20 poses) beside the MPC's step, median and p99 [us]. (Table IV's timing per 1 s of
@@ -76,10 +79,14 @@ def record_problems(seconds: float = 4.0, mission: str = "ellipse", seed: int = 
     return ctrl.recorder
 
 
-def _loop(mission: str, controller: str, seconds: float, predictor: str = "none") -> tuple[float, Runner, np.ndarray]:
-    """(real-time factor, the runner after the run, bare physics step times [us]) of `seconds` of
-    the mission, unpaced. The physics samples step a scratch MjData copied from the flying lab
-    (same model, same substeps) between ticks, outside the real-time factor's clock."""
+def _loop(mission: str, controller: str, seconds: float, predictor: str = "none"
+          ) -> tuple[float, Runner, np.ndarray, dict[str, np.ndarray]]:
+    """(real-time factor, the runner after the run, bare physics step times [us], the same run's
+    CPU times [us]) of `seconds` of the mission, unpaced. The physics samples step a scratch MjData
+    copied from the flying lab (same model, same substeps) between ticks, outside the real-time
+    factor's clock. The CPU times (this thread's, `time.thread_time_ns`: what the scheduler's other
+    processes take is left out) are per tick, the mean over each run of `PHYSICS_EVERY` ticks
+    (`tick_us`), and per physics step (`physics_us`)."""
     m = load_mission(resolve_mission(mission), [f"duration={seconds}", "metrics.start=0",
                                                  f'controller.name="{controller}"', "controller.params={}",
                                                  f'predictor.name="{predictor}"', "predictor.params={}"])
@@ -87,38 +94,52 @@ def _loop(mission: str, controller: str, seconds: float, predictor: str = "none"
     lab = runner.lab
     model, scratch, substeps = lab.model, mujoco.MjData(lab.model), lab.cfg.substeps
     physics: list[int] = []
+    cpu_ticks: list[float] = []
+    cpu_physics: list[int] = []
     wall = 0
     going = True
+    cpu = time.thread_time_ns
     while going:
         t0 = time.perf_counter_ns()
+        c0 = cpu()
+        n = 0
         for _ in range(PHYSICS_EVERY):
             going = runner.tick()
+            n += 1
             if not going:
                 break
+        c1 = cpu()
         wall += time.perf_counter_ns() - t0
         if going:
+            cpu_ticks.append((c1 - c0) / n)
             mujoco.mj_copyData(scratch, model, lab.data)
             for _ in range(PHYSICS_STEPS):
+                c0 = cpu()
                 p0 = time.perf_counter_ns()
                 mujoco.mj_step(model, scratch, substeps)
                 physics.append(time.perf_counter_ns() - p0)
-    return seconds / (wall * 1e-9), runner, np.array(physics, float) * 1e-3
+                cpu_physics.append(cpu() - c0)
+    cpu_us = {"tick_us": np.array(cpu_ticks) * 1e-3, "physics_us": np.array(cpu_physics, float) * 1e-3}
+    return seconds / (wall * 1e-9), runner, np.array(physics, float) * 1e-3, cpu_us
 
 
 def _stack(name: str, seconds: float) -> tuple[dict[str, Any], Runner]:
     """One stack's `stacks` entry and its runner."""
     mission, controller, predictor = STACKS[name]
-    rtf, runner, physics = _loop(mission, controller, seconds, predictor)
+    rtf, runner, physics, cpu = _loop(mission, controller, seconds, predictor)
     tel = runner.telemetry.trimmed()
     tick = tel["tick_us"]
     phys = _us(physics) if len(physics) else {"median_us": float("nan"), "p99_us": float("nan")}
     total = float(np.sum(tick))
+    nan = float("nan")
+    ct, cp = (float(np.median(cpu[k])) if len(cpu[k]) else nan for k in ("tick_us", "physics_us"))
     out = {
         "mission": mission, "controller": controller, "predictor": predictor, "ticks": int(len(tick)),
         "realtime_factor": rtf, "tick_us": _us(tick), "physics_us": phys,
         "tick_over_physics": float(np.median(tick)) / phys["median_us"],
         "predictor_share": float(np.sum(tel["predictor_us"])) / total,
         "controller_share": float(np.sum(tel["controller_us"])) / total,
+        "cpu": {"tick_us": ct, "physics_us": cp, "tick_over_physics": ct / cp},
     }
     return out, runner
 
@@ -208,11 +229,13 @@ def format_bench(b: dict[str, Any]) -> str:
     lines.append(f"per tick in the proposed run: esn-rls update + forecast (N = {pr['horizon']}) "
                  f"{e['median_us']:.0f} us median, {e['p99_us']:.0f} us p99; mpc step {c['median_us']:.0f} / "
                  f"{c['p99_us']:.0f} us")
-    lines.append(f"{'stack':9s} {'tick us':>8s} {'p99 us':>8s} {'physics':>8s} {'ratio':>6s} {'pred':>5s} {'ctrl':>5s}")
+    lines.append(f"{'stack':9s} {'tick us':>8s} {'p99 us':>8s} {'physics':>8s} {'ratio':>6s} {'pred':>5s} {'ctrl':>5s}"
+                 f" {'cpu ratio':>9s}")
     for name, s in b["stacks"].items():
         lines.append(f"{name:9s} {s['tick_us']['median_us']:8.1f} {s['tick_us']['p99_us']:8.1f} "
                      f"{s['physics_us']['median_us']:8.1f} {s['tick_over_physics']:6.2f} "
-                     f"{100 * s['predictor_share']:4.0f}% {100 * s['controller_share']:4.0f}%")
+                     f"{100 * s['predictor_share']:4.0f}% {100 * s['controller_share']:4.0f}% "
+                     f"{s['cpu']['tick_over_physics']:9.2f}")
     for key, t in b["targets"].items():
         bound = f"<= {t['max']:g}" if "max" in t else f">= {t['min']:g}"
         lines.append(f"target {key}: {t['value']:.2f} ({bound}) {'met' if t['met'] else 'NOT met'}")

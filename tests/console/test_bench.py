@@ -38,6 +38,9 @@ def test_bench_reports_each_stack_as_ratios_to_the_physics_of_the_same_run() -> 
         assert math.isclose(s["tick_over_physics"], s["tick_us"]["median_us"] / s["physics_us"]["median_us"])
         assert 0 <= s["predictor_share"] < 1 and 0 <= s["controller_share"] < 1
         assert s["predictor_share"] + s["controller_share"] < 1
+        cpu = s["cpu"]                        # the same ratio in this thread's CPU time
+        assert cpu["tick_us"] > 0 and cpu["physics_us"] > 0
+        assert math.isclose(cpu["tick_over_physics"], cpu["tick_us"] / cpu["physics_us"])
     loop = b["loop"]                          # the old keys are the same runs' factors
     assert loop["lab_realtime_factor"] == stacks["lab"]["realtime_factor"]
     assert loop["realtime_factor"] == stacks["mpc"]["realtime_factor"]
@@ -50,7 +53,7 @@ def test_bench_reports_each_stack_as_ratios_to_the_physics_of_the_same_run() -> 
     assert t["lab_tick_over_physics"]["value"] == stacks["lab"]["tick_over_physics"]
     assert t["piqp_speedup_vs_qpsolvers"]["met"] == (t["piqp_speedup_vs_qpsolvers"]["value"] >= 2.0)
     assert t["esn_rls_over_physics"]["met"] == (t["esn_rls_over_physics"]["value"] <= 2.5)
-    assert "tick us" in format_bench(b) and "target lab_tick_over_physics" in format_bench(b)
+    assert "cpu ratio" in format_bench(b) and "tick us" in format_bench(b) and "target lab_tick_over_physics" in format_bench(b)
 
 
 def test_amc_bench_json_is_one_object(capsys) -> None:
