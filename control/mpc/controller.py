@@ -427,11 +427,8 @@ class MPCController:
         self._plan = self.last_plan = plan
         self._last_from = (qp.pred, p0, v0)
         u0 = plan[0]
-        # Remark 3 / eq. 28: apply the first acceleration only (new arrays: st and _last_from keep theirs).
-        # The element-wise steps on floats (numpy's per-call cost dominates on 3 and 4 numbers), the
-        # same operations as on arrays; the matrix products stay numpy's (its gemv's last bits)
-        (u_0, u_1, u_2), (w_0, w_1, w_2) = u0.tolist(), v0.tolist()
-        v = np.array((w_0 + dt * u_0, w_1 + dt * u_1, w_2 + dt * u_2))
+        # Remark 3 / eq. 28: apply the first acceleration only (new arrays: st and _last_from keep theirs)
+        v = v0 + dt * u0
         qdot = jp @ v
         if cfg.tool_pitch is not None:
             qdot += pitch_task_rate(q_nom, jv, jp, cfg.tool_pitch, cfg.tool_pitch_gain, qp.joints.q_lo,
@@ -444,30 +441,24 @@ class MPCController:
         peak = float(_max(np.abs(qdot)))
         if peak > QDOT_MAX:
             qdot *= QDOT_MAX / peak
+        q_next = q_nom + dt * qdot
         lo, hi = self.arm.q_min, self.arm.q_max
-        qd, qn, q_lo, q_hi = qdot.tolist(), q_nom.tolist(), lo.tolist(), hi.tolist()
-        nxt = [qn[i] + dt * qd[i] for i in range(4)]
-        if peak > QDOT_MAX or any(nxt[i] < q_lo[i] or nxt[i] > q_hi[i] for i in range(4)):
-            q_next = np.clip(np.array(nxt), lo, hi)
+        if peak > QDOT_MAX or _any(q_next < lo) or _any(q_next > hi):
+            np.clip(q_next, lo, hi, out=q_next)
             qdot = (q_next - q_nom) / dt
             v = jv @ qdot
-            qd, nxt = qdot.tolist(), q_next.tolist()
             self.rate_limited += 1
-        else:
-            q_next = np.array(nxt)
         self._v = v
         self._q_nom = q_next
-        # q_cmd + dt (qdot - dq_corr), then the lead's -varsigma tau dq, each clipped to [lo, hi]
-        corr, qc, dql = st.dq_corr.tolist(), self._q_cmd.tolist(), dq.tolist()
-        cmd = [min(max(qc[i] + dt * (qd[i] - corr[i]), q_lo[i]), q_hi[i]) for i in range(4)]
-        self._q_cmd = np.array(cmd)
+        qdot -= st.dq_corr
+        q_cmd = self._q_cmd + dt * qdot       # clipped to [lo, hi] (np.minimum/np.maximum: np.clip's wrapper costs more)
+        self._q_cmd = np.minimum(np.maximum(q_cmd, lo, out=q_cmd), hi, out=q_cmd)
         self._u_prev = u0.copy()
         self.last_status = status
         if cfg.correction_lead <= 0.0:
             return ArmCommand(q=self._q_cmd.copy(), gripper=ref.gripper)
-        k = cfg.varsigma * cfg.correction_lead
-        out = [min(max(cmd[i] - k * dql[i], q_lo[i]), q_hi[i]) for i in range(4)]
-        return ArmCommand(q=np.array(out), gripper=ref.gripper)
+        out = self._q_cmd - (cfg.varsigma * cfg.correction_lead) * dq      # clipped as q_cmd above
+        return ArmCommand(q=np.minimum(np.maximum(out, lo, out=out), hi, out=out), gripper=ref.gripper)
 
     def _use_tool(self, tool: "tuple[float, float, float] | None") -> None:
         """Control the point `tool` of the tool frame (ReferenceWindow.tool) from this tick on.
