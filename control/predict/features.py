@@ -67,15 +67,18 @@ def euler_to_mats(rpy: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     cr, cp, cy = c[:, 0], c[:, 1], c[:, 2]
     sr, sp, sy = s[:, 0], s[:, 1], s[:, 2]
     r = np.empty((len(rpy), 3, 3)) if out is None else out
-    r[:, 0, 0] = cy * cp
-    r[:, 0, 1] = cy * sp * sr - sy * cr
-    r[:, 0, 2] = cy * sp * cr + sy * sr
-    r[:, 1, 0] = sy * cp
-    r[:, 1, 1] = sy * sp * sr + cy * cr
-    r[:, 1, 2] = sy * sp * cr - cy * sr
-    r[:, 2, 0] = -sp
-    r[:, 2, 1] = cp * sr
-    r[:, 2, 2] = cp * cr
+    # each entry's last operation writes into r (out=); cy sp and sy sp are formed once
+    mul, sub, add = np.multiply, np.subtract, np.add
+    cysp, sysp = cy * sp, sy * sp
+    mul(cy, cp, out=r[:, 0, 0])
+    sub(cysp * sr, sy * cr, out=r[:, 0, 1])
+    add(cysp * cr, sy * sr, out=r[:, 0, 2])
+    mul(sy, cp, out=r[:, 1, 0])
+    add(sysp * sr, cy * cr, out=r[:, 1, 1])
+    sub(sysp * cr, cy * sr, out=r[:, 1, 2])
+    np.negative(sp, out=r[:, 2, 0])
+    mul(cp, sr, out=r[:, 2, 1])
+    mul(cp, cr, out=r[:, 2, 2])
     return r
 
 
@@ -97,10 +100,9 @@ def pose_vector(meas: Measurement, ref_pos: np.ndarray, ref_rot_t: np.ndarray, r
     """The measured pose relative to the reference pose: heading-frame position [m], roll, pitch,
     yaw - ref_yaw [rad]; shape (6,). `ref_rot_t` is heading_rot(ref_yaw).T."""
     o = np.empty(6) if out is None else out
-    o[0:3] = ref_rot_t @ (meas.uav_pos - ref_pos)
-    o[3] = meas.uav_rpy[0]
-    o[4] = meas.uav_rpy[1]
-    o[5] = wrap_angle(float(meas.uav_rpy[2]) - ref_yaw)
+    np.matmul(ref_rot_t, meas.uav_pos - ref_pos, out=o[0:3])
+    roll, pitch, yaw = meas.uav_rpy.tolist()
+    o[3:6] = (roll, pitch, wrap_angle(yaw - ref_yaw))
     return o
 
 
@@ -127,10 +129,10 @@ class StateFeatures:
         self.ref_pos = np.zeros(3)
         self.ref_yaw = 0.0
         self.ref_rot_t = np.eye(3)
-        self._qd_prev: np.ndarray | None = None
+        self._qd_prev: list[float] | None = None
         self._fresh = True
-        self._f1 = np.zeros(4)
-        self._f2 = np.zeros(4)
+        self._f1 = [0.0] * 4
+        self._f2 = [0.0] * 4
 
     def reset(self, meas: Measurement) -> None:
         """Take the reference pose from this measurement and clear the filters."""
@@ -139,8 +141,8 @@ class StateFeatures:
         self.ref_rot_t = heading_rot(self.ref_yaw).T
         self._qd_prev = None
         self._fresh = True
-        self._f1[:] = 0.0
-        self._f2[:] = 0.0
+        self._f1 = [0.0] * 4
+        self._f2 = [0.0] * 4
 
     def step(self, meas: Measurement) -> np.ndarray:
         """Features of this tick's measurement (the returned array is `self.x`, reused)."""
@@ -154,21 +156,18 @@ class StateFeatures:
             hist[:-1] = hist[1:]
             hist[-1] = self.pose[0:3]
         est = np.dot(self._fit, hist, out=self._est)  # rows: position, velocity, acceleration
-        x[0:3] = self.pose[0:3]
-        x[3:6] = est[1]
-        x[6:9] = self.pose[3:6]
-        x[9:12] = meas.uav_omega
-        x[12:16] = meas.q
-        x[16:20] = meas.qd
-        qd = meas.qd
-        if self._qd_prev is not None:
-            raw = (qd - self._qd_prev) / self.dt
-            self._f1 += self.alpha * (raw - self._f1)
-            self._f2 += self.alpha * (self._f1 - self._f2)
-        self._qd_prev = np.array(qd, float)
-        x[20:24] = self._f2
-        np.subtract(est[0], self.pose[0:3], out=x[24:27])
-        x[27:30] = est[2]
+        pose = self.pose
+        # the joint accelerations: (qd - qd_prev) / dt through two first-order low-passes, element
+        # by element in scalar Python (the array form's bits; numpy's per-call cost dominates on 4 numbers)
+        qd = meas.qd.tolist()
+        prev, f1, f2, al, dt = self._qd_prev, self._f1, self._f2, self.alpha, self.dt
+        if prev is not None:
+            for i in range(4):
+                f1[i] += al * ((qd[i] - prev[i]) / dt - f1[i])
+                f2[i] += al * (f1[i] - f2[i])
+        self._qd_prev = qd
+        np.concatenate((pose[0:3], est[1], pose[3:6], meas.uav_omega, meas.q, meas.qd, f2, est[0], est[2]), out=x)
+        x[24:27] -= pose[0:3]           # the fitted minus the measured position
         return x
 
 
