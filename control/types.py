@@ -33,6 +33,10 @@ class Measurement:
     """Joint velocities [rad/s], shape (4,) (encoders)."""
     gripper: float
     """Gripper opening, finger to finger [m]."""
+    ee_mocap: np.ndarray | None = None
+    """The end-effector's marker cluster as motion capture streams it through the ground station:
+    its site position [m] then frame (row-major R, tool x along the pen), shape (12,), as of the
+    last frame received; None where the end-effector carries no markers (the ideal lab)."""
 
 
 @dataclass(frozen=True, slots=True)

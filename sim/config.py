@@ -246,7 +246,7 @@ REALISM_PROFILES = ("ideal", "paper")
 lab (sim/realism.py) with the magnitudes below."""
 
 REALISM_MECHANISMS = ("mocap_link", "estimator_delay", "vibration", "backlash", "current_limit",
-                      "thrust_spectrum", "fan_unsteadiness")
+                      "thrust_spectrum", "fan_unsteadiness", "servo_stiffness", "bracket_compliance", "ee_mocap")
 """The `paper` profile's mechanisms, each switchable off by name (`lab.off`)."""
 
 
@@ -260,7 +260,8 @@ class RealismConfig:
     """Profile: "ideal" (today's lab) or "paper" (a real lab's imperfections)."""
     off: tuple[str, ...] = ()
     """Mechanisms of the `paper` profile switched off, by name: mocap_link, estimator_delay, vibration,
-    backlash, current_limit, thrust_spectrum, fan_unsteadiness."""
+    backlash, current_limit, thrust_spectrum, fan_unsteadiness, servo_stiffness, bracket_compliance,
+    ee_mocap."""
     mocap_rate: float = 120.0
     """Motion-capture frame rate [Hz] (OptiTrack Flex/Prime default 120 Hz)."""
     mocap_latency: float = 0.015
@@ -301,6 +302,21 @@ class RealismConfig:
     """Standard deviation of each fan's speed pulsation, relative [-]."""
     fan_pulsation_hz: float = 0.2
     """Corner of the pulsation [Hz]."""
+    servo_p_gain: float = 800.0
+    """XM430 Position P Gain register KPP(TBL) [-] (factory 800; KPP = KPP(TBL)/128 PWM per encoder
+    pulse, 885 PWM = full duty): the servo's stiffness is KPP * 4096/(2 pi) / 885 * stall torque. The
+    factory Position I and D gains are 0: no integral action, damping from the motor's back-EMF alone
+    (stall torque / no-load speed)."""
+    servo_integral_rate: float = 2.0
+    """The servo firmware's integral action under `servo_stiffness` [1/s] (as `servo.integral_rate`;
+    the XM430's factory Position I Gain is 0, which leaves the arm's gravity sag, 2 deg at the
+    shoulder, to the controllers; the paper does not give its gains)."""
+    bracket_stiffness: float = 60.0
+    """Torsional stiffness of each joint's horn, bracket and link, in series with the servo and
+    outside its encoder [N.m/rad]. The profile's fitted figure (no datasheet gives it)."""
+    ee_marker_noise: float = 2e-4
+    """Standard deviation per axis of each motion-capture frame's position of the end-effector's
+    marker cluster [m] (OptiTrack: sub-millimetre; the metric `ee_mocap_mm` is scored from it)."""
 
     def __post_init__(self) -> None:
         if self.realism not in REALISM_PROFILES:
@@ -326,6 +342,10 @@ class RealismConfig:
         check_range("lab.fan_meander_hz", self.fan_meander_hz, 0.01, 10.0)
         check_range("lab.fan_pulsation", self.fan_pulsation, 0.0, 0.5)
         check_range("lab.fan_pulsation_hz", self.fan_pulsation_hz, 0.01, 10.0)
+        check_range("lab.servo_p_gain", self.servo_p_gain, 1.0, 16383.0)
+        check_range("lab.servo_integral_rate", self.servo_integral_rate, 0.0, 50.0)
+        check_range("lab.bracket_stiffness", self.bracket_stiffness, 1.0, 10000.0)
+        check_range("lab.ee_marker_noise", self.ee_marker_noise, 0.0, 0.01)
 
     def active(self) -> frozenset[str]:
         """The mechanisms that act: none under `ideal`, all but `off` under `paper`."""

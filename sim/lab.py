@@ -139,6 +139,8 @@ class Lab:
         self.model.opt.timestep = self.dt / cfg.substeps
         self.nominal = nominal_vehicle(self.model, self.idx, cfg.nominal_mass_error)
         self.autopilot = Autopilot(self.nominal, cfg.autopilot, attitude_rate=cfg.control_rate)
+        act = self.idx.act_servos    # the MJCF's servo gains: the realism profile may put others on the model
+        self._servo_gains = (self.model.actuator_gainprm[act, 0].copy(), -self.model.actuator_biasprm[act, 2].copy())
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -177,13 +179,16 @@ class Lab:
         self.realism: Realism | None = None
         if cfg.realism.active():
             act = idx.act_servos
-            self.realism = Realism(cfg.realism, root.spawn(1)[0], self.dt, hover_each,
-                                   kp=m.actuator_gainprm[act, 0].copy(), kv=-m.actuator_biasprm[act, 2].copy())
+            self.realism = Realism(cfg.realism, root.spawn(1)[0], self.dt, hover_each, *self._servo_gains)
+            m.actuator_gainprm[act, 0] = self.realism.kp
+            m.actuator_biasprm[act, 1] = -self.realism.kp
+            m.actuator_biasprm[act, 2] = -self.realism.kv
         fans = self.realism.fan_rng if self.realism is not None else None
         self.wind = WindField(cfg.wind, rng_wind, self.dt, None if fans is None else (cfg.realism, fans))
         self.schedule = GainSchedule(cfg.gain_schedule)
         self.gain_phase = -1
-        self.servos = ServoBus(cfg.servo, np.array(cfg.q0, float), self.dt)
+        self.servos = ServoBus(cfg.servo if self.realism is None else self.realism.servo_config(cfg.servo),
+                               np.array(cfg.q0, float), self.dt)
         self.rotor_thrust_cmd = np.full(4, hover_each)
         self.drag_force = np.zeros(3)
         self.diverged: str | None = None
@@ -303,7 +308,8 @@ class Lab:
         if rl is None:
             return self.sensors.sample(self.t, self._uav_pos, self._uav_quat, self._gyro, self._accel, self._q,
                                        self._qd, self._gripper_fast())
-        gyro, accel, q = rl.vibrate(self._gyro, self._accel, self._q)
+        q = rl.encoders(self._q, self.data.actuator_force[self.idx.act_servos])
+        gyro, accel, q = rl.vibrate(self._gyro, self._accel, q)
         r = self.sensors.sample(self.t, self._uav_pos, self._uav_quat, gyro, accel, q, self._qd, self._gripper_fast())
         return rl.observe(r)
 

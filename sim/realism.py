@@ -20,6 +20,19 @@ nothing of the controller or the reference:
 - `thrust_spectrum`: a broadband per-rotor thrust noise at the ESC/motor bandwidth on top of the
   slow (recirculation) noise of `rotor_noise`.
 - `fan_unsteadiness`: the fans' jets meander (their axes wander) and their speed pulsates slowly.
+- `servo_stiffness`: the XM430's position loop at its factory gains instead of the ideal lab's
+  per-joint tuning: P gain 800 (KPP = 800/128 PWM per encoder pulse, full duty 885 PWM at the stall
+  torque: 18.9 N.m/rad, the same on every joint), no I or D gain (so no integral action on the
+  gravity sag; damping from the motor's back-EMF, stall torque / no-load speed = 0.85 N.m s/rad).
+- `bracket_compliance`: each joint's horn, bracket and link twist under the joint's torque, in series
+  with the servo and outside its encoder (the encoder reads the motor side, q + tau / k_bracket):
+  the end-effector moves by what the encoders, and so every controller's forward kinematics, miss.
+  Modelled quasi-statically (a massless spring: the servo's position loop acts through the series
+  stiffness kp k_b / (kp + k_b)), so the model keeps its degrees of freedom.
+- `ee_mocap`: the end-effector as the paper scored it: OptiTrack frames of its marker cluster
+  (frame rate, latency, jitter and losses as the mocap link's, marker noise `ee_marker_noise`),
+  received on the companion computer and paired there with the reference of the moment
+  (metrics.json `ee_mocap_mm`; `ee_mm` stays the true error). No controller sees it.
 """
 
 from __future__ import annotations
@@ -34,7 +47,7 @@ from amc.sim.config import RealismConfig
 from amc.sim.noise import ColouredNoise
 from amc.sim.servo import COUNTS_PER_RAD
 
-__all__ = ["Realism", "MocapLink", "Vibration", "ServoGearing", "rotor_rate_hz"]
+__all__ = ["Realism", "MocapLink", "Vibration", "ServoGearing", "rotor_rate_hz", "servo_gains", "PWM_FULL", "EeTrack"]
 
 PROP_DIAMETER = 0.3048
 """Propeller diameter [m] (12 inch, paper's Sunnysky 3510-class motors with 12" props)."""
@@ -42,6 +55,23 @@ PROP_CT = 0.11
 """Static thrust coefficient C_T of a 12x4.5 two-blade propeller [-] (UIUC propeller database range
 0.10-0.12)."""
 AIR_DENSITY = 1.2
+PWM_FULL = 885.0
+"""XM430 PWM Limit at full duty [-] (the position loop's output unit)."""
+
+
+def servo_gains(cfg: RealismConfig, on: frozenset[str], kp: np.ndarray, kv: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The position actuators' stiffness [N.m/rad] and damping [N.m s/rad], shape (4,), that the
+    `servo_stiffness` and `bracket_compliance` mechanisms give, from the ideal lab's kp, kv."""
+    kp = np.array(kp, float)
+    kv = np.array(kv, float)
+    if "servo_stiffness" in on:
+        kp[:] = cfg.servo_p_gain / 128.0 * COUNTS_PER_RAD / PWM_FULL * cfg.stall_torque
+        kv[:] = cfg.stall_torque / cfg.no_load_speed
+    if "bracket_compliance" in on:
+        kb = cfg.bracket_stiffness
+        kp = kp * kb / (kp + kb)
+    return kp, kv
 
 
 def rotor_rate_hz(thrust: np.ndarray) -> np.ndarray:
@@ -105,6 +135,36 @@ class MocapLink:
                     keep.append((arrival, cap, frame))
             self._pending = keep
         return self._held
+
+
+class EeTrack:
+    """The end-effector's marker cluster through the motion-capture link (`ee_mocap`).
+
+    Args:
+        cfg: the profile's magnitudes (the mocap link's frame rate, latency, jitter, losses and
+            `ee_marker_noise`).
+        rng: this mechanism's generator.
+        dt: control tick [s].
+    """
+
+    def __init__(self, cfg: RealismConfig, rng: np.random.Generator, dt: float) -> None:
+        self.link = MocapLink(cfg, rng, dt)
+        self.noise = cfg.ee_marker_noise
+        self.rng = rng
+
+    def see_pose(self, t: float, pos: np.ndarray, mat: np.ndarray) -> np.ndarray:
+        """Called every tick with the true end-effector site position [m] (3,) and frame (9,) at
+        tick time t [s]: the last frame received, position then frame, shape (12,)."""
+        noisy = pos + self.rng.normal(0.0, self.noise, 3) if self.noise > 0 else pos
+        p, m, _ = self.link.pass_through(t, noisy, mat, 0.0)
+        return np.concatenate((p, np.ravel(m)))
+
+    def see(self, t: float, pos: np.ndarray, mat: np.ndarray, offset: "tuple[float, float, float] | None" = None
+            ) -> np.ndarray:
+        """`see_pose`'s position [m], shape (3,), of the point `offset` [m] in the tool frame (the
+        site itself when None)."""
+        pose = self.see_pose(t, pos, mat)
+        return pose[:3] if offset is None else pose[:3] + pose[3:].reshape(3, 3) @ np.asarray(offset, float)
 
 
 class Vibration:
@@ -211,7 +271,8 @@ class Realism:
         seed_seq: a seed sequence of its own (the ideal lab's generators never see it).
         dt: control tick [s].
         hover_thrust: hover thrust per rotor [N].
-        kp, kv: the servo actuators' gains, shape (4,).
+        kp, kv: the ideal lab's servo actuator gains, shape (4,) (the lab puts `self.kp`, `self.kv`,
+            those the profile gives, on its model).
     """
 
     def __init__(self, cfg: RealismConfig, seed_seq: np.random.SeedSequence, dt: float, hover_thrust: float,
@@ -219,7 +280,11 @@ class Realism:
         self.cfg = cfg
         on = cfg.active()
         self.on = on
-        rngs = [np.random.default_rng(s) for s in seed_seq.spawn(5)]
+        kp, kv = servo_gains(cfg, on, kp, kv)
+        self.kp, self.kv = kp, kv
+        """The position actuators' gains under this profile [N.m/rad], [N.m s/rad], shape (4,)."""
+        self.k_bracket = cfg.bracket_stiffness if "bracket_compliance" in on else 0.0
+        rngs = [np.random.default_rng(s) for s in seed_seq.spawn(6)]   # spawn(6)[:5] == spawn(5)
         self.mocap = MocapLink(cfg, rngs[0], dt) if "mocap_link" in on else None
         self.vibration = Vibration(cfg, rngs[1], dt) if "vibration" in on else None
         self.gearing = (ServoGearing(cfg, kp, kv, "backlash" in on, "current_limit" in on)
@@ -227,10 +292,23 @@ class Realism:
         self.thrust = (ColouredNoise(rngs[2], 4, cfg.thrust_noise * hover_thrust, cfg.thrust_noise_hz, dt)
                        if "thrust_spectrum" in on else None)
         self.fan_rng = rngs[3] if "fan_unsteadiness" in on else None
+        self.ee_track = EeTrack(cfg, rngs[5], dt) if "ee_mocap" in on else None
+        """The end-effector's mocap measurement, for the metric only (None when off)."""
         n = round(cfg.estimator_delay / dt) if "estimator_delay" in on else 0
         self._est: deque | None = deque(maxlen=n + 1) if n > 0 else None
 
+    def servo_config(self, servo):  # noqa: ANN001, ANN201 - sim.config.ServoConfig in and out
+        """The servo bus's settings under this profile: `servo_integral_rate` at the factory P gain."""
+        return replace(servo, integral_rate=self.cfg.servo_integral_rate) if "servo_stiffness" in self.on else servo
+
     # ---------------------------------------------------------------- sensors
+    def encoders(self, q: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """What the servos' encoders read [rad] of the links' true angles q [rad] under the joint
+        torques tau [N.m]: the motor side of the bracket, q + tau / k_bracket (q itself without it)."""
+        if self.k_bracket <= 0.0:
+            return q
+        return q + tau / self.k_bracket
+
     def vibrate(self, gyro: np.ndarray, accel: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The true rates [rad/s], specific force [m/s^2] and joint angles [rad] plus the vibration
         the sensors pick up (the inputs themselves when vibration is off)."""

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -22,6 +22,7 @@ from amc.console.run.flight_stats import FlightStats
 from amc.console.run.telemetry import BLOCK_ROWS, MEMORY_ROWS, PREDICTION_HORIZONS, Telemetry, TelemetryRow
 from amc.control.controllers.base import ControlContext, Controller
 from amc.control.estimation import MeasurementAdapter
+from amc.control.metrics import RunningErrorStats
 from amc.control.predict.base import MAX_HORIZON, Predictor, PredictorContext
 from amc.control.supervisor import Supervisor
 from amc.control.types import ArmCommand, Forecast, Measurement, ReferenceWindow, SafeRegion
@@ -142,6 +143,9 @@ class Runner:
         self.stats = FlightStats(mission)
         """The metrics' streaming statistics, fed every full telemetry block."""
         self.telemetry.on_block.append(self.stats.fold)
+        self.ee_mocap_err: list[float] | None = None if self.lab.realism is None or self.lab.realism.ee_track is None else []
+        """Under the realism profile's `ee_mocap`: each recorded tick's error norm [mm] of the end-effector
+        as motion capture measures it (telemetry row k is entry k; metrics.json `ee_mocap_mm`)."""
         self._offsets = np.arange(HORIZON + 1) * self.dt
         self.status = "ok"
         self.reason = ""
@@ -172,6 +176,9 @@ class Runner:
         t0 = time.perf_counter_ns()
         lab = self.lab
         meas = self.adapter(lab.readings)
+        if self.ee_mocap_err is not None:    # realism `ee_mocap`: the end-effector's markers, as streamed
+            i = lab.idx.ee_site
+            meas = replace(meas, ee_mocap=lab.realism.ee_track.see_pose(lab.t, lab.data.site_xpos[i], lab.data.site_xmat[i]))
         self.last_measurement = meas
         if self._observe is not None:  # references that react to measurements (the peg-in-hole sequencer)
             self._observe(meas)
@@ -220,6 +227,10 @@ class Runner:
             forecast_rot=forecast.rot[rows].ravel(), predictor_us=(pred_us,), controller_us=(ctrl_us,),
         ))
 
+        if meas.ee_mocap is not None:     # the paper's scoring: OptiTrack's end-effector (realism `ee_mocap`)
+            p = meas.ee_mocap[:3] if ref.tool is None else meas.ee_mocap[:3] + meas.ee_mocap[3:].reshape(3, 3) @ ref.tool
+            self.ee_mocap_err.append(float(np.linalg.norm(p - ref.pos[0])) * 1000.0)
+
     def set_trajectory(self, trajectory: Any) -> None:
         """Fly another reference from the next tick on (one that observes measurements, like the
         peg-in-hole sequencer, is fed them from then on)."""
@@ -266,6 +277,11 @@ class Runner:
         }
         stats = self.stats.with_pending(*self.telemetry.pending)
         out.update(stats.summary())
+        if self.ee_mocap_err is not None:
+            mocap = RunningErrorStats()
+            e = np.array(self.ee_mocap_err)
+            mocap.add(e[m.in_metrics_window(np.arange(len(e)) * self.dt)])
+            out["ee_mocap_mm"] = mocap.result()
         out["supervisor"] = self.supervisor.report()
         if self.status != "ok":
             out["reason"] = self.reason

@@ -61,6 +61,8 @@ def _t6_flight(job: tuple[str, list[str], str, str, bool]) -> tuple[dict[str, An
     metrics, runner = _fly(mname, overrides, ctrl, pred)
     keep = {k: metrics[k] for k in ("status", "seed", "ee_mm", "uav_mm", "prediction_mm", "timing_us",
                                     "sim_time_s", "wall_time_s", "predictor_causal") if k in metrics}
+    if "ee_mocap_mm" in metrics:   # the realism profile's OptiTrack-measured error: what the paper scored
+        keep["ee_true_mm"], keep["ee_mm"] = metrics["ee_mm"], metrics["ee_mocap_mm"]
     if metrics["status"] != "ok":
         keep["reason"] = metrics.get("reason", "")
     return keep, (_keep_telemetry(runner) if want_telemetry else None), time.perf_counter() - t0
@@ -164,7 +166,10 @@ def table6(t6: dict[str, Any], cfg: ExperimentConfig) -> tuple[str, list[str], l
         "",
         md_table(["experiment", "method", "κ", "μ", "σ", "UAV μ (ours)", "seeds ok"], md_rows),
         "",
-        f"Lab realism **{cfg.realism}**. Within ±35 % of the paper: **{agree['within']} of {agree['figures']}** "
+        f"Lab realism **{cfg.realism}**"
+        + (" (end-effector error as OptiTrack measures it, realism mechanism `ee_mocap`, as the paper scored "
+           "it; metrics.json keeps the true error as `ee_mm`)" if cfg.realism != "ideal" else "")
+        + f". Within ±35 % of the paper: **{agree['within']} of {agree['figures']}** "
         f"κ/μ/σ figures of the three methods; the paper's orderings of the three methods held: "
         f"**{agree['orderings_held']} of {agree['orderings']}**"
         + (f" (missed: {', '.join(agree['orderings_missed'])})." if agree["orderings_missed"] else "."),
@@ -234,7 +239,8 @@ def table7_runs(cfg: ExperimentConfig, log: Log) -> dict[str, Any]:
         for label, start, end, tr, rot in _phase_windows(mission):
             w = (t >= start) & (t < end)
             segs.append({"label": label, "start": start, "end": end, "translational": tr, "rotational": rot,
-                         "ee_err": np.linalg.norm(a["ee_ref"][w] - a["ee_pos"][w], axis=1),
+                         "ee_err": (np.linalg.norm(a["ee_ref"][w] - a["ee_pos"][w], axis=1)
+                                    if runner.ee_mocap_err is None else np.asarray(runner.ee_mocap_err)[: len(t)][w] / 1000.0),
                          "uav_err": np.linalg.norm(a["uav_pos"][w] - hover, axis=1)})
         out["runs"].append({"seed": seed, "status": res.metrics["status"], "segments": segs,
                             "reason": res.metrics.get("reason", "")})

@@ -81,9 +81,22 @@ HORIZONS = (5, 10, 15, 20)
 PAPER_LAB_BASELINE2_ALPHA = 0.3
 """Baseline II's alpha [rad^2/s] in the `paper` lab: with the ideal lab's 1.0 it tilts the vehicle
 79 deg in wind (setpoint too, with a 15 ms mocap latency) once the mocap link's latency is in
-the loop; 0.3 flew every Table VI mission at 15 ms (20 s, seed 0: `amc run wind --controller baseline2
---predictor none --set lab.realism=paper --set supervisor.enabled=false --set controller.params.alpha=0.3
---duration 20`), but crashed the 40 s wind flight of seed 0: it is marginal there."""
+the loop (`amc run wind --controller baseline2 --predictor none --set lab.realism=paper --set
+supervisor.enabled=false --set controller.params.alpha=0.3 --duration 20`)."""
+
+PAPER_LAB_SERVO_BANDWIDTH_RATIO = 0.41
+"""The `paper` lab's arm position bandwidth over the ideal lab's: 3.0 Hz (joints 3.1 / 3.2 / 3.0 /
+2.7 Hz, the XM430 at its factory P gain through a 60 N.m/rad bracket) against 7.4 Hz (7.6 / 7.0 /
+6.9 / 8.1 Hz, `amc analyze servo`). The baselines' loop gains were set against the servos'
+bandwidth (control/controllers/baselines.py: Baseline I's fastest error decay below it, Baseline
+II's k a at half of it), so in the paper lab they are scaled by this ratio, as the paper tuned its
+baselines on its own hardware: Baseline I beta 200 -> 82, Baseline II a 100 -> 41 1/m."""
+
+PAPER_LAB_BASELINE_PARAMS = {
+    "baseline1": {"beta": round(200.0 * PAPER_LAB_SERVO_BANDWIDTH_RATIO, 1)},
+    "baseline2": {"alpha": PAPER_LAB_BASELINE2_ALPHA, "a": round(100.0 * PAPER_LAB_SERVO_BANDWIDTH_RATIO, 1)},
+}
+"""The baselines' parameters in the `paper` lab (above)."""
 
 
 # ---------------------------------------------------------------------------- configuration
@@ -128,15 +141,15 @@ class ExperimentConfig:
     def lab_overrides(self, controller: str = "mpc") -> list[str]:
         """The mission overrides of the profile: none for ideal; for paper the profile, and the
         supervisor off (the paper's flights had none, and its baselines' errors, e.g. Baseline II's
-        kappa of 6-11 cm, are beyond the failsafe's trip levels). Baseline II flies the real lab with
-        its potential-gradient gain alpha at 0.3 (PAPER_LAB_BASELINE2_ALPHA), as the paper's baselines
-        were tuned on the paper's hardware."""
+        kappa of 6-11 cm, are beyond the failsafe's trip levels). The baselines fly the real lab with
+        their loop gains scaled to its slower arm (PAPER_LAB_BASELINE_PARAMS), as the paper's
+        baselines were tuned on the paper's hardware."""
         if self.realism == "ideal":
             return []
         out = [f"lab.realism={self.realism}", "supervisor.enabled=false"]
-        if controller == "baseline2":
-            out += ['controller.name="baseline2"', "controller.params={}",
-                    f"controller.params.alpha={PAPER_LAB_BASELINE2_ALPHA!r}"]
+        if controller in PAPER_LAB_BASELINE_PARAMS:
+            out += [f'controller.name="{controller}"', "controller.params={}"]
+            out += [f"controller.params.{k}={v!r}" for k, v in PAPER_LAB_BASELINE_PARAMS[controller].items()]
         return out
 
     def describe(self) -> str:

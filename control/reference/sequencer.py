@@ -63,6 +63,8 @@ DEFAULT_TIMEOUTS = {"settle": 10.0, "approach": 8.0, "descend": 8.0, "close": 3.
 
 GRIPPER_OPEN = 0.03     # the same values as control/reference/trajectories.py (which imports this module)
 GRIPPER_CLOSED = 0.0
+TIP_REFINE_GAIN = 0.004
+"""Per-observation gain of the tool point's mocap bias filter [-] (0.5 s time constant at 500 Hz)."""
 
 
 
@@ -270,10 +272,19 @@ class PegInHoleSequencer:
         self._blocked_since: float | None = None
         self._grip = GRIPPER_OPEN
         self._t = 0.0
+        self._bias: np.ndarray | None = None
+        """Where motion capture sees the tool point less where forward kinematics puts it, low-passed
+        [m] (None without end-effector markers): the links' and brackets' bending the encoders miss."""
+        self._last_mocap: np.ndarray | None = None
+        self._mocap_tool: np.ndarray | None = None
+        """The tool point's offset in the mocap'd end-effector frame [m] (grasp point, then the tip)."""
 
     # ------------------------------------------------------------------ Trajectory protocol
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self._move.sample(np.asarray(t, float))
+        pos, vel = self._move.sample(np.asarray(t, float))
+        if self._bias is not None:     # the reference in the controller's (forward-kinematics) terms
+            pos = pos - self._bias
+        return pos, vel
 
     def gripper(self, t: float) -> float:
         return self._grip
@@ -292,6 +303,9 @@ class PegInHoleSequencer:
         self.ee = origin + rot @ p_delta
         r_tool = rot @ self.arm.tool_rotation(q)
         self.point = self.ee + r_tool @ np.asarray(self.tool_point)
+        self._last_mocap = None if meas.ee_mocap is None else np.asarray(meas.ee_mocap, float)
+        if self._last_mocap is not None:
+            self._refine(self._last_mocap)
         if self._holding:
             self.tip_est = self.point
         if self.phase in ("done",) or self.failure is not None:
@@ -300,6 +314,19 @@ class PegInHoleSequencer:
             self._fail("phase time-out", f"{self.phase} did not complete within {self.cfg.timeout(self.phase):g} s")
             return
         getattr(self, f"_phase_{self.phase}")(t, float(meas.gripper), r_tool)
+
+    def _refine(self, pose: np.ndarray) -> None:
+        """Fold in the end-effector's mocap pose (position (3,), frame (9,)): the tool point's bias
+        (mocap minus forward kinematics, 0.5 s low-pass, the frames' latency averaged out) moves
+        `point` and the tip estimate onto the mocap'd one and the reference the other way."""
+        p, rot = pose[:3], pose[3:].reshape(3, 3)
+        if self._mocap_tool is None:
+            self._mocap_tool = np.asarray(self.tool_point, float)
+        raw = p + rot @ self._mocap_tool - self.point
+        if self._bias is None:
+            self._bias = np.zeros(3)
+        self._bias += TIP_REFINE_GAIN * (raw - self._bias)
+        self.point = self.point + self._bias
 
     # ------------------------------------------------------------------ phases
     def _go(self, phase: str, t: float, speed: float | None = None) -> None:
@@ -358,17 +385,26 @@ class PegInHoleSequencer:
             # tilts the pen about that end, so the offset is taken now.)
             tip_world = self.pick + self.tip_nominal
             self._contact = (tuple(float(v) for v in r_tool.T @ (tip_world - self.ee)),
-                             float(np.linalg.norm(self.point - self.pick)))
+                             float(np.linalg.norm(self.point - self.pick)), self._mocap_contact(tip_world))
         elif not on_pen:
             self._contact = None
         if self._held(t, on_pen, self.cfg.close_time):
-            self.tool_point, self.grasp_error = self._contact
+            self.tool_point, self.grasp_error, self._mocap_tool = self._contact
+            if self._bias is not None:    # both estimates put the tip where it stood: no bias
+                self._bias[:] = 0.0
             tip_world = self.ee + r_tool @ np.asarray(self.tool_point)
             self.tip_est = self.point = tip_world
             self._holding = True
             # from here the reference is the tip's path, starting where the tip is
             self._move = _Move(tip_world, tip_world, t, 1.0)
             self._go("lift", t, self.cfg.lift_speed)
+
+    def _mocap_contact(self, tip_world: np.ndarray) -> np.ndarray | None:
+        """The tip's offset in the mocap'd end-effector frame at the contact [m] (None without markers)."""
+        pose = self._last_mocap
+        if pose is None:
+            return None
+        return pose[3:].reshape(3, 3).T @ (tip_world - pose[:3])
 
     def _check_grip(self, opening: float) -> bool:
         if opening < self.cfg.pen_diameter - 0.0025:
@@ -411,7 +447,7 @@ class PegInHoleSequencer:
             self.log.append((f"insert off the axis above the rim ({1000 * lat:.1f} mm): realign {self.realigns}", t))
             self._go("align", t, self.cfg.slow_speed)
             return
-        ref_now = self.sample(np.array([t]))[0][0]
+        ref_now = self._move.sample(np.array([t]))[0][0]
         lag = float(self.point[2] - ref_now[2])
         # blocked: the tip lags its reference downwards by blocked_error, or by half of it while it is
         # off the bore axis by blocked_lateral (over the rim rather than over the bore: stop pushing

@@ -29,9 +29,11 @@ def test_experiments_fly_the_profile():
     paper = replace(ideal, realism="paper")
     assert "lab.realism=paper" in paper.lab_overrides("mpc")
     assert not any("alpha" in o for o in paper.lab_overrides("baseline1"))
+    m1 = load_mission(resolve_mission("wind"), paper.lab_overrides("baseline1"))
+    assert m1.controller.name == "baseline1" and m1.controller.params == {"beta": 82.0}   # 200 x 0.41
     ov = paper.lab_overrides("baseline2")
     m = load_mission(resolve_mission("wind"), ov)
-    assert m.controller.name == "baseline2" and m.controller.params == {"alpha": 0.3}
+    assert m.controller.name == "baseline2" and m.controller.params == {"alpha": 0.3, "a": 41.0}
     assert not m.supervisor.enabled and m.lab.realism == "paper"
 
 

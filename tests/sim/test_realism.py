@@ -237,3 +237,71 @@ def test_vibration_leaves_the_filters_levelling_alone():
     _, rv = fly(only("vibration"), 1)
     assert (rv[0].roll, rv[0].pitch) == (ri[0].roll, ri[0].pitch)
     assert not np.array_equal(rv[1].accel, ri[0].accel)
+
+
+# ---------------------------------------------------------------------------- servo stiffness, bracket, mocap'd end-effector
+def test_servo_stiffness_is_the_xm430_factory_position_loop():
+    """P gain 800: 800/128 PWM per pulse, 885 PWM at the 4.1 N.m stall torque; back-EMF damping; the
+    integral action the profile says."""
+    lab = Lab(LabConfig(seed=0, realism=only("servo_stiffness")))
+    act = lab.idx.act_servos
+    k = 800 / 128 * 4096 / (2 * math.pi) / 885 * 4.1
+    assert k == pytest.approx(18.87, abs=0.01)
+    np.testing.assert_allclose(lab.model.actuator_gainprm[act, 0], k)
+    np.testing.assert_allclose(-lab.model.actuator_biasprm[act, 1], k)
+    np.testing.assert_allclose(-lab.model.actuator_biasprm[act, 2], 4.1 / (46 * 2 * math.pi / 60))
+    from amc.sim.config import ServoConfig
+
+    assert lab.realism.servo_config(ServoConfig(integral_rate=5.0)).integral_rate == 2.0   # the profile's
+    factory = Lab(LabConfig(seed=0, realism=only("servo_stiffness", servo_integral_rate=0.0)))
+    assert factory.realism.servo_config(ServoConfig()).integral_rate == 0.0               # the factory I gain
+    lab.reset(1)                                             # idempotent: the gains do not compound
+    np.testing.assert_allclose(lab.model.actuator_gainprm[act, 0], k)
+    ideal = Lab(LabConfig(seed=0))
+    np.testing.assert_array_equal(ideal.model.actuator_gainprm[act, 0], [28.0, 60.0, 35.0, 15.0])
+
+
+def test_bracket_compliance_sags_the_links_by_what_the_encoders_miss():
+    """Held at q0, the shoulder's link sags by tau / k_bracket more than its encoder reads; the
+    encoder reads the motor side; without the mechanism encoder and link agree to a count."""
+    def hold(realism):
+        lab = Lab(LabConfig(seed=0, realism=realism))
+        q0 = lab.q.copy()
+        for _ in range(500):
+            r = lab.step(q0)
+        return lab, r
+    kb = 40.0
+    lab, r = hold(only("bracket_compliance", bracket_stiffness=kb))
+    tau = lab.data.actuator_force[lab.idx.act_servos]
+    np.testing.assert_allclose(r.q - lab.q, tau / kb, atol=2e-3)   # the encoders' count (1.5 mrad) aside
+    assert abs(tau[1] / kb) > 0.01                                  # the shoulder carries the arm: > 10 mrad
+    ideal, ri = hold(RealismConfig())
+    assert np.max(np.abs(ri.q - ideal.q)) < 1e-3
+    kp = lab.model.actuator_gainprm[lab.idx.act_servos, 0]
+    np.testing.assert_allclose(kp, np.array([28.0, 60.0, 35.0, 15.0]) * kb / (np.array([28.0, 60.0, 35.0, 15.0]) + kb))
+
+
+def test_ee_mocap_sees_the_end_effector_late_and_noisy_and_changes_no_physics():
+    from amc.sim.realism import EeTrack
+
+    cfg = RealismConfig(realism="paper", mocap_rate=500.0, mocap_latency=0.010, mocap_jitter=0.0, mocap_drop=0.0,
+                        ee_marker_noise=0.0)
+    track = EeTrack(cfg, np.random.default_rng(0), DT)
+    eye = np.eye(3).ravel()
+    got = [track.see(k * DT, np.array([k * DT, 0.0, 0.0]), eye, (0.0, 0.0, 0.1)) for k in range(100)]
+    np.testing.assert_allclose([k * DT - g[0] for k, g in enumerate(got)][10:], 0.010, atol=1e-9)
+    np.testing.assert_allclose([g[2] for g in got], 0.1)               # the tool point through the frame
+    noisy = EeTrack(replace_cfg(cfg, ee_marker_noise=2e-4), np.random.default_rng(0), DT)
+    err = np.array([noisy.see(k * DT, np.zeros(3), eye)[1] for k in range(5000)])
+    assert np.std(err) == pytest.approx(2e-4, rel=0.1)
+    # the physics does not change with it (its own generator; only the metric reads it)
+    a, _ = fly(only("vibration"), 200)
+    b, _ = fly(RealismConfig(realism="paper", off=tuple(m for m in REALISM_MECHANISMS if m not in ("vibration", "ee_mocap"))), 200)
+    np.testing.assert_array_equal(a.data.qpos, b.data.qpos)
+    assert a.realism.ee_track is None and b.realism.ee_track is not None
+
+
+def replace_cfg(cfg: RealismConfig, **kw) -> RealismConfig:
+    from dataclasses import replace
+
+    return replace(cfg, **kw)
