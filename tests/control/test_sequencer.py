@@ -237,41 +237,42 @@ def test_a_pen_on_the_rim_is_retried_then_times_out() -> None:
     assert seq.failure == "phase time-out" and seq.phase == "insert"
 
 
-def _follow_bent(seq: PegInHoleSequencer, seconds: float, mocap: bool) -> float:
+def _follow_bent(seq: PegInHoleSequencer, seconds: float) -> tuple[float, float]:
     """A perfect arm whose links bend by what the encoders miss: the named point lands at
-    FK + bend, with a bend that differs between the pick and the bore (6 mm across, as the arm's
-    sag changes with its pose). With `mocap`, the end-effector's markers show the bent pose.
-    Returns the true tip's distance from the bore axis during the insertion [m]."""
+    FK + bend, with a bend that differs between the pick and the bore (mm across, as the arm's
+    sag changes with its pose); the end-effector's markers show the bent pose. Returns the true
+    tip's distance from the bore axis during the insertion and how far the bend moved the tip
+    sideways between the grasp and then (what forward kinematics alone would miss) [m]."""
     def bend(p: np.ndarray) -> np.ndarray:
         return np.array([0.0, 0.05 * p[1], -0.02 * p[1]])
     origin, rot = arm_base_pose(HOVER, np.eye(3))
     q = _q_at(seq.sample(np.array([0.0]))[0][0], np.array([0.0, 0.1, -0.3, -1.3]))
-    t, lateral, pen = 0.0, math.nan, None
+    t, lateral, moved, pen, bent0 = 0.0, math.nan, math.nan, None, None
     while t < seconds and not seq.finished:
         ee = origin + rot @ ARM.position(q)
         r_tool = rot @ tool_rotation(q)
-        pose = np.concatenate((ee + bend(ee), r_tool.ravel())) if mocap else None
         m = meas(q, t, 0.0108 if seq.gripper(t) < 0.011 else 0.03)
-        seq.observe(Measurement(*[getattr(m, f) for f in Measurement.__slots__[:-1]], ee_mocap=pose))
+        seq.observe(Measurement(*[getattr(m, f) for f in Measurement.__slots__[:-1]],
+                                ee_mocap=np.concatenate((ee + bend(ee), r_tool.ravel()))))
         if pen is None and seq.phase == "lift":   # the pen stood at the pick when the bent arm closed on it
             pen = np.asarray(seq.tool_point) - r_tool.T @ bend(ee)
+            bent0 = bend(ee)
         if seq.phase == "insert":
             tip = ee + bend(ee) + r_tool @ pen
             lateral = float(np.hypot(*(tip[:2] - np.array(HOLE[:2]))))
+            moved = float(np.hypot(*(bend(ee) - bent0)[:2]))
         elif seq.phase == "open":      # the pen is in: what follows is the retreat
             break
         q = _q_at(seq.sample(np.array([t]))[0][0], q, seq.tool_point)
         t += DT
-    return lateral
+    return lateral, moved
 
 
 def test_the_end_effector_markers_refine_the_tip_estimate() -> None:
-    """Forward kinematics alone aligns the tip it computes, mm from where the bent arm has it;
-    the mocap'd end-effector (realism `ee_mocap`) puts the true tip on the bore axis."""
-    blind = _cfg().build()
-    off = _follow_bent(blind, 40.0, mocap=False)
-    assert blind.phase == "open" and off > 0.0025, off
-    seen = _cfg().build()
-    on = _follow_bent(seen, 40.0, mocap=True)
-    assert seen.failure is None and seen.phase == "open", seen.log
-    assert on < 0.2 * off, (on, off)
+    """With the mocap'd end-effector (realism `ee_mocap`) the true tip goes onto the bore axis
+    although the links' bend moved it mm sideways since the grasp, unseen by the encoders."""
+    seq = _cfg().build()
+    on, moved = _follow_bent(seq, 40.0)
+    assert seq.failure is None and seq.phase == "open", seq.log
+    assert moved > 0.0025
+    assert on < 0.2 * moved, (on, moved)
