@@ -32,7 +32,8 @@ nothing of the controller or the reference:
 - `ee_mocap`: the end-effector as the paper scored it: OptiTrack frames of its marker cluster
   (frame rate, latency, jitter and losses as the mocap link's, marker noise `ee_marker_noise`),
   received on the companion computer and paired there with the reference of the moment
-  (metrics.json `ee_mocap_mm`; `ee_mm` stays the true error). No controller sees it.
+  (metrics.json `ee_mocap_mm`; `ee_mm` stays the true error). No arm controller uses it; the
+  peg-in-hole sequencer may (`reference.mocap_refine`).
 """
 
 from __future__ import annotations

@@ -154,8 +154,14 @@ class PegInHoleRef:
     over the standing pen and the pen's top passes up through the slot."""
     timeouts: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_TIMEOUTS))
     """Time-out per phase [s]; phases not named keep DEFAULT_TIMEOUTS."""
+    mocap_refine: bool = False
+    """Where the end-effector carries motion-capture markers (the realism profile's `ee_mocap`),
+    correct the tool-point estimate and the reference by mocap minus forward kinematics (0.5 s
+    low-pass). Off by default: in the `paper` lab it lowered the align's success (README)."""
 
     def __post_init__(self) -> None:
+        if not isinstance(self.mocap_refine, bool):
+            raise ControlConfigError("reference.mocap_refine", self.mocap_refine, "must be true or false")
         _vec3("reference.pick", self.pick)
         _vec3("reference.hole", self.hole)
         if self.start is not None:
@@ -304,7 +310,7 @@ class PegInHoleSequencer:
         r_tool = rot @ self.arm.tool_rotation(q)
         self.point = self.ee + r_tool @ np.asarray(self.tool_point)
         self._last_mocap = None if meas.ee_mocap is None else np.asarray(meas.ee_mocap, float)
-        if self._last_mocap is not None:
+        if self._last_mocap is not None and self.cfg.mocap_refine:
             self._refine(self._last_mocap)
         if self._holding:
             self.tip_est = self.point

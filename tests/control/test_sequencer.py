@@ -269,9 +269,9 @@ def _follow_bent(seq: PegInHoleSequencer, seconds: float) -> tuple[float, float]
 
 
 def test_the_end_effector_markers_refine_the_tip_estimate() -> None:
-    """With the mocap'd end-effector (realism `ee_mocap`) the true tip goes onto the bore axis
+    """With the mocap'd end-effector (realism `ee_mocap`, `mocap_refine`) the true tip goes onto the bore axis
     although the links' bend moved it mm sideways since the grasp, unseen by the encoders."""
-    seq = _cfg().build()
+    seq = _cfg(mocap_refine=True).build()
     on, moved = _follow_bent(seq, 40.0)
     assert seq.failure is None and seq.phase == "open", seq.log
     assert moved > 0.0025
