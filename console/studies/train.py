@@ -146,41 +146,61 @@ class _Recorder:
 
 
 def collect(stage_seconds: float = DEFAULT_STAGE_SECONDS, seed: int = 0,
-            progress: Callable[[str, float, float], None] | None = None) -> list[Flight]:
+            progress: Callable[[str, float, float], None] | None = None, workers: int | None = None) -> list[Flight]:
     """Fly the data-collection passes (one per plane) and record them.
 
     Args:
         stage_seconds: total duration of each rate stage over both passes [s].
         seed: sim seed of the first pass (the second uses seed + 1).
-        progress: called as progress(label, sim_time, duration) during each pass.
+        progress: called as progress(label, sim_time, duration) during each pass (in one process),
+            or as each pass ends (on workers).
+        workers: local worker processes flying the passes side by side (default: every core; the
+            same bits as one after the other: each pass is its own seeded flight).
     """
+    from amc.console.studies.executor import LocalExecutor
+
+    jobs = [(stage_seconds, seed, i) for i in range(len(PLANES))]
+    ex = LocalExecutor(workers)
+    if ex.workers <= 1:
+        return [_collect_pass(job, progress) for job in jobs]
+    flights: list[Flight | None] = [None] * len(jobs)
+    with ex:
+        for i, flight in ex.map(_collect_pass, jobs):
+            flights[i] = flight
+            if progress is not None:
+                duration = float(flight.arrays["t"][-1])
+                progress(f"pass {i + 1}/{len(PLANES)} ({flight.plane})", duration, duration)
+    return [f for f in flights if f is not None]
+
+
+def _collect_pass(job: tuple[float, int, int], progress: Callable[[str, float, float], None] | None = None) -> Flight:
+    """One collection pass: (stage_seconds, seed, plane index) -> its recorded Flight."""
     from amc.console.mission.schema import load_mission, resolve_mission
     from amc.console.run.runner import Runner
 
+    stage_seconds, seed, i = job
+    plane = PLANES[i]
     per_pass = stage_seconds / len(PLANES)
     duration = per_pass * len(STAGE_RATES)
     settle = min(2.0, 0.5 * per_pass)
-    flights = []
-    for i, plane in enumerate(PLANES):
-        mission = load_mission(resolve_mission("collect"), [
-            f'reference.plane="{plane}"', f"reference.stage_duration={per_pass!r}",
-            f"reference.rates={list(STAGE_RATES)!r}", f"duration={duration!r}", f"seed={seed + i}",
-            'controller.name="mpc"', 'predictor.name="none"', f"metrics.start={min(settle, 0.5 * duration)!r}",
-        ])
-        runner = Runner(mission)
-        rec = _Recorder(runner.n_ticks, runner.dt)
-        runner.predictor = rec
-        label = f"pass {i + 1}/{len(PLANES)} ({plane})"
-        result = runner.run(None if progress is None else (lambda t, d, label=label: progress(label, t, d)))
-        if not result.ok:
-            raise RuntimeError(f"data collection {label} aborted: {result.metrics.get('reason')}")
-        tel = runner.telemetry.trimmed()
-        k = rec.k
-        arrays = {name: v[:k].copy() for name, v in rec.a.items()}
-        arrays["true_pos"] = tel["uav_pos"][:k].copy()
-        arrays["true_quat"] = tel["uav_quat"][:k].copy()
-        flights.append(Flight(plane=plane, seed=seed + i, stage_duration=per_pass, settle=settle, arrays=arrays))
-    return flights
+    mission = load_mission(resolve_mission("collect"), [
+        f'reference.plane="{plane}"', f"reference.stage_duration={per_pass!r}",
+        f"reference.rates={list(STAGE_RATES)!r}", f"duration={duration!r}", f"seed={seed + i}",
+        'controller.name="mpc"', 'predictor.name="none"', f"metrics.start={min(settle, 0.5 * duration)!r}",
+    ])
+    runner = Runner(mission)
+    rec = _Recorder(runner.n_ticks, runner.dt)
+    runner.predictor = rec
+    label = f"pass {i + 1}/{len(PLANES)} ({plane})"
+    result = runner.run(None if progress is None else (lambda t, d: progress(label, t, d)))
+    if not result.ok:
+        raise RuntimeError(f"data collection {label} aborted: {result.metrics.get('reason')}")
+    tel = runner.telemetry.trimmed()
+    k = rec.k
+    arrays = {name: v[:k].copy() for name, v in rec.a.items()}
+    arrays["true_pos"] = tel["uav_pos"][:k].copy()
+    arrays["true_quat"] = tel["uav_quat"][:k].copy()
+    return Flight(plane=plane, seed=seed + i, stage_duration=per_pass, settle=settle, arrays=arrays)
 
 
 def save_flights(flights: list[Flight], path: Path | str) -> None:

@@ -21,13 +21,19 @@ def fly_mission(mission: str, controller: str, seconds: float, seed: int) -> Run
     return Runner(m).run()
 
 
+def _metrics(job: tuple[str, str]) -> dict:
+    return fly_mission(*job, seconds=30.0, seed=0).metrics
+
+
 @pytest.fixture(scope="module")
 def table() -> dict[tuple[str, str], dict]:
-    out = {}
-    for mission in ("setpoint", "ellipse"):
-        for controller in ("mpc", "baseline1", "baseline2", "hold"):
-            out[mission, controller] = fly_mission(mission, controller, seconds=30.0, seed=0).metrics
-    return out
+    """Eight 30 s flights, on every core (the executor's workers: the same bits as in one process)."""
+    from amc.console.studies.executor import LocalExecutor
+
+    jobs = [(mission, controller) for mission in ("setpoint", "ellipse")
+            for controller in ("mpc", "baseline1", "baseline2", "hold")]
+    with LocalExecutor() as ex:
+        return {jobs[i]: metrics for i, metrics in ex.map(_metrics, jobs)}
 
 
 @pytest.mark.parametrize("mission", ["setpoint", "ellipse"])

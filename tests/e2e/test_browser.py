@@ -16,6 +16,9 @@ from tests.e2e.conftest import VIEWPORT, click, open_console, until
 
 pytestmark = pytest.mark.slow
 
+SECOND_PAGE_SETTLE_S = 20.0
+"""The second page's settling: the first already holds the software renderer, so the second's
+frame times rarely reach interactive rates; its clicks rely on Playwright's patience instead."""
 TRACK = "Tracking weight [1/m^2] (stable 1e5 to 1e12)"
 """The label of the MPC's tracking weight field (`track_weight`)."""
 
@@ -78,18 +81,6 @@ def test_nan_in_a_number_field_is_rejected_with_a_message(page: Any, console: An
     msg.first.wait_for(state="visible", timeout=10_000)
     assert console.session.runner.controller.cfg.track_weight == 3e6
     _until(lambda: field.input_value() == "3e+06", what="the field to show the MPC's value again")
-
-
-def test_a_second_browser_sees_the_same_state(browser: Any, page: Any, console: Any) -> None:
-    other = open_console(browser, console.url)
-    try:
-        click(other.get_by_role("tab", name="Control"))
-        assert other.get_by_label("Controller", exact=True).input_value() == "mpc"
-        assert _input(other, TRACK).input_value() == "3e+06"
-        click(other.get_by_role("tab", name="Mission"))
-        _until(lambda: _sim_time(other) > 0.5, what="the second browser's status")
-    finally:
-        other.close()
 
 
 _PROJECT_JS = """([name, local]) => {
@@ -158,11 +149,17 @@ def test_the_pilot_holds_the_controls_an_observer_is_refused_and_the_lock_moves(
     click(page.get_by_role("button", name="Take", exact=True))
     _until(lambda: session.pilot.holder is not None, 60.0, "the first browser to hold the controls")
     pilot = session.pilot.holder
-    other = open_console(browser, console.url)
+    other = open_console(browser, console.url, settle_s=SECOND_PAGE_SETTLE_S)
     try:
         (watcher,) = _until(lambda: _ids(console) - {pilot} or None, what="the second browser's client")
+        # the second browser sees the same state: the controller, the weight typed in the first
+        # (test_a_changed_weight_reaches_the_mpc), the flight's time
+        click(other.get_by_role("tab", name="Control"))
+        assert other.get_by_label("Controller", exact=True).input_value() == "mpc"
+        assert _input(other, TRACK).input_value() == "3e+06"
         assert session.state == "running"
         click(other.get_by_role("tab", name="Mission"))
+        _until(lambda: _sim_time(other) > 0.5, what="the second browser's status")
         click(other.get_by_role("button", name="Pause", exact=True))        # a watcher's edit: refused, told
         other.get_by_text(f"client {pilot} holds the controls; you are watching").first.wait_for(
             state="visible", timeout=20_000)
