@@ -132,19 +132,21 @@ class FoxgloveScene:
         body_names: a frame name per body (body 0 is 'world').
         workspace: (points in F_Delta [m] (K, 3), density (K,)) or None.
         hover, yaw: the hover pose the workspace cloud is placed at [m], [rad].
+        hidden: bodies whose geometry is left out (the lab's fan bodies the mission has no fan for).
     """
 
     def __init__(self, model: Any, body_names: list[str], workspace: Any = None,
-                 hover: tuple[float, float, float] = (0.0, 0.0, 1.0), yaw: float = 0.0) -> None:
+                 hover: tuple[float, float, float] = (0.0, 0.0, 1.0), yaw: float = 0.0,
+                 hidden: tuple[int, ...] = ()) -> None:
         self.names = [n or f"body{b}" for b, n in enumerate(body_names)]
         self.names[0] = "world"
-        self._bodies = self._geometry(model)
+        self._bodies = self._geometry(model, frozenset(hidden))
         self._fixed = self._sites(model)
         # numpy, not 2000 dicts: long-lived Python objects slow every full GC pass of the writer
         self._workspace = self._cloud(workspace, hover, yaw) if workspace is not None else None
 
     # -- built once --------------------------------------------------------------------------------
-    def _geometry(self, model: Any) -> list[tuple[str, dict[str, list[Any]]]]:
+    def _geometry(self, model: Any, hidden: frozenset[int]) -> list[tuple[str, dict[str, list[Any]]]]:
         import mujoco
 
         from amc.console.record.geoms import VISIBLE_GROUPS, geom_rgba
@@ -152,7 +154,7 @@ class FoxgloveScene:
         T = mujoco.mjtGeom
         out: dict[int, dict[str, list[Any]]] = {}
         for g in range(model.ngeom):
-            if int(model.geom_group[g]) not in VISIBLE_GROUPS:
+            if int(model.geom_group[g]) not in VISIBLE_GROUPS or int(model.geom_bodyid[g]) in hidden:
                 continue
             rgba = np.clip(geom_rgba(model, g), 0.0, 1.0)
             if rgba[3] <= 0.0:

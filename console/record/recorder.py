@@ -44,6 +44,7 @@ import numpy as np
 
 from amc.console.mission.schema import Mission, mission_to_dict, mission_to_toml
 from amc.console.paths import next_free
+from amc.console.record.scene import idle_fan_bodies
 from amc.console.record.scene_file import SCENE_HZ
 from amc.console.record.session_files import zip_folder
 from amc.console.record.sinks import InlineSink, ProcessSink
@@ -510,7 +511,8 @@ class SessionRecorder:
         ws = self._workspace()
         fox = {"model": lab.model, "body_names": names,
                "workspace": (np.asarray(ws.points), np.asarray(ws.density)) if ws is not None else None,
-               "hover": tuple(runner.mission.hover), "yaw": float(runner.mission.yaw)}
+               "hover": tuple(runner.mission.hover), "yaw": float(runner.mission.yaw),
+               "hidden": idle_fan_bodies(lab.model, len(runner.mission.wind.fans))}
         if self.scene:
             scene = {"path": str(self.folder / "scene.viser"), **fox}
         return {

@@ -100,9 +100,11 @@ def ensure_scene(session: Path | str) -> Path:
     if frames.xpos and frames.xpos[0].shape[0] != model.nbody:
         raise ValueError(f"{mcap}: frames have {frames.xpos[0].shape[0]} bodies, the lab model {model.nbody}")
     from amc.console.mission.workspace import compute_workspace
+    from amc.console.record.scene import idle_fan_bodies
 
     hover, yaw = (mission.hover, mission.yaw) if mission is not None else ((0.0, 0.0, 1.0), 0.0)
-    return write_scene(scene, model, frames, compute_workspace(), hover, yaw)
+    hidden = idle_fan_bodies(model, len(mission.wind.fans)) if mission is not None else ()
+    return write_scene(scene, model, frames, compute_workspace(), hover, yaw, hidden)
 
 
 AT_SCRIPT = b"""<script>(function () {

@@ -169,6 +169,19 @@ def group_bodies(geoms: list[BodyGeometry]) -> list[GeomGroup]:
     return list(groups.values())
 
 
+FAN_BODY_PREFIX = "fan_"
+"""The lab's fan bodies (assets/lab.xml: `fan_0`, `fan_1`; their +x axis is the jet): drawn only
+for the mission's fans, at their positions, so the fans in the scene are the fans the Disturb tab
+controls, in the console and in recordings."""
+
+
+def idle_fan_bodies(model: mujoco.MjModel, n_fans: int) -> tuple[int, ...]:
+    """The lab's fan bodies beyond a mission's `n_fans` fans (in body order): not drawn."""
+    fans = [b for b in range(model.nbody) if (model.body(b).name or "").startswith(FAN_BODY_PREFIX)
+            and model.body_parentid[b] == 0]
+    return tuple(fans[n_fans:])
+
+
 class BodyScene:
     """The model's bodies in a viser scene under `root`.
 
@@ -178,10 +191,14 @@ class BodyScene:
         xpos: initial body positions, shape (nbody, 3) [m].
         xquat: initial body orientations (w, x, y, z), shape (nbody, 4).
         root: scene-tree prefix.
+        hidden: bodies not drawn (e.g. `idle_fan_bodies`): their instances at scale 0, a group of
+            hidden bodies only invisible.
     """
 
-    def __init__(self, scene, model: mujoco.MjModel, xpos: np.ndarray, xquat: np.ndarray, root: str = "/mujoco") -> None:
+    def __init__(self, scene, model: mujoco.MjModel, xpos: np.ndarray, xquat: np.ndarray, root: str = "/mujoco",
+                 hidden: tuple[int, ...] = ()) -> None:
         self.root = root
+        self.hidden = frozenset(hidden)
         self.scene = scene
         self.structure = model_structure(model)
         """The model structure drawn (`model_structure`); another one needs a new BodyScene."""
@@ -207,9 +224,12 @@ class BodyScene:
         name = f"{self.root}/{'_'.join(model.body(b).name or f'body{b}' for b in gr.bodies[:3])}"
         geo = gr.geometry
         gr.handles, gr.names = [], []
+        shown = [b not in self.hidden for b in gr.bodies]
+        scales = None if all(shown) else np.asarray(shown, np.float32)
         if geo.opaque is not None:
             h = self.scene.add_batched_meshes_trimesh(f"{name}/opaque", geo.opaque, batched_wxyzs=quat,
-                                                      batched_positions=pos, lod="off")
+                                                      batched_positions=pos, batched_scales=scales, lod="off",
+                                                      visible=any(shown))
             gr.handles.append(h)
             gr.names.append(f"{name}/opaque")
         if geo.translucent is not None:
@@ -217,8 +237,8 @@ class BodyScene:
             colour = (int(255 * r), int(255 * g_), int(255 * b_))
             h = self.scene.add_batched_meshes_simple(f"{name}/translucent", geo.translucent.vertices,
                                                      geo.translucent.faces, batched_wxyzs=quat, batched_positions=pos,
-                                                     batched_colors=colour, opacity=float(a), lod="off",
-                                                     cast_shadow=False)
+                                                     batched_scales=scales, batched_colors=colour, opacity=float(a),
+                                                     lod="off", cast_shadow=False, visible=any(shown))
             gr.handles.append(h)
             gr.names.append(f"{name}/translucent")
         if gr.static:

@@ -146,7 +146,7 @@ class _Playback:
 
 
 def _serialize_scene(server: Any, model: Any, frames: SceneFrames, workspace: Any,
-                     hover: tuple[float, float, float], yaw: float) -> bytes:
+                     hover: tuple[float, float, float], yaw: float, hidden: tuple[int, ...]) -> bytes:
     """Build the scene on `server` and serialize every frame, with sleeps of simulated time [s]."""
     from amc.console.record.scene import BodyScene
 
@@ -154,7 +154,7 @@ def _serialize_scene(server: Any, model: Any, frames: SceneFrames, workspace: An
     server.initial_camera.position = (1.25, -1.15, 1.3)
     server.initial_camera.look_at = (0.2, 0.0, 0.85)
     sc.add_grid("/grid", width=8.0, height=8.0, cell_size=0.25, section_size=1.0, position=(0.0, 0.0, 0.001))
-    bodies = BodyScene(sc, model, frames.xpos[0], frames.xquat[0], root="/mujoco")
+    bodies = BodyScene(sc, model, frames.xpos[0], frames.xquat[0], root="/mujoco", hidden=hidden)
     if workspace is not None:
         _add_workspace(sc, workspace, hover, yaw)
     playback = _Playback(sc, frames)
@@ -173,7 +173,8 @@ def _serialize_scene(server: Any, model: Any, frames: SceneFrames, workspace: An
 
 
 def write_scene(path: Path | str, model: Any, frames: SceneFrames, workspace: Any = None,
-                hover: tuple[float, float, float] = (0.0, 0.0, 1.0), yaw: float = 0.0) -> Path:
+                hover: tuple[float, float, float] = (0.0, 0.0, 1.0), yaw: float = 0.0,
+                hidden: tuple[int, ...] = ()) -> Path:
     """Write scene.viser from recorded frames: the MuJoCo bodies (batched, console/record/scene.py; the
     bodies welded to the world re-posed in the frame where the recording shows them moved), the
     reference path (redrawn after each change), the end-effector's path so far, the
@@ -185,6 +186,8 @@ def write_scene(path: Path | str, model: Any, frames: SceneFrames, workspace: An
         model: the MuJoCo model the frames' bodies belong to.
         workspace: anything with `points` (K, 3) in F_Delta [m] and `density` (K,), or None.
         hover, yaw: the nominal hover pose [m], [rad] the workspace cloud is placed at.
+        hidden: bodies not drawn: the lab's fan bodies the mission has no fan for
+            (console/record/scene.py `idle_fan_bodies`).
     """
     import viser
 
@@ -194,7 +197,7 @@ def write_scene(path: Path | str, model: Any, frames: SceneFrames, workspace: An
     try:
         if len(frames.t) == 0:
             raise ValueError("no scene frames recorded")
-        data = _serialize_scene(server, model, frames, workspace, hover, yaw)
+        data = _serialize_scene(server, model, frames, workspace, hover, yaw, tuple(hidden))
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()

@@ -166,7 +166,7 @@ class TelemetryEncoder:
             self.frames = SceneFrames(list(self.scene["body_names"]))
         fx = meta.get("foxglove")
         self.fox = FoxgloveScene(fx["model"], list(fx["body_names"]), fx.get("workspace"), tuple(fx["hover"]),
-                                 float(fx["yaw"])) if fx is not None else None
+                                 float(fx["yaw"]), tuple(fx.get("hidden", ()))) if fx is not None else None
         self._next_paths = -np.inf
         self.hover_t: list[float] = [-np.inf]
         self.hover_v: list[np.ndarray] = [np.asarray(meta.get("hover", (np.nan,) * 3), float)]
@@ -338,7 +338,7 @@ class TelemetryEncoder:
             ws = self.scene.get("workspace")
             ws = SimpleNamespace(points=ws[0], density=ws[1]) if ws is not None else None
             p = write_scene(self.scene["path"], self.scene["model"], self.frames, ws, self.scene["hover"],
-                            self.scene["yaw"])
+                            self.scene["yaw"], self.scene.get("hidden", ()))
             info["scene_s"] = time.perf_counter() - t0
             info["scene_bytes"] = os.path.getsize(p)
         return info

@@ -8,12 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from amc.console.record.scene import BodyScene, model_structure
+from amc.console.record.scene import FAN_BODY_PREFIX, BodyScene, model_structure
 from amc.control.frames import arm_base_pose, euler_to_mat, mat_to_quat
-
-FAN_BODY_PREFIX = "fan_"
-"""The lab's fan bodies (lab.xml: `fan_0`, `fan_1`; their +x axis is the jet): drawn only for the
-mission's fans, at their positions, so the fans in the scene are the fans the Disturb tab controls."""
 
 __all__ = ["OVERVIEW", "SceneView", "colormap", "segments", "fan_pose", "COLORMAP_ANCHORS"]
 

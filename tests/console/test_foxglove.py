@@ -183,10 +183,16 @@ def test_scene_draws_every_visible_geom_on_a_frame_tf_knows(recording) -> None:
     frames = {tf["child_frame_id"] for tf in recording["topics"]["/tf"][0][1]["transforms"]} | {"world"}
     ents = {e["id"]: e for e in scene["entities"]}
     T = mujoco.mjtGeom
+    from amc.console.record.scene import idle_fan_bodies
+
+    idle = idle_fan_bodies(model, len(recording["runner"].mission.wind.fans))    # no fan: not drawn
     for b in range(model.nbody):
         geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == b and model.geom_group[g] <= 2
                  and model.geom_rgba[g][3] > 0]
         if not geoms:
+            continue
+        if b in idle:
+            assert f"body/{model.body(b).name}" not in ents
             continue
         e = ents[f"body/{model.body(b).name or 'world'}"]
         assert e["frame_locked"] and e["frame_id"] in frames

@@ -177,3 +177,53 @@ def test_chromium_plays_the_recording_with_the_robot_moving(session: Path, brows
     finally:
         page.close()
         srv.stop()
+
+
+def test_the_lab_fans_a_mission_has_not_are_left_out_of_its_recorded_scenes(session: Path, tmp_path: Path,
+                                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """setpoint has no fans: neither the replay's scene nor Foxglove's draws the lab's two fan
+    bodies; a one-fan mission's second fan body is drawn at scale 0."""
+    import contextlib
+    import io
+
+    import mujoco
+    import numpy as np
+    import viser
+
+    from amc.assets import LAB_XML
+    from amc.console.record import replay
+    from amc.console.record.foxglove import FoxgloveScene
+    from amc.console.record.scene import BodyScene, idle_fan_bodies
+
+    model = mujoco.MjModel.from_xml_path(str(LAB_XML))
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    fans = [model.body(n).id for n in ("fan_0", "fan_1")]
+    assert idle_fan_bodies(model, 0) == tuple(fans) and idle_fan_bodies(model, 1) == (fans[1],)
+    assert idle_fan_bodies(model, 2) == ()
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        for n_fans, scales in ((1, [1.0, 0.0]), (0, None)):
+            bodies = BodyScene(server.scene, model, data.xpos, data.xquat, root=f"/f{n_fans}",
+                               hidden=idle_fan_bodies(model, n_fans))
+            (group,) = [g for g in bodies.groups if set(g.bodies) == set(fans)]
+            for h in group.handles:
+                assert h.visible == (scales is not None)
+                if scales is not None:
+                    assert np.asarray(h.batched_scales).tolist() == scales
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
+    names = [model.body(b).name for b in range(model.nbody)]
+    drawn = {e["id"] for e in FoxgloveScene(model, names, hidden=idle_fan_bodies(model, 0)).scene(0.0, None)["entities"]}
+    assert not drawn & {"body/fan_0", "body/fan_1"} and "body/uav" in drawn
+    assert {"body/fan_0", "body/fan_1"} <= {e["id"] for e in FoxgloveScene(model, names).scene(0.0, None)["entities"]}
+    hidden: list[tuple[int, ...]] = []
+    monkeypatch.setattr(replay, "write_scene", lambda *a: hidden.append(a[-1]) or tmp_path / "scene.viser")
+    crashed = tmp_path / "crashed"
+    crashed.mkdir()
+    for name in ("telemetry.mcap", "mission.toml"):
+        (crashed / name).write_bytes((session / name).read_bytes())
+    replay.ensure_scene(crashed)
+    assert hidden == [tuple(fans)]
