@@ -39,6 +39,7 @@ __all__ = [
     "SetRotorNoise",
     "SetSensorNoise",
     "SetGainScale",
+    "SetRealism",
     "GoBack",
     "finite",
     "SPEED_RANGE",
@@ -266,6 +267,21 @@ class SetGainScale:
 
 
 @dataclass(frozen=True)
+class SetRealism:
+    """Fly the lab under another realism profile (`lab.realism`: 'ideal' or 'paper'): the
+    mission as edited is reset to t = 0 with it, paused (the lab is built with its profile)."""
+
+    profile: str
+    client: int | None = None
+
+    def __post_init__(self) -> None:
+        from amc.sim.config import REALISM_PROFILES
+
+        if self.profile not in REALISM_PROFILES:
+            raise CommandError("lab.realism", self.profile, f"must be one of {', '.join(REALISM_PROFILES)}")
+
+
+@dataclass(frozen=True)
 class SetRecording:
     """Start (True) or stop (False) recording the session to a folder under the recordings root."""
 
@@ -316,8 +332,8 @@ PILOT_COMMANDS = (TakeControls, ReleaseControls, AskForControls)
 """The commands any client may send, pilot or not."""
 
 Command = Union[Start, Pause, Step, Reset, ResumeArm, SetSpeed, LoadMission, SetTarget, SwitchController, SwitchPredictor,
-                SetPredictorFlag, UpdateMPC, SetFan, SetRotorNoise, SetSensorNoise, SetGainScale, SetRecording,
-                TakeControls, ReleaseControls, AskForControls, GoBack]
+                SetPredictorFlag, UpdateMPC, SetFan, SetRotorNoise, SetSensorNoise, SetGainScale, SetRealism,
+                SetRecording, TakeControls, ReleaseControls, AskForControls, GoBack]
 
 
 TITLES: dict[str, tuple[str, str]] = {
@@ -329,7 +345,8 @@ TITLES: dict[str, tuple[str, str]] = {
     "SetPredictorFlag": ("Predictor switch refused", "predictor switch"),
     "UpdateMPC": ("MPC settings refused", "MPC settings"), "SetFan": ("Fan setting refused", "fan"),
     "SetRotorNoise": ("Rotor noise refused", "rotor noise"), "SetSensorNoise": ("Sensor noise refused", "sensor noise"),
-    "SetGainScale": ("Gain scale refused", "autopilot gain scales"), "SetRecording": ("Recording refused", "record"),
+    "SetGainScale": ("Gain scale refused", "autopilot gain scales"),
+    "SetRealism": ("Lab realism not changed", "lab realism"), "SetRecording": ("Recording refused", "record"),
     "TakeControls": ("Controls not taken", "take the controls"),
     "ReleaseControls": ("Controls not released", "release the controls"),
     "AskForControls": ("Not asked", "ask for the controls"),
@@ -381,6 +398,8 @@ def _describe(cmd: Command) -> str:
         return f"sensor noise {'on' if cmd.enabled else 'off'}"
     if isinstance(cmd, SetGainScale):
         return f"autopilot gains x{cmd.translational:g} / x{cmd.rotational:g}"
+    if isinstance(cmd, SetRealism):
+        return f"lab realism -> {cmd.profile}"
     if isinstance(cmd, SetPredictorFlag):
         return f"predictor {cmd.name} {'on' if cmd.value else 'off'}"
     if isinstance(cmd, ReleaseControls) and cmd.reason == "left":

@@ -26,6 +26,7 @@ from amc.console.live.commands import (
     SetFan,
     SetGainScale,
     SetPredictorFlag,
+    SetRealism,
     SetRecording,
     SetRotorNoise,
     SetSensorNoise,
@@ -128,6 +129,19 @@ def _resume_arm(s: Any, cmd: ResumeArm) -> None:
 
 def _speed(s: Any, cmd: SetSpeed) -> None:
     s.pacer.speed = cmd.factor
+
+
+def _realism(s: Any, cmd: SetRealism) -> None:
+    from dataclasses import replace
+
+    if cmd.profile == s.mission.lab.realism:
+        return
+    s.load(replace(s.mission, lab=replace(s.mission.lab, realism=cmd.profile)))
+    edits = edits_text(s)
+    what = ("the ideal lab (clean sensors, rigid arm, exact timing)" if cmd.profile == "ideal" else
+            "the paper's lab (mocap latency and losses, vibration, servo stiffness, backlash, bracket bending)")
+    s.notify("info", f"Lab realism: {cmd.profile}", f"{s.mission.name} at t = 0, paused, in {what}"
+             + (f", with your edits: {edits}" if edits else ""), cmd.client)
 
 
 def _load_mission(s: Any, cmd: LoadMission) -> None:
@@ -283,7 +297,7 @@ HANDLERS: dict[type, Callable[[Any, Any], None]] = {
     Start: _start, Pause: _pause, Step: _step, Reset: _reset, ResumeArm: _resume_arm, SetSpeed: _speed, LoadMission: _load_mission,
     SetTarget: _target, SwitchController: _switch_controller, SwitchPredictor: _switch_predictor,
     SetPredictorFlag: _predictor_flag, UpdateMPC: _update_mpc, SetFan: _fan, SetRotorNoise: _rotor_noise,
-    SetSensorNoise: _sensor_noise, SetRecording: _recording, SetGainScale: _gain_scale,
+    SetSensorNoise: _sensor_noise, SetRecording: _recording, SetGainScale: _gain_scale, SetRealism: _realism,
     TakeControls: _take, ReleaseControls: _release, AskForControls: _ask, GoBack: _go_back,
 }
 """The handler of each command type: handler(session, command), on the simulation thread."""

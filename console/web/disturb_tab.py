@@ -1,14 +1,16 @@
 """The Disturb tab: the mission's fans (one switch and one speed slider each, rebuilt when a
-mission with other fans is loaded), rotor thrust and sensor noise, and the autopilot's gain scales."""
+mission with other fans is loaded), rotor thrust and sensor noise, the lab's realism profile, and
+the autopilot's gain scales."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from amc.console.live.commands import SetFan, SetGainScale, SetRotorNoise, SetSensorNoise
+from amc.console.live.commands import SetFan, SetGainScale, SetRealism, SetRotorNoise, SetSensorNoise
 from amc.console.live.views import Settings
 from amc.console.mission.envelope import ENVELOPE, FIELD_RANGES
 from amc.console.web.context import PanelContext
+from amc.sim.config import REALISM_PROFILES
 
 __all__ = ["DisturbTab", "FAN_SPEED_MAX"]
 
@@ -42,6 +44,12 @@ class DisturbTab:
                                             hint=f"the flight envelope's stable range: 0 to {noise.hi:g}")
             h["sensor_noise"] = gui.add_checkbox("Sensor noise", initial_value=m.sensors.enabled,
                                                  hint="off: exact sensors (analysis only)")
+        with gui.add_folder("Lab"):
+            h["realism"] = gui.add_dropdown(
+                "Lab realism", REALISM_PROFILES, initial_value=m.lab.realism,
+                hint="ideal: clean sensors, a rigid arm, exact timing; paper: the paper's lab (mocap latency "
+                     "and losses, vibration, servo stiffness, backlash, bracket bending). A change resets the "
+                     "mission as edited to t = 0, paused")
         with gui.add_folder("Autopilot gains"):
             gt, gr = FIELD_RANGES["gain_schedule.N.translational"], FIELD_RANGES["gain_schedule.N.rotational"]
             h["gain_t"] = gui.add_slider("Translational x", min=gt.lo, max=gt.hi, step=0.01, initial_value=1.0,
@@ -60,6 +68,7 @@ class DisturbTab:
         h["rotor_std"].on_update(guard(rotor))
         h["sensor_noise"].on_update(guard(lambda ev: s.submit(SetSensorNoise(bool(h["sensor_noise"].value),
                                                                              cid(ev)))))
+        h["realism"].on_update(guard(lambda ev: s.submit(SetRealism(str(h["realism"].value), cid(ev)))))
         h["gain_t"].on_update(guard(gains))
         h["gain_r"].on_update(guard(gains))
         h["gain_nominal"].on_click(guard(lambda ev: s.submit(SetGainScale(1.0, 1.0, cid(ev)))))
@@ -99,5 +108,6 @@ class DisturbTab:
         ctx.set(h["rotor_noise"], m.rotor_noise.enabled)
         ctx.set(h["rotor_std"], float(m.rotor_noise.relative_std))
         ctx.set(h["sensor_noise"], m.sensors.enabled)
+        ctx.set(h["realism"], m.lab.realism)
         ctx.set(h["gain_t"], float(st.gain_scale[0]))
         ctx.set(h["gain_r"], float(st.gain_scale[1]))

@@ -258,10 +258,17 @@ def test_every_client_sees_the_same_settings(server, workspace) -> None:
     app.handles["gain_t"].value = 1.3
     s.advance(0)
     assert s.runner.lab.autopilot.trans_scale == 1.3
+    assert app.handles["realism"].options == ("ideal", "paper") and app.handles["realism"].value == "ideal"
+    app.handles["realism"].value = "paper"       # the Disturb tab's Lab realism: resets as edited
+    s.advance(0)
+    app.tick_ui()
+    assert s.runner.lab.realism is not None and s.runner.telemetry.k == 0 and s.runner.lab.wind.fans[0].speed == 2.5
+    assert app.handles["realism"].value == "paper"
     _fire(app.handles["save"])
     name, data = app.last_download
     saved = parse_mission(data.decode())
     assert name == "wind.toml" and saved.controller.name == "baseline1" and saved.wind.fans[0].speed == 2.5
+    assert saved.lab.realism == "paper"
 
 
 def test_scene_has_the_bodies_and_updates_in_batches(server, workspace) -> None:

@@ -364,3 +364,28 @@ def test_start_and_reset_say_which_edits_they_keep_or_drop(region) -> None:
     s.submit(Reset())
     s.advance(0)
     assert "no edits" in s.notices[-1].text
+
+
+def test_the_lab_realism_switch_resets_the_edited_mission_under_the_other_profile(region) -> None:
+    """The console's Lab realism switch: the mission as edited, at t = 0 and paused, in a lab built
+    with the chosen profile; the file's profile comes back with Reset as the mission file."""
+    from amc.console.live.commands import SetRealism
+
+    with pytest.raises(CommandError, match="lab.realism = 'harsh': must be one of ideal, paper"):
+        SetRealism("harsh")
+    s = _session(region)
+    s.submit(Start())
+    s.submit(SetGainScale(1.2, 1.0))
+    s.advance(10)
+    assert s.runner.lab.realism is None
+    s.submit(SetRealism("paper"))
+    s.advance(0)
+    assert s.mission.lab.realism == "paper" and s.runner.lab.realism is not None
+    assert s.status.state == "paused" and s.runner.telemetry.k == 0 and s.status.realism == "paper"
+    (notice,) = [n for n in s.notices if n.title == "Lab realism: paper"]
+    assert "at t = 0, paused, in the paper's lab" in notice.text and "lab.realism paper" in notice.text
+    s.submit(Start())
+    assert s.advance(20) == 20 and s.status.state == "running"
+    s.submit(Reset(as_file=True))
+    s.advance(0)
+    assert s.mission.lab.realism == "ideal" and s.runner.lab.realism is None
