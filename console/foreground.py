@@ -1,12 +1,14 @@
 """The foreground of a serving command: wait for Ctrl-C (or SIGTERM / SIGHUP, which the CLI turns
-into KeyboardInterrupt), then stop what was serving, in order, whatever ended the wait."""
+into KeyboardInterrupt), then stop what was serving, in order, whatever ended the wait; and the end
+of a console it started as a child process (the replay's and the campaign page's live consoles)."""
 
 from __future__ import annotations
 
+import subprocess
 import time
 from typing import Callable
 
-__all__ = ["serve_until_interrupted"]
+__all__ = ["serve_until_interrupted", "end_child"]
 
 
 def serve_until_interrupted(*stops: Callable[[], None]) -> None:
@@ -19,3 +21,13 @@ def serve_until_interrupted(*stops: Callable[[], None]) -> None:
     finally:
         for stop in stops:
             stop()
+
+
+def end_child(proc: subprocess.Popen, grace_s: float = 10.0) -> None:
+    """End a child process still running: SIGTERM, then SIGKILL after `grace_s` seconds."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(grace_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()

@@ -35,7 +35,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from amc.console.foreground import serve_until_interrupted
+from amc.console.foreground import end_child, serve_until_interrupted
 from amc.console.record.mcap_io import read_mcap
 from amc.console.record.scene_file import SceneFrames, write_scene
 
@@ -235,12 +235,7 @@ class FlyFrom:
         with self._lock:
             procs, self.procs = self.procs, []
         for proc in procs:
-            if proc.poll() is None:
-                proc.terminate()
-                try:
-                    proc.wait(10.0)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
+            end_child(proc)
 
 
 class _Handler(http.server.BaseHTTPRequestHandler):

@@ -46,7 +46,7 @@ if TYPE_CHECKING:
     from amc.console.run.runner import Runner
     from amc.sim.lab import Lab
 
-__all__ = ["Branch", "History", "Snapshot", "capture", "restore", "forget_shared", "HISTORY_EVERY_S"]
+__all__ = ["Branch", "History", "Snapshot", "capture", "restore", "forget_shared", "owns_constant_memory", "HISTORY_EVERY_S"]
 
 HISTORY_EVERY_S = 4.096
 """Flight time between two snapshots of the console's timeline [s]: half a telemetry block at 500 Hz
@@ -64,7 +64,7 @@ sim/peg_scene.py); a snapshot keeps copies of them, the rest of the model never 
 _ATOMS = (type(None), bool, int, float, complex, str, bytes, type, FunctionType, BuiltinFunctionType, range, slice)
 
 
-def _owns_constant_memory(a: np.ndarray) -> bool:
+def owns_constant_memory(a: np.ndarray) -> bool:
     """True when a and every array it views are read-only: nothing can change its values."""
     while a is not None:
         if a.flags.writeable:
@@ -129,7 +129,7 @@ def _memo(roots: list[Any], runner: "Runner") -> dict[int, Any]:
         if _is_shared(o):
             memo[id(o)] = o
         elif isinstance(o, np.ndarray) and o.dtype != object:
-            if _owns_constant_memory(o):
+            if owns_constant_memory(o):
                 memo[id(o)] = o
                 continue
             own = _owner(o)

@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING, Any, Iterable
 import mujoco
 import numpy as np
 
-from amc.console.run.history import Snapshot
+from amc.console.run.history import Snapshot, owns_constant_memory
 
 if TYPE_CHECKING:
     from amc.console.run.runner import Runner
@@ -204,7 +204,7 @@ class _Encoder:
             node = self._define(a, {"$": "objarray", "shape": list(a.shape), "v": []})
             node["v"] = [self.encode(x, path + (("i", i),)) for i, x in enumerate(a.ravel().tolist())]
             return node
-        if _constant(a):        # the run's constant, or a read-only result kept (a cache's): small ones are stored
+        if owns_constant_memory(a):        # the run's constant, or a read-only result kept (a cache's): small ones are stored
             node = {"$": "const", "path": _json_path(path), "sha256": _sha(a), "shape": list(a.shape),
                     "dtype": a.dtype.str}
             if a.nbytes <= CONST_STORED_BYTES:
@@ -239,14 +239,6 @@ def _mujoco_view(v: Any) -> bool:
 
 def _is_lab(o: Any) -> bool:
     return type(o).__module__ == "amc.sim.lab" and type(o).__name__ == "Lab"
-
-
-def _constant(a: np.ndarray) -> bool:
-    while a is not None:
-        if a.flags.writeable:
-            return False
-        a = a.base if isinstance(a.base, np.ndarray) else None
-    return True
 
 
 def _sha(a: np.ndarray) -> str:

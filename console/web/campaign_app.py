@@ -28,7 +28,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from amc.console.foreground import serve_until_interrupted
+from amc.console.foreground import end_child, serve_until_interrupted
 from amc.console.mission.describe import mission_fields
 from amc.console.record.replay import ReplayServer, ensure_scene
 
@@ -225,12 +225,7 @@ class CampaignApp:
                 srv.stop()
             self.replays.clear()
             for proc, _ in self.live.values():
-                if proc.poll() is None:
-                    proc.terminate()
-                    try:
-                        proc.wait(10.0)
-                    except subprocess.TimeoutExpired:
-                        proc.kill()
+                end_child(proc)
             self.live.clear()
 
 
