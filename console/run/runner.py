@@ -19,7 +19,7 @@ from amc.console.mission.schema import Mission, initial_joints
 from amc.console.paths import atomic_file
 from amc.console.registry import make_controller, make_predictor
 from amc.console.run.flight_stats import FlightStats
-from amc.console.run.telemetry import BLOCK_ROWS, MEMORY_ROWS, PREDICTION_HORIZONS, Telemetry, TelemetryRow
+from amc.console.run.telemetry import BLOCK_ROWS, MEMORY_ROWS, PREDICTION_HORIZONS, Telemetry
 from amc.control.controllers.base import ControlContext, Controller
 from amc.control.estimation import MeasurementAdapter
 from amc.control.metrics import RunningErrorStats
@@ -217,14 +217,18 @@ class Runner:
                 pred_us: float, ctrl_us: float) -> None:
         lab = self.lab
         rows = self._fc_rows
-        self.telemetry.append(TelemetryRow(
-            t=(lab.t,), uav_pos=lab.uav_pos, uav_quat=lab.uav_quat, uav_vel=lab.uav_vel, uav_pos_meas=meas.uav_pos,
-            uav_rpy_meas=meas.uav_rpy, imu_rp=(lab.readings.roll, lab.readings.pitch),
-            ee_pos=lab.ee_pos if ref.tool is None else lab.tool_point(ref.tool), ee_ref=ref.pos[0],
-            q=lab.q, qd=lab.qd, q_meas=meas.q, q_cmd=cmd.q, servo_target=lab.servo_target,
-            gripper=(lab.gripper_opening,), gripper_cmd=(cmd.gripper,), rotor_cmd=lab.rotor_thrust_cmd,
-            wind=lab.wind.last_wind, drag=lab.drag_force, forecast_pos=forecast.pos[rows].ravel(),
-            forecast_rot=forecast.rot[rows].ravel(), predictor_us=(pred_us,), controller_us=(ctrl_us,),
+        # TelemetryRow's fields in order, as a plain tuple (building the NamedTuple by keyword costs
+        # 1.5 us a tick): t, uav_pos, uav_quat, uav_vel, uav_pos_meas, uav_rpy_meas, imu_rp, ee_pos,
+        # ee_ref, q, qd, q_meas, q_cmd, servo_target, gripper, gripper_cmd, rotor_cmd, wind, drag,
+        # forecast_pos, forecast_rot, predictor_us, controller_us
+        self.telemetry.append_values((
+            (lab.t,), lab.uav_pos, lab.uav_quat, lab.uav_vel, meas.uav_pos,
+            meas.uav_rpy, (lab.readings.roll, lab.readings.pitch),
+            lab.ee_pos if ref.tool is None else lab.tool_point(ref.tool), ref.pos[0],
+            lab.q, lab.qd, meas.q, cmd.q, lab.servo_target,
+            (lab.gripper_opening,), (cmd.gripper,), lab.rotor_thrust_cmd,
+            lab.wind.last_wind, lab.drag_force, forecast.pos[rows].ravel(),
+            forecast.rot[rows].ravel(), (pred_us,), (ctrl_us,),
         ))
 
         if meas.ee_mocap is not None:     # the paper's scoring: OptiTrack's end-effector (realism `ee_mocap`)

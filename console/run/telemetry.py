@@ -95,12 +95,17 @@ class Telemetry:
     # ------------------------------------------------------------------ writing
     def append(self, row: "TelemetryRow") -> None:
         """Record one tick's signals (tick_us follows with `set_tick_time`)."""
+        self.append_values(tuple(row))      # a plain tuple: numpy indexes a NamedTuple 4x slower
+
+    def append_values(self, values: tuple) -> None:
+        """`append` with the row as a plain tuple of its values in TelemetryRow's field order (the
+        runner's tick, which does not build the NamedTuple)."""
         if self.k >= self.n:
             raise IndexError(f"telemetry is full ({self.n} rows)")
         if self._fill == self.block_rows:
             self._new_block()
         r = self._blocks[-1][self._fill]
-        np.concatenate(tuple(row), out=r[: self._tick_col])   # a plain tuple: numpy indexes a NamedTuple 4x slower
+        np.concatenate(values, out=r[: self._tick_col])
         r[self._tick_col] = np.nan             # until set_tick_time
         self._fill += 1
         self.k += 1

@@ -125,7 +125,25 @@ def rls_step(w: np.ndarray, phi: np.ndarray, xi: np.ndarray, y: np.ndarray, px: 
         for r in range(m):
             w_xi_next[r] = 0.0
             err_after[r] = 0.0
-        for j in range(d):              # the same, and each new column times xi_after[j]
+        j = 0
+        while j + 4 <= d:               # the same, and each new column times xi_after[j]: four columns
+            k0, k1, k2, k3 = c * px[j], c * px[j + 1], c * px[j + 2], c * px[j + 3]     # a pass (a quarter
+            x0, x1, x2, x3 = xi_next[j], xi_next[j + 1], xi_next[j + 2], xi_next[j + 3]  # of the loads and
+            a0, a1, a2, a3 = xi_after[j], xi_after[j + 1], xi_after[j + 2], xi_after[j + 3]  # stores of the
+            for r in range(m):          # two sums), each sum still in order of the columns
+                e = err[r]
+                v0 = w[r, j] + e * k0
+                v1 = w[r, j + 1] + e * k1
+                v2 = w[r, j + 2] + e * k2
+                v3 = w[r, j + 3] + e * k3
+                w[r, j] = v0
+                w[r, j + 1] = v1
+                w[r, j + 2] = v2
+                w[r, j + 3] = v3
+                w_xi_next[r] = (((w_xi_next[r] + v0 * x0) + v1 * x1) + v2 * x2) + v3 * x3
+                err_after[r] = (((err_after[r] + v0 * a0) + v1 * a1) + v2 * a2) + v3 * a3
+            j += 4
+        for j in range(j, d):
             kj, xj, aj = c * px[j], xi_next[j], xi_after[j]
             for r in range(m):
                 v = w[r, j] + err[r] * kj
@@ -142,8 +160,25 @@ def rls_step(w: np.ndarray, phi: np.ndarray, xi: np.ndarray, y: np.ndarray, px: 
     else:
         for b in range(d):
             px_after[b] = 0.0
-        for a in range(d):              # the same, each new row a then times xi_after[a]: the
-            pa, xa = px[a], xi_after[a]     # sum over a of phi[a, b] xi_after[a] is (phi^T xi_after)[b]
+        a = 0
+        while a + 4 <= d:               # the same, each new row a then times xi_after[a] (the sum over a
+            p0, p1, p2, p3 = px[a], px[a + 1], px[a + 2], px[a + 3]     # of phi[a, b] xi_after[a] is
+            x0, x1, x2, x3 = xi_after[a], xi_after[a + 1], xi_after[a + 2], xi_after[a + 3]  # (phi^T xi_after)[b]),
+            for b in range(d):          # four rows a pass, each sum still in order of the rows
+                pb = px[b]
+                v0 = phi[a, b] - c * (p0 * pb)
+                v1 = phi[a + 1, b] - c * (p1 * pb)
+                v2 = phi[a + 2, b] - c * (p2 * pb)
+                v3 = phi[a + 3, b] - c * (p3 * pb)
+                phi[a, b] = v0
+                phi[a + 1, b] = v1
+                phi[a + 2, b] = v2
+                phi[a + 3, b] = v3
+                px_after[b] = (((px_after[b] + v0 * x0) + v1 * x1) + v2 * x2) + v3 * x3
+            tr = (((tr + phi[a, a]) + phi[a + 1, a + 1]) + phi[a + 2, a + 2]) + phi[a + 3, a + 3]
+            a += 4
+        for a in range(a, d):
+            pa, xa = px[a], xi_after[a]
             for b in range(d):
                 v = phi[a, b] - c * (pa * px[b])
                 phi[a, b] = v

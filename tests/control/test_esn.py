@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from amc.control.predict.base import PredictorContext
 from amc.control.predict.esn import (
@@ -296,6 +298,69 @@ def test_update_from_the_last_ticks_products_has_the_bits_of_making_them(rng: np
         assert np.array_equal(a.rls.w, b.rls.w) and np.array_equal(a.rls._phi, b.rls._phi)
         assert np.array_equal(a.increments(20), b.increments(20)) and np.array_equal(a.mix, b.mix)
     assert rescaled >= 3 and primed > 500
+
+
+def _rls_step_unblocked(w, phi, xi, y, forgetting, scale, xi_next, xi_after):
+    """rls_kernel.rls_step's fused passes as plain loops, one column of W_out and one row of Phi at
+    a time (the form before they took four a pass): (done, trace, w, phi, w xi_next, phi xi_after,
+    w xi_after) after the update, on copies."""
+    w, phi = w.copy(order="F"), phi.copy()
+    m, d = w.shape
+    px = [sum_in_order(phi[:, b], xi) for b in range(d)]
+    q = sum_in_order(xi, np.array(px))
+    denom = forgetting + scale * q
+    if not (denom > 0.0 and math.isfinite(denom)):
+        return False, 0.0, w, phi, None, None, None
+    c = scale / denom
+    err = [y[r] - sum_in_order(w[r], xi) for r in range(m)]
+    nxt, err_after, px_after = [0.0] * m, [0.0] * m, [0.0] * d
+    for j in range(d):
+        kj = c * px[j]
+        for r in range(m):
+            v = w[r, j] + err[r] * kj
+            w[r, j] = v
+            nxt[r] += v * xi_next[j]
+            err_after[r] += v * xi_after[j]
+    tr = 0.0
+    for a in range(d):
+        for b in range(d):
+            v = phi[a, b] - c * (px[a] * px[b])
+            phi[a, b] = v
+            px_after[b] += v * xi_after[a]
+        tr += phi[a, a]
+    return True, tr, w, phi, np.array(nxt), np.array(px_after), np.array(err_after)
+
+
+def sum_in_order(a: np.ndarray, x: np.ndarray) -> float:
+    """sum_i a_i x_i, left to right from 0.0."""
+    s = 0.0
+    for ai, xi in zip(a.tolist(), x.tolist()):
+        s += ai * xi
+    return s
+
+
+@settings(max_examples=60, deadline=None)
+@given(d=st.integers(1, 13), m=st.integers(1, 9), seed=st.integers(0, 2**32 - 1))
+def test_kernel_fused_passes_have_the_bits_of_one_column_and_one_row_at_a_time(d: int, m: int, seed: int) -> None:
+    """rls_step's passes over W_out and Phi take four columns / rows at a time (fewer loads and
+    stores of the sums they make); every number they write has the bits of the plain loops, for
+    sizes that leave every remainder of four."""
+    from amc.control.predict import rls_kernel
+
+    rng = np.random.default_rng(seed)
+    a = rng.standard_normal((d, d))
+    phi = a @ a.T + np.eye(d)
+    phi = 0.5 * (phi + phi.T)
+    w = np.asfortranarray(rng.standard_normal((m, d)))
+    xi, xi_next, xi_after, y = (rng.standard_normal(k) for k in (d, d, d, m))
+    done, tr, w_ref, phi_ref, nxt_ref, px_ref, err_ref = _rls_step_unblocked(w, phi, xi, y, 0.99, 0.7, xi_next, xi_after)
+    w2, phi2 = w.copy(order="F"), phi.copy()
+    nxt, px_after, err_after = np.empty(m), np.empty(d), np.empty(m)
+    got = rls_kernel.rls_step(w2, phi2, xi, y, np.empty(d), np.empty(m), 0.99, 0.7, False, xi_next, nxt, xi_after,
+                              px_after, err_after)
+    assert got == (done, tr) and done
+    for x, ref in ((w2, w_ref), (phi2, phi_ref), (nxt, nxt_ref), (px_after, px_ref), (err_after, err_ref)):
+        assert np.array_equal(x.view(np.int64), ref.view(np.int64))
 
 
 def _random_walk(n: int, rng: np.random.Generator, step: float = 2e-5) -> list[Measurement]:
