@@ -40,7 +40,7 @@ import numpy as np
 
 from amc.control.arm.kinematics import QDOT_MAX, ArmModel, damped_pinv
 from amc.control.controllers.base import ControlContext
-from amc.control.frames import world_to_arm_base, world_to_arm_base_along
+from amc.control.frames import P_DELTA_FLU, R_DELTA_FLU, world_to_arm_base
 from amc.control.mpc.qp import BACKENDS, QPBackend, QPProblem, QPResult, make_backend
 from amc.control.mpc.terms import (
     AccelerationBounds,
@@ -65,6 +65,24 @@ def _peak(xs: list[float]) -> float:
         if a > p or a != a:
             p = a
     return p
+
+
+def _reference_kernel() -> Any:
+    """control/mpc/reference_kernel.py's `reference_along`, imported on first use (it loads numba,
+    about 0.3 s, which a process flying no MPC does not pay), then kept."""
+    global _reference_along
+    if _reference_along is None:
+        from amc.control.mpc.reference_kernel import reference_along
+
+        _reference_along = reference_along
+    return _reference_along
+
+
+_reference_along = None
+"""reference_kernel.reference_along once `_reference_kernel` has loaded it."""
+
+_SIGNS = np.diag(R_DELTA_FLU).copy()
+"""The diagonal of R_Delta^FLU (diagonal: the signs of the y and z flips), for `_reference_kernel`."""
 
 
 def _clip(x: float, lo: float, hi: float) -> float:
@@ -337,6 +355,9 @@ class MPCController:
         self.recorder: list[QPProblem] | None = None
         self._pending: MPCConfig | None = None
         self._apply_config(cfg)
+        # load the compiled reference loop now, not in the flight's first tick (a paced console would
+        # count numba's load, about 0.5 s, as missed ticks)
+        _reference_kernel()(np.zeros((1, 3)), np.zeros((1, 3)), np.eye(3)[None], P_DELTA_FLU, _SIGNS, np.empty((1, 3)))
         self._q_cmd = np.zeros(4)
         self._q_nom = np.zeros(4)
         self._v = np.zeros(3)
@@ -417,7 +438,12 @@ class MPCController:
         else:
             idx = np.minimum(np.arange(N) + lead, len(fpos) - 1)
             fpos, frot = fpos[idx], frot[idx]
-        return world_to_arm_base_along(p, fpos, frot)   # also when every row holds one pose ('none')
+        # world_to_arm_base_along(p, fpos, frot), its bits, in one compiled loop (also when every row
+        # holds one pose: 'none')
+        y = np.empty((N, 3))
+        _reference_kernel()(np.ascontiguousarray(p), np.ascontiguousarray(fpos), np.ascontiguousarray(frot), P_DELTA_FLU,
+                            _SIGNS, y)
+        return y
 
     def step(self, meas: Measurement, ref: ReferenceWindow, forecast: Forecast | None) -> ArmCommand:
         if self._pending is not None:

@@ -543,7 +543,8 @@ class ESNRLSPredictor(ESNPredictor):
                                          self._xi_ring, self._pose_ring, self._fc_ring, r.w, r._phi)]
         _kernel().esn_rls_tick(False, cfg.combine, False, 0, 1, cfg.combine_forgetting, r.forgetting, r._scale,
                                self.reservoir.gamma, *w, self.w_fixed, self._work.copy())
-        pose_kernel()(np.zeros(3), np.zeros((h, 6)), np.empty((h, 3)), np.empty((h, 3, 3)))
+        pose_kernel()(np.zeros(3), np.eye(3), np.zeros(3), np.zeros((h, 6)), np.empty((h, 3)), np.empty((h, 3)),
+                      np.empty((h, 3, 3)))
 
     def reset(self, meas: Measurement) -> None:
         super().reset(meas)

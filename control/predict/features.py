@@ -189,13 +189,13 @@ def forecast_from_increments(meas: Measurement, inc: np.ndarray, heading_rot: np
     increments in the heading frame (rotated to the world by `heading_rot`) and roll / pitch / yaw
     increments [m, rad] added to the measured pose. `rpy_out` (n, 3): a buffer for the angles.
 
-    The angles and their rotations are control/predict/pose_kernel.py's compiled loop: the bits of
-    `euler_to_mats(meas.uav_rpy + inc[:, 3:6])` (tested) without its two dozen numpy calls."""
-    pos = meas.uav_pos + inc[:, 0:3] @ heading_rot.T
+    The positions, angles and rotations are control/predict/pose_kernel.py's compiled loop: the
+    bits of `meas.uav_pos + inc[:, 0:3] @ heading_rot.T` and `euler_to_mats(meas.uav_rpy + inc[:,
+    3:6])` (tested) without a BLAS call and two dozen numpy calls."""
     n = len(inc)
-    rot = np.empty((n, 3, 3))
-    pose_kernel()(np.asarray(meas.uav_rpy, float), np.asarray(inc, float),
-                  np.empty((n, 3)) if rpy_out is None else rpy_out, rot)
+    pos, rot = np.empty((n, 3)), np.empty((n, 3, 3))
+    pose_kernel()(np.asarray(meas.uav_pos, float), heading_rot, np.asarray(meas.uav_rpy, float), np.asarray(inc, float),
+                  pos, np.empty((n, 3)) if rpy_out is None else rpy_out, rot)
     return Forecast(t0=meas.t, dt=dt, pos=pos, rot=rot)
 
 

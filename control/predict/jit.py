@@ -18,8 +18,28 @@ os.environ.setdefault("NUMBA_CACHE_DIR", str(Path(os.environ.get("XDG_CACHE_HOME
                                             / "amc" / "numba"))
 
 import numba  # noqa: E402  (after NUMBA_CACHE_DIR)
+from llvmlite import ir  # noqa: E402
+from numba.core import cgutils, types  # noqa: E402
+from numba.core.extending import intrinsic  # noqa: E402
 
-__all__ = ["compiled"]
+__all__ = ["compiled", "fma"]
 
 compiled = numba.njit(cache=True)
 """`numba.njit(cache=True)`: compiled once per install and CPU, then loaded from the cache."""
+
+
+@intrinsic
+def fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]
+    """a b + c rounded once (LLVM's `llvm.fma.f64`: the fused instruction where the CPU has one,
+    else a correctly rounded software version, so the same bits on every CPU), for compiled
+    code only. numpy's BLAS (OpenBLAS here) forms its small products as chains of fused
+    multiply-adds, fma(a2, b2, fma(a1, b1, a0 b0)); a loop that is to give their bits must too,
+    and numba has no `math.fma` (Python 3.11) and contracts nothing by itself (no fastmath)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        d = ir.DoubleType()
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]), "llvm.fma.f64")
+        return builder.call(fn, args)
+
+    return sig, codegen

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from amc.control.arm.kinematics import ARM, damped_pinv
 from amc.control.controllers.base import ControlContext
 from amc.control.controllers.registry import CONTROLLERS, make_controller
-from amc.control.frames import arm_base_to_world, euler_to_mat, world_to_arm_base
+from amc.control.frames import P_DELTA_FLU, arm_base_to_world, euler_to_mat, world_to_arm_base, world_to_arm_base_along
 from amc.control.mpc.controller import MPCConfig, MPCController
 from amc.control.mpc.qp import QPProblem, QPResult, make_backend
 from amc.control.mpc.terms import MPCState
@@ -579,3 +581,21 @@ def test_a_blocked_arm_chasing_an_unreachable_tool_point_never_commands_past_the
         assert np.all(np.abs(c._q_nom - q_nom_prev) <= QDOT_MAX * DT + 1e-12)
         q_nom_prev = c._q_nom.copy()
     assert c.stats()["qp"]["rate_limited"] > 0
+
+
+@settings(max_examples=80, deadline=None)
+@given(n=st.integers(1, 25), seed=st.integers(0, 2**32 - 1), scale=st.sampled_from([1e-3, 1.0, 30.0]))
+def test_reference_kernel_has_the_bits_of_the_numpy_transform(n: int, seed: int, scale: float) -> None:
+    """control/mpc/reference_kernel.py's loop (the MPC's reference along the forecast) against
+    world_to_arm_base_along: every entry the same bits through OpenBLAS here (its matrix-vector
+    products fused, its vector-matrix ones not), for any tilt, yaw and distance."""
+    from amc.control.mpc.controller import _SIGNS
+    from amc.control.mpc.reference_kernel import reference_along
+
+    rng = np.random.default_rng(seed)
+    rot = np.array([euler_to_mat(*r) for r in rng.uniform([-0.6, -0.6, -np.pi], [0.6, 0.6, np.pi], (n, 3))])
+    pos = scale * rng.standard_normal((n, 3))
+    p = pos + rng.standard_normal((n, 3))
+    out = np.empty((n, 3))
+    reference_along(p, pos, rot, P_DELTA_FLU, _SIGNS, out)
+    assert np.array_equal(out.view(np.int64), world_to_arm_base_along(p, pos, rot).view(np.int64))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -62,10 +63,17 @@ def test_euler_to_mats_matches_frames(rng: np.random.Generator) -> None:
     np.testing.assert_allclose(euler_to_mats(rpy), np.array([euler_to_mat(*r) for r in rpy]), atol=1e-15)
 
 
+def _fma(a: float, b: float, c: float) -> float:
+    """a b + c rounded once (exact rationals, then the one rounding of float())."""
+    return float(Fraction(a) * Fraction(b) + Fraction(c))
+
+
 def test_forecast_poses_are_the_numpy_formulas_bits(rng: np.random.Generator) -> None:
     """forecast_from_increments's compiled angles and rotations (control/predict/pose_kernel.py)
     give the bits of uav_rpy + inc[:, 3:6] and euler_to_mats of it, for contiguous and strided
-    increments, exact zeros and large angles; its position is the numpy product's."""
+    increments, exact zeros and large angles; its position is uav_pos + the heading rotation as
+    chains of fused multiply-adds, which are the bits of numpy's product inc[:, 0:3] @ R^T through
+    OpenBLAS on this machine (a BLAS that does not fuse would differ in last bits there)."""
     rot_h = heading_rot(0.7)
     for k in range(300):
         m = _still(1.0, rng.normal(size=3), rng.uniform(-3.0, 3.0, 3))
@@ -77,6 +85,12 @@ def test_forecast_poses_are_the_numpy_formulas_bits(rng: np.random.Generator) ->
         rpy = m.uav_rpy + inc[:, 3:6]
         assert np.array_equal(f.rot, euler_to_mats(rpy)) and np.array_equal(f.pos, m.uav_pos + inc[:, 0:3] @ rot_h.T)
         assert f.rot.shape == (20, 3, 3) and f.t0 == 1.0 and f.dt == DT
+        if k % 10 == 0:
+            for i in range(20):
+                x, y, z = inc[i, 0:3].tolist()
+                for j in range(3):
+                    h0, h1, h2 = rot_h[j].tolist()
+                    assert f.pos[i, j] == m.uav_pos[j] + _fma(z, h2, _fma(y, h1, x * h0))
         if k % 3:
             assert np.array_equal(buf[:20], rpy)
 
