@@ -130,57 +130,42 @@ class StateFeatures:
         self.ref_pos = np.zeros(3)
         self.ref_yaw = 0.0
         self.ref_rot_t = np.eye(3)
-        self._qd_prev: list[float] | None = None
+        self._rot_c = np.eye(3)
+        """ref_rot_t in C order (the compiled loop's one layout; the same numbers)."""
+        self._filt = np.zeros((3, 4))
+        """The joint-acceleration filters' state: rows qd of the last tick, first and second low-pass."""
+        self._have_prev = False
         self._fresh = True
-        self._f1 = [0.0] * 4
-        self._f2 = [0.0] * 4
-        # views made once (the arrays are only ever written in place): a slice costs a call a tick
-        self._pos, self._att = self.pose[0:3], self.pose[3:6]
-        self._older, self._newer, self._newest = self._hist[:-1], self._hist[1:], self._hist[-1]
-        self._smooth, self._vel, self._acc = self._est
-        self._fit_err = self.x[24:27]
-        self._dpos = np.empty(3)
+        # load the compiled loop now, not in a flight's first tick (numba: about 0.5 s, which a paced
+        # console would count as missed ticks), on copies of what it writes (the same array types)
+        v3, v4 = np.zeros(3), np.zeros(4)
+        features_kernel()(self._rot_c, self.ref_pos, 0.0, self._fit, self.alpha, self.dt, True, False, v3, v3.copy(),
+                          v3.copy(), v4, v4.copy(), self._hist.copy(), self._est.copy(), self._filt.copy(),
+                          self.pose.copy(), self.x.copy())
 
     def reset(self, meas: Measurement) -> None:
         """Take the reference pose from this measurement and clear the filters."""
         self.ref_pos = np.array(meas.uav_pos, float)
         self.ref_yaw = float(meas.uav_rpy[2])
         self.ref_rot_t = heading_rot(self.ref_yaw).T
-        self._qd_prev = None
+        self._rot_c = np.ascontiguousarray(self.ref_rot_t)
+        self._have_prev = False
         self._fresh = True
-        self._f1 = [0.0] * 4
-        self._f2 = [0.0] * 4
+        self._filt[:] = 0.0
 
     def step(self, meas: Measurement) -> np.ndarray:
-        """Features of this tick's measurement (the returned array is `self.x`, reused)."""
-        x = self.x
-        hist, pos, att = self._hist, self._pos, self._att
-        # pose_vector(meas, ..., out=self.pose), its operations written into the pose's views (no
-        # temporary, no slice, the angles item by item rather than converted from a tuple)
-        np.matmul(self.ref_rot_t, np.subtract(meas.uav_pos, self.ref_pos, out=self._dpos), out=pos)
-        roll, pitch, yaw = meas.uav_rpy.tolist()
-        att[0] = roll
-        att[1] = pitch
-        att[2] = wrap_angle(yaw - self.ref_yaw)
-        if self._fresh:
-            hist[:] = pos  # no history yet: as if the vehicle had been still
-            self._fresh = False
-        else:
-            self._older[:] = self._newer
-            self._newest[:] = pos
-        np.dot(self._fit, hist, out=self._est)  # rows: position, velocity, acceleration
-        # the joint accelerations: (qd - qd_prev) / dt through two first-order low-passes, element
-        # by element in scalar Python (the array form's bits; numpy's per-call cost dominates on 4 numbers)
-        qd = meas.qd.tolist()
-        prev, f1, f2, al, dt = self._qd_prev, self._f1, self._f2, self.alpha, self.dt
-        if prev is not None:
-            for i in range(4):
-                f1[i] += al * ((qd[i] - prev[i]) / dt - f1[i])
-                f2[i] += al * (f1[i] - f2[i])
-        self._qd_prev = qd
-        np.concatenate((pos, self._vel, self._att, meas.uav_omega, meas.q, meas.qd, f2, self._smooth, self._acc), out=x)
-        self._fit_err -= pos            # the fitted minus the measured position
-        return x
+        """Features of this tick's measurement (the returned array is `self.x`, reused).
+
+        control/predict/features_kernel.py's compiled loop: the pose relative to the reference
+        (heading-frame position, roll, pitch, yaw - ref_yaw wrapped), the position history and its
+        quadratic fit, the joint accelerations' two low-passes, with the bits of their numpy form
+        (tested against it) without its dozen numpy calls on 3- and 4-vectors."""
+        features_kernel()(self._rot_c, self.ref_pos, self.ref_yaw, self._fit, self.alpha, self.dt, self._fresh,
+                          self._have_prev, meas.uav_pos, meas.uav_rpy, meas.uav_omega, meas.q, meas.qd, self._hist,
+                          self._est, self._filt, self.pose, self.x)
+        self._fresh = False
+        self._have_prev = True
+        return self.x
 
 
 def forecast_from_increments(meas: Measurement, inc: np.ndarray, heading_rot: np.ndarray, dt: float,
@@ -212,3 +197,18 @@ def pose_kernel() -> Any:
 
 _pose_kernel = None
 """pose_kernel.poses_from_increments once `pose_kernel` has loaded it."""
+
+
+def features_kernel() -> Any:
+    """control/predict/features_kernel.py's `features_step`, imported on first use (it loads
+    numba), then kept."""
+    global _features_kernel
+    if _features_kernel is None:
+        from amc.control.predict.features_kernel import features_step
+
+        _features_kernel = features_step
+    return _features_kernel
+
+
+_features_kernel = None
+"""features_kernel.features_step once `features_kernel` has loaded it."""

@@ -256,19 +256,23 @@ def test_making_the_predictor_loads_its_compiled_loops_so_no_tick_compiles(rng: 
     """The warm-up at construction compiles (or loads) exactly the code the ticks run: no new
     signature appears in the ticks (a paced console would count a compile as missed ticks), and
     the warm-up changes nothing (a warmed predictor forecasts as a second one made after it)."""
-    from amc.control.predict import pose_kernel, rls_kernel
+    from amc.control.predict import features_kernel, pose_kernel, rls_kernel
+
+    def signatures() -> tuple[int, int, int]:
+        return (len(rls_kernel.esn_rls_tick.signatures), len(pose_kernel.poses_from_increments.signatures),
+                len(features_kernel.features_step.signatures))
 
     m = _model(rng)
     a = ESNRLSPredictor(ESNRLSConfig(), CTX, m)
-    seen = (len(rls_kernel.esn_rls_tick.signatures), len(pose_kernel.poses_from_increments.signatures))
-    assert seen[0] >= 1 and seen[1] >= 1
+    seen = signatures()
+    assert min(seen) >= 1
     b = ESNRLSPredictor(ESNRLSConfig(), CTX, m)
     ms = [_meas(0.002 * i, rng) for i in range(60)]
     for p in (a, b):
         p.reset(ms[0])
         for x in ms:
             p.update(x)
-    assert (len(rls_kernel.esn_rls_tick.signatures), len(pose_kernel.poses_from_increments.signatures)) == seen
+    assert signatures() == seen
     fa, fb = a.forecast(20), b.forecast(20)
     assert np.array_equal(fa.pos, fb.pos) and np.array_equal(fa.rot, fb.rot)
     assert np.array_equal(a.rls.w, b.rls.w) and a.rls.updates == b.rls.updates > 0

@@ -7,6 +7,8 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import amc.control.predict.classic as classic_module
 import amc.control.predict.esn as esn_module
@@ -28,6 +30,7 @@ from amc.control.predict.features import (
     forecast_from_increments,
     heading_rot,
     quadratic_fit_weights,
+    wrap_angle,
 )
 from amc.control.predict.registry import PREDICTORS, make_predictor, predictor_names
 from amc.control.types import Measurement
@@ -117,6 +120,65 @@ def test_state_features_velocity_and_joint_acceleration() -> None:
     np.testing.assert_allclose(x[3:6], v, atol=1e-9)  # fitted velocity, exact on a straight line
     np.testing.assert_allclose(x[20:24], qdd, rtol=1e-6)  # filtered acceleration settles on the truth
     np.testing.assert_allclose(x[24:27], 0.0, atol=1e-12)
+
+
+class _NumpyFeatures:
+    """StateFeatures.step in numpy, as it was written before the compiled loop (the reference the
+    loop must match bit for bit)."""
+
+    def __init__(self, dt: float, meas: Measurement, qdd_corner_hz: float = 15.0, window: int = 40) -> None:
+        self.dt, self.fit = dt, quadratic_fit_weights(window, dt)
+        self.hist, self.alpha = np.zeros((window, 3)), 1.0 - math.exp(-2.0 * math.pi * qdd_corner_hz * dt)
+        self.ref_pos, self.ref_yaw = np.array(meas.uav_pos, float), float(meas.uav_rpy[2])
+        self.ref_rot_t = heading_rot(self.ref_yaw).T
+        self.prev: list[float] | None = None
+        self.fresh, self.f1, self.f2 = True, [0.0] * 4, [0.0] * 4
+
+    def step(self, meas: Measurement) -> tuple[np.ndarray, np.ndarray]:
+        pos = np.empty(3)
+        np.matmul(self.ref_rot_t, meas.uav_pos - self.ref_pos, out=pos)
+        roll, pitch, yaw = meas.uav_rpy.tolist()
+        att = np.array((roll, pitch, wrap_angle(yaw - self.ref_yaw)))
+        if self.fresh:
+            self.hist[:] = pos
+            self.fresh = False
+        else:
+            self.hist[:-1] = self.hist[1:]
+            self.hist[-1] = pos
+        est = np.empty((3, 3))
+        np.dot(self.fit, self.hist, out=est)
+        qd = meas.qd.tolist()
+        if self.prev is not None:
+            for i in range(4):
+                self.f1[i] += self.alpha * ((qd[i] - self.prev[i]) / self.dt - self.f1[i])
+                self.f2[i] += self.alpha * (self.f1[i] - self.f2[i])
+        self.prev = qd
+        x = np.concatenate((pos, est[1], att, meas.uav_omega, meas.q, meas.qd, self.f2, est[0] - pos, est[2]))
+        return x, np.concatenate((pos, att))
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), yaw0=st.floats(-4.0, 4.0), scale=st.sampled_from([1e-4, 1e-2, 1.0]))
+def test_state_features_loop_has_the_numpy_forms_bits(seed: int, yaw0: float, scale: float) -> None:
+    """StateFeatures.step (control/predict/features_kernel.py) against its numpy form, bit for bit:
+    a random-walk flight with yaw across +-pi (the wrap), joints moving, a reset half way."""
+    rng = np.random.default_rng(seed)
+    n = 120
+    pos = np.array([0.3, -0.2, 1.0]) + np.cumsum(scale * rng.standard_normal((n, 3)), axis=0)
+    rpy = np.array([0.0, 0.0, yaw0]) + np.cumsum(0.05 * rng.standard_normal((n, 3)), axis=0)
+    q = np.cumsum(0.01 * rng.standard_normal((n, 4)), axis=0)
+    qd = rng.standard_normal((n, 4))
+    ms = [Measurement(t=DT * i, uav_pos=pos[i], uav_vel=np.zeros(3), uav_rot=np.eye(3), uav_rpy=rpy[i],
+                      uav_omega=rng.standard_normal(3), q=q[i], qd=qd[i], gripper=0.02) for i in range(n)]
+    sf = StateFeatures(DT)
+    for start in (0, n // 2):
+        sf.reset(ms[start])
+        ref = _NumpyFeatures(DT, ms[start])
+        for m in ms[start:]:
+            x = sf.step(m)
+            x_ref, pose_ref = ref.step(m)
+            assert np.array_equal(x.view(np.int64), x_ref.view(np.int64))
+            assert np.array_equal(sf.pose.view(np.int64), pose_ref.view(np.int64))
 
 
 # ---------------------------------------------------------------------------- AR
