@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -91,34 +91,34 @@ class SetpointRef:
         return _Fixed(np.asarray(self.position, float))
 
 
+def _ellipse_kernel() -> Any:
+    """control/reference/ellipse_kernel.py's `ellipse_window`, imported on first use (it loads
+    numba, about 0.3 s, which a process flying no ellipse does not pay), then kept."""
+    global _ellipse_window
+    if _ellipse_window is None:
+        from amc.control.reference.ellipse_kernel import ellipse_window
+
+        _ellipse_window = ellipse_window
+    return _ellipse_window
+
+
+_ellipse_window = None
+"""ellipse_kernel.ellipse_window once `_ellipse_kernel` has loaded it."""
+
+
 class _Ellipse:
     def __init__(self, c: np.ndarray, r: float, w: float) -> None:
         self.c, self.r, self.w = c, r, w
         self.ax = np.array([1.0 / math.sqrt(1.25), 0.0, 0.0])  # sin term
         self.bx = np.array([0.0, -1.0 / math.sqrt(5.0), 1.0])  # cos term
-        self._w3 = np.full(3, w)
-        self._tiles: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.sample(np.zeros(1))    # loads the compiled loop now, not in a flight's first tick
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # c + r (sin(w t) ax + cos(w t) bx) and r w (cos(w t) ax - sin(w t) bx), on (k, 3) arrays
-        # throughout: w t_i computed once per column (one outer product) and the constants tiled
-        # once per length, so that no operation but the first broadcasts (numpy's broadcasting
-        # costs about a microsecond a call more on these 60 numbers). The same IEEE operations on
-        # the same operands as the broadcast form, element by element.
-        k = len(t)
-        tiles = self._tiles.get(k)
-        if tiles is None:
-            tiles = self._tiles[k] = (np.tile(self.c, (k, 1)), np.tile(self.ax, (k, 1)), np.tile(self.bx, (k, 1)))
-        c0, ax, bx = tiles
-        wt = np.multiply.outer(t, self._w3)
-        s, c = np.sin(wt), np.cos(wt)
-        pos = s * ax
-        pos += c * bx
-        pos *= self.r
-        pos += c0
-        vel = c * ax
-        vel -= s * bx
-        vel *= self.r * self.w
+        # c + r (sin(w t) ax + cos(w t) bx) and r w (cos(w t) ax - sin(w t) bx): control/reference/
+        # ellipse_kernel.py's loop, the bits of these operations on (k, 3) arrays in numpy (tested)
+        t = np.asarray(t, float)
+        pos, vel = np.empty((len(t), 3)), np.empty((len(t), 3))
+        _ellipse_kernel()(np.ascontiguousarray(t), self.c, self.ax, self.bx, self.r, self.w, pos, vel)
         return pos, vel
 
     def gripper(self, t: float) -> float:
