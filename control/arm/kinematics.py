@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
-__all__ = ["ArmModel", "ARM", "QDOT_MAX", "skew", "twist_exp", "adjoint", "IKError", "damped_pinv"]
+__all__ = ["ArmModel", "ARM", "QDOT_MAX", "skew", "twist_exp", "adjoint", "IKError", "damped_pinv", "pinv_kernel"]
 
 
 class IKError(ValueError):
@@ -337,11 +338,33 @@ QDOT_MAX = 4.8
 """The arm of paper Table II."""
 
 
+def pinv_kernel() -> Any:
+    """control/arm/pinv_kernel.py's `damped_pinv_3x4`, imported on first use (it loads numba, about
+    0.3 s, which a process that never inverts a Jacobian does not pay), then kept. Controllers call
+    it once when they are made, so that no flight's first tick loads it."""
+    global _pinv_kernel
+    if _pinv_kernel is None:
+        from amc.control.arm.pinv_kernel import damped_pinv_3x4
+
+        _pinv_kernel = damped_pinv_3x4
+        damped_pinv_3x4(np.zeros((3, 4)), 1e-4, np.empty((4, 3)))
+    return _pinv_kernel
+
+
+_pinv_kernel = None
+"""pinv_kernel.damped_pinv_3x4 once `pinv_kernel` has loaded it."""
+
+
 def damped_pinv(j: np.ndarray, damping: float = 1e-4) -> np.ndarray:
     """J^T (J J^T + damping^2 I)^-1 (eq. 15, damped near singularities), shape (4, 3) for J (3, 4).
 
-    For three rows the symmetric 3x3 inverse is taken by its adjugate in scalar Python (the
-    control tick's path: a LAPACK call costs more than the arithmetic here)."""
+    For three rows the symmetric 3x3 inverse is taken by its adjugate (the control tick's path: a
+    LAPACK call costs more than the arithmetic here); for a 3 x 4 C-ordered J (the arm's) all of it
+    is control/arm/pinv_kernel.py's compiled loop, the bits of the form below (tested)."""
+    if j.shape == (3, 4) and j.dtype == np.float64 and j.flags.c_contiguous:
+        out = np.empty((4, 3))
+        pinv_kernel()(j, float(damping), out)
+        return out
     if j.shape[0] != 3:
         return j.T @ np.linalg.inv(j @ j.T + damping * damping * np.eye(j.shape[0]))
     (a, b, c), (_, e, f), (_, _, i) = (j @ j.T).tolist()       # J J^T is symmetric

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from amc.control.arm.kinematics import QDOT_MAX, damped_pinv
+from amc.control.arm.kinematics import QDOT_MAX, damped_pinv, pinv_kernel
 from amc.control.controllers.base import ControlContext
 from amc.control.frames import arm_base_pose
 from amc.control.types import ArmCommand, Forecast, Measurement, ReferenceWindow
@@ -102,6 +102,7 @@ class _JointRateBaseline:
     name = ""
 
     def __init__(self, ctx: "ControlContext") -> None:
+        pinv_kernel()       # loaded now, not in the flight's first tick
         self.dt = float(ctx.dt)
         self.arm = ctx.arm
         self._arm_tool: Any = None

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from amc.control.arm.kinematics import QDOT_MAX, ArmModel, damped_pinv
+from amc.control.arm.kinematics import QDOT_MAX, ArmModel, damped_pinv, pinv_kernel
 from amc.control.controllers.base import ControlContext
 from amc.control.frames import P_DELTA_FLU, R_DELTA_FLU, world_to_arm_base
 from amc.control.mpc.qp import BACKENDS, QPBackend, QPProblem, QPResult, make_backend
@@ -355,9 +355,10 @@ class MPCController:
         self.recorder: list[QPProblem] | None = None
         self._pending: MPCConfig | None = None
         self._apply_config(cfg)
-        # load the compiled reference loop now, not in the flight's first tick (a paced console would
-        # count numba's load, about 0.5 s, as missed ticks)
+        # load the compiled reference and pseudo-inverse loops now, not in the flight's first tick (a
+        # paced console would count numba's load, about 0.5 s, as missed ticks)
         _reference_kernel()(np.zeros((1, 3)), np.zeros((1, 3)), np.eye(3)[None], P_DELTA_FLU, _SIGNS, np.empty((1, 3)))
+        pinv_kernel()
         self._q_cmd = np.zeros(4)
         self._q_nom = np.zeros(4)
         self._v = np.zeros(3)

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from amc.assets import ROBOT_XML
-from amc.control.arm.kinematics import ARM, ArmModel, IKError, twist_exp
+from amc.control.arm.kinematics import ARM, ArmModel, IKError, damped_pinv, twist_exp
 from amc.control.frames import R_DELTA_FLU, quat_to_mat, world_to_arm_base
 
 
@@ -141,3 +141,32 @@ def test_the_zyyy_path_is_the_general_product_bit_for_bit(md, rng) -> None:
     assert not other._fast.zyyy      # another arm: the general product
     q = rng.uniform(-1.0, 1.0, 4)
     np.testing.assert_allclose(other.point_xyz(q), other.position(q), atol=1e-12)
+
+
+def _damped_pinv_numpy(j: np.ndarray, damping: float) -> np.ndarray:
+    """damped_pinv's 3-row form in numpy and scalar Python, as it was before the compiled loop
+    (its reference)."""
+    (a, b, c), (_, e, f), (_, _, i) = (j @ j.T).tolist()
+    d2 = damping * damping
+    a += d2
+    e += d2
+    i += d2
+    c00, c01, c02 = e * i - f * f, c * f - b * i, b * f - c * e
+    c11, c12, c22 = a * i - c * c, b * c - a * f, a * e - b * b
+    r = 1.0 / (a * c00 + b * c01 + c * c02)
+    return j.T @ np.array(((c00 * r, c01 * r, c02 * r), (c01 * r, c11 * r, c12 * r), (c02 * r, c12 * r, c22 * r)))
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), scale=st.sampled_from([1e-3, 1.0, 50.0]), damping=st.sampled_from([1e-4, 0.05]))
+def test_damped_pinv_loop_has_the_numpy_forms_bits(seed: int, scale: float, damping: float) -> None:
+    """control/arm/pinv_kernel.py (J J^T and J^T inv as OpenBLAS's fused chains here, the adjugate
+    as written) against the numpy form, bit for bit, on the arm's Jacobians anywhere in its range
+    and scaled; a 3 x 4 Jacobian that is not C-ordered takes the numpy form."""
+    rng = np.random.default_rng(seed)
+    _, jv = ARM.position_and_jacobian(rng.uniform(ARM.q_min, ARM.q_max))
+    jv = jv * scale
+    got = damped_pinv(jv, damping)
+    assert np.array_equal(got.view(np.int64), _damped_pinv_numpy(jv, damping).view(np.int64))
+    f = np.asfortranarray(jv)
+    assert np.array_equal(damped_pinv(f, damping).view(np.int64), _damped_pinv_numpy(f, damping).view(np.int64))
