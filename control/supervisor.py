@@ -188,6 +188,20 @@ class SupervisorEvent:
         return {"t": self.t, "kind": self.kind, "reason": self.reason, "text": self.text, "values": dict(self.values)}
 
 
+def _ee_kernel() -> Any:
+    """control/supervisor_kernel.py's `ee_error`, imported on first use (it loads numba), then kept."""
+    global _ee_error
+    if _ee_error is None:
+        from amc.control.supervisor_kernel import ee_error
+
+        _ee_error = ee_error
+    return _ee_error
+
+
+_ee_error = None
+"""supervisor_kernel.ee_error once `_ee_kernel` has loaded it."""
+
+
 class _OscillationDetector:
     """Band-pass (second-order high-pass at f_lo: two first-order stages, so that the UAV's own
     sub-hertz sway, which an uncompensated arm passes on to the end-effector, stays out; then a
@@ -291,6 +305,10 @@ class Supervisor:
         self.hover_rot = euler_to_mat(0.0, 0.0, float(hover_yaw))
         self.arm = arm
         self._arm_tool = arm
+        self._fk: tuple[ArmModel | None, np.ndarray | None, np.ndarray | None] = (None, None, None)
+        """`_fk_of`'s last answer."""
+        # load the compiled error loop now, not in the flight's first tick (numba: about 0.5 s)
+        _ee_kernel()(np.zeros(4), np.zeros((4, 3)), np.zeros(3), np.eye(3), np.zeros(3), P_DELTA_FLU, np.zeros(3))
         self._osc = _OscillationDetector(cfg, self.dt)
         self.events: list[SupervisorEvent] = []
         """Every trip and resume so far."""
@@ -325,6 +343,16 @@ class Supervisor:
         self._ee_armed = False
         self._armed_at = t
 
+    def _fk_of(self, arm: ArmModel) -> tuple[ArmModel, np.ndarray | None, np.ndarray | None]:
+        """(arm, its joint points (4, 3), its home point (3,)) for control/supervisor_kernel.py, or
+        (arm, None, None) for an arm that is not z-y-y-y (the Python path); kept for the next tick."""
+        c = arm._fast  # type: ignore[attr-defined]
+        if c.zyyy and len(c.points_t) == 4:
+            self._fk = (arm, np.array(c.points_t, float), np.array(c.t0_t, float))
+        else:
+            self._fk = (arm, None, None)
+        return self._fk
+
     def _tool_arm(self, ref: ReferenceWindow) -> ArmModel:
         if ref.tool is None:
             return self.arm
@@ -340,14 +368,20 @@ class Supervisor:
 
     def _signals(self, meas: Measurement, ref: ReferenceWindow) -> tuple[SupervisorSignals, list[float]]:
         """`signals` with the error vector as three floats (the tick's path, which does not keep it)."""
-        x, y, z = self._tool_arm(ref).point_xyz(meas.q)
-        # arm_base_pose's origin + R_Delta^W p with R_Delta^W p = R (S p) (S = diag(1, -1, -1): sign flips
-        # are exact, so these are the bits of (R S) p); the sums element by element in the array form's
-        # order, P_b + R P_Delta + R S p - P_e^d
+        arm = self._tool_arm(ref)
         rot = meas.uav_rot
-        (a0, a1, a2), (b0, b1, b2) = (rot @ P_DELTA_FLU).tolist(), (rot @ np.array((x, -y, -z))).tolist()
-        (px, py, pz), (r0, r1, r2) = meas.uav_pos.tolist(), ref.pos[0].tolist()
-        e = [px + a0 + b0 - r0, py + a1 + b1 - r1, pz + a2 + b2 - r2]
+        px, py, pz = meas.uav_pos.tolist()
+        fk = self._fk if self._fk[0] is arm else self._fk_of(arm)
+        if fk[1] is not None:     # the z-y-y-y arm: all of the below in control/supervisor_kernel.py's loop
+            e = list(_ee_kernel()(meas.q, fk[1], fk[2], rot, meas.uav_pos, P_DELTA_FLU, ref.pos[0]))
+        else:
+            x, y, z = arm.point_xyz(meas.q)
+            # arm_base_pose's origin + R_Delta^W p with R_Delta^W p = R (S p) (S = diag(1, -1, -1): sign
+            # flips are exact, so these are the bits of (R S) p); the sums element by element in the
+            # array form's order, P_b + R P_Delta + R S p - P_e^d
+            (a0, a1, a2), (b0, b1, b2) = (rot @ P_DELTA_FLU).tolist(), (rot @ np.array((x, -y, -z))).tolist()
+            r0, r1, r2 = ref.pos[0].tolist()
+            e = [px + a0 + b0 - r0, py + a1 + b1 - r1, pz + a2 + b2 - r2]
         rate, j = -1.0, 0
         for i, v in enumerate(meas.qd.tolist()):     # the largest |rate|, the last joint of equal ones
             if abs(v) >= rate:

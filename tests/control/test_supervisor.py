@@ -9,6 +9,8 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from amc.assets import ROBOT_XML
 from amc.control.arm.kinematics import ARM
@@ -86,6 +88,27 @@ def test_signals_follow_the_reference_tool_point() -> None:
 
 
 # ---------------------------------------------------------------------------- checks
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), tool=st.sampled_from([None, (0.08, 0.0, 0.0), (0.05, 0.01, -0.02)]))
+def test_ee_error_loop_has_the_python_forms_bits(seed: int, tool: tuple[float, float, float] | None) -> None:
+    """control/supervisor_kernel.py (the z-y-y-y arm's kinematics as ArmModel._poe_zyyy writes
+    them, R v as OpenBLAS's 3 x 3 kernel fuses it here) against the Python and numpy form the
+    supervisor takes for other arms, bit for bit, anywhere in the joint range, any attitude, with
+    and without a tool point."""
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(ARM.q_min, ARM.q_max)
+    w = rng.normal(size=4)
+    rot = quat_to_mat(w / np.linalg.norm(w))
+    m = meas(0.0, q=q, pos=rng.normal(size=3), rot=rot)
+    r = ReferenceWindow(t=0.0, dt=DT, pos=np.tile(rng.normal(size=3), (3, 1)), vel=np.zeros((3, 3)), tool=tool)
+    sup = fresh()
+    _, e = sup._signals(m, r)
+    assert sup._fk[1] is not None                   # the compiled loop flew it
+    sup._fk = (sup._tool_arm(r), None, None)       # the Python path
+    _, e_py = sup._signals(m, r)
+    assert np.array_equal(np.array(e).view(np.int64), np.array(e_py).view(np.int64))
+
+
 def test_tilt_and_geofence_trip_at_once() -> None:
     sup = fresh(tilt_max=20.0)
     assert sup.check(meas(0.0, rot=euler_to_mat(math.radians(19.9), 0.0, 0.0)), ref(0.0, EE0), None) is None
