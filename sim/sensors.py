@@ -18,6 +18,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from amc.sim.config import SensorConfig
+from amc.sim.sensors_kernel import DISABLED, FILTERING, LEVELLING
+from amc.sim.sensors_kernel import sample as _sample_kernel
 
 __all__ = ["Readings", "SensorSuite", "quat_to_euler"]
 
@@ -120,9 +122,11 @@ class SensorSuite:
         self._qd_step = cfg.encoder_velocity_resolution if cfg.enabled else 0.0
         self._block = np.empty((0, self._CHANNELS))
         self._k = 0
+        self._par = np.array([self._alpha, dt, self._q_step, self._qd_step, *self._bias], float)
         self.roll = 0.0
         self.pitch = 0.0
         self._initialised = False
+        _warm()
 
     def with_config(self, cfg: SensorConfig) -> "SensorSuite":
         """A suite with another configuration that keeps this one's generator and the attitude
@@ -145,7 +149,32 @@ class SensorSuite:
                q: np.ndarray, qd: np.ndarray, gripper: float) -> Readings:
         """Measure the true state: marker position [m], world-from-body quaternion (w, x, y, z),
         true body rate [rad/s], true specific force [m/s^2], joint positions [rad] and velocities
-        [rad/s], gripper opening [m]."""
+        [rad/s], gripper opening [m]; float64 arrays.
+
+        One compiled loop (sim/sensors_kernel.py) with the bits of `sample_python`; the readings'
+        arrays are views of one new array. The filter's one hypot is CPython's, here."""
+        if self._k >= len(self._block):
+            self._block = self.rng.standard_normal((1000, self._CHANNELS)) * self._scale
+            self._k = 0
+        k = self._k
+        self._k = k + 1
+        block = self._block
+        if not self.cfg.enabled:
+            mode, h = DISABLED, 0.0
+        elif not self._initialised:
+            mode, h = LEVELLING, math.hypot(accel.item(1), accel.item(2))
+        else:
+            mode, h = FILTERING, math.hypot(accel.item(1) + block.item(k, 10), accel.item(2) + block.item(k, 11))
+        out, roll, pitch, yaw = _sample_kernel(pos, quat, gyro, accel, q, qd, block, k, self._par, self.roll,
+                                               self.pitch, mode, h)
+        self.roll, self.pitch = roll, pitch
+        self._initialised = True
+        e = 13 + len(q)
+        return Readings(t, out[0:3], out[3:7], yaw, roll, pitch, out[7:10], out[10:13], out[13:e], out[e:], gripper)
+
+    def sample_python(self, t: float, pos: np.ndarray, quat: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+                      q: np.ndarray, qd: np.ndarray, gripper: float) -> Readings:
+        """`sample` in scalar Python (the form the compiled loop reproduces; tests compare them)."""
         n = self._noise()
         # element by element the array sums gyro + bias + n[6:9], accel + n[9:12], pos + n[0:3]
         (g0, g1, g2), (b0, b1, b2) = gyro.tolist(), self._bias
@@ -193,3 +222,16 @@ class SensorSuite:
             qd=_quantise(qd.tolist(), self._qd_step),
             gripper=gripper,
         )
+
+
+_warmed = False
+
+
+def _warm() -> None:
+    """Load the compiled sample once per process (from numba's cache after the first install)."""
+    global _warmed
+    if not _warmed:
+        z3, z4 = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
+        _sample_kernel(z3, z4, z3, np.array([0.0, 0.0, 9.81]), np.zeros(4), np.zeros(4), np.zeros((1, 12)), 0,
+                       np.zeros(7), 0.0, 0.0, FILTERING, 1.0)
+        _warmed = True
