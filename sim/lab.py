@@ -340,10 +340,10 @@ class Lab:
         r = self.readings
         rl = self.realism
         if rl is None:
-            thrust = self.autopilot.tick(r.mocap_pos.tolist(), r.roll, r.pitch, r.mocap_yaw, r.gyro.tolist())
+            thrust = self.autopilot.tick(r.mocap_pos, r.roll, r.pitch, r.mocap_yaw, r.gyro)
         else:
             roll, pitch, rates = rl.autopilot_view(r.roll, r.pitch, tuple(r.gyro.tolist()))
-            thrust = self.autopilot.tick(tuple(r.mocap_pos.tolist()), roll, pitch, r.mocap_yaw, rates)
+            thrust = self.autopilot.tick(r.mocap_pos, roll, pitch, r.mocap_yaw, rates)
         cmd = self.rotor_thrust_cmd
         cmd[:] = thrust
         # noisy thrust, clamped to [0, rotor_max], straight into MjData.ctrl
@@ -352,7 +352,7 @@ class Lab:
             # without three numpy calls on 4 numbers (a NaN passes through; np.maximum gives +0 for -0)
             top = idx.rotor_max
             res = []
-            for f, n in zip(thrust, self.rotor_noise.step().tolist()):
+            for f, n in zip(thrust.tolist(), self.rotor_noise.step().tolist()):
                 v = f + n
                 v = 0.0 if v <= 0.0 else v
                 res.append(top if v > top else v)

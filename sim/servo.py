@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from amc.sim.config import ServoConfig
+from amc.sim.servo_kernel import step as _step
 
 __all__ = ["ServoBus", "COUNTS_PER_RAD"]
 
@@ -30,62 +31,52 @@ class ServoBus:
     """
 
     def __init__(self, cfg: ServoConfig, q0: np.ndarray, dt: float) -> None:
-        q0 = [float(v) for v in q0]
-        self._ring = [list(q0) for _ in range(cfg.bus_latency_ticks)]
-        """Commands on the bus, the oldest at `_slot` (it arrives next) [rad], (latency) lists of n."""
+        q0 = np.array([float(v) for v in q0])
+        self._ring = np.tile(q0, (cfg.bus_latency_ticks, 1))
+        """Commands on the bus, the oldest at `_slot` (it arrives next) [rad], (latency, n)."""
         self._slot = 0
-        self._target = list(q0)
-        self._integral = [0.0] * len(q0)
+        self._target = q0.copy()
+        self._integral = np.zeros(len(q0))
         self._max_step = cfg.profile_velocity * dt
         self._ki_dt = cfg.integral_rate * dt
+        _warm()
 
     @property
     def target(self) -> np.ndarray:
         """Where the profile generator currently is [rad], shape (n,) (a new array)."""
-        return np.array(self._target)
+        return self._target.copy()
 
     @property
     def integral(self) -> np.ndarray:
         """The firmware integrator's offset on the target [rad], shape (n,) (a new array)."""
-        return np.array(self._integral)
+        return self._integral.copy()
 
     def step(self, q_cmd: np.ndarray, q_true: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Send q_cmd [rad]; return the actuator targets [rad] for this tick given the true
         joint positions q_true [rad] (read through the servo's own encoder), written into `out`
-        when given (e.g. MjData.ctrl's servo entries), else a new array.
+        when given (e.g. MjData.ctrl's servo entries; float64), else a new array.
 
-        Scalar Python on the n = 4 joints (numpy's per-call cost dominates on 4 numbers); element by
-        element the operations of the array form: step clipped to the profile's, the encoder's
-        rint(q counts) / counts, the integral clipped to +-0.3 rad."""
-        cmd = q_cmd.tolist() if isinstance(q_cmd, np.ndarray) else [float(v) for v in q_cmd]
-        ring = self._ring
-        if ring:
-            k = self._slot
-            sent = ring[k]                  # the command sent `latency` ticks ago
-            ring[k] = cmd
-            self._slot = (k + 1) % len(ring)
-        else:
-            sent = cmd
-        hi = self._max_step
-        lo = -hi
-        ki_dt = self._ki_dt
-        target, integral = self._target, self._integral
-        res = []
-        for i, q in enumerate(q_true.tolist()):
-            step = sent[i] - target[i]
-            t = target[i] + (hi if step > hi else (lo if step < lo else step))
-            target[i] = t
-            counts = q * COUNTS_PER_RAD
-            try:
-                r = round(counts)                      # half to even, as np.rint
-            except (ValueError, OverflowError):        # a diverged state: NaN / inf go on as in numpy
-                r = counts
-            enc = r * _RAD_PER_COUNT if r else math.copysign(0.0, counts)   # np.rint keeps a zero's sign
-            v = integral[i] + (t - enc) * ki_dt
-            v = 0.3 if v > 0.3 else (-0.3 if v < -0.3 else v)
-            integral[i] = v
-            res.append(t + v)
+        One compiled loop on the n = 4 joints (sim/servo_kernel.py), element by element the
+        operations of the array form: step clipped to the profile's, the encoder's rint(q counts) /
+        counts, the integral clipped to +-0.3 rad."""
+        if type(q_cmd) is not np.ndarray or q_cmd.dtype != np.float64:
+            q_cmd = np.array([float(v) for v in q_cmd])
+        if type(q_true) is not np.ndarray or q_true.dtype != np.float64:
+            q_true = np.asarray(q_true, float)
         if out is None:
-            return np.array(res)
-        out[:] = res
+            out = np.empty(len(self._target))
+        self._slot = _step(q_cmd, q_true, self._ring, self._slot, self._target, self._integral, self._max_step,
+                           self._ki_dt, COUNTS_PER_RAD, _RAD_PER_COUNT, out)
         return out
+
+
+_warmed = False
+
+
+def _warm() -> None:
+    """Load the compiled step once per process (from numba's cache after the first install)."""
+    global _warmed
+    if not _warmed:
+        z = np.zeros(4)
+        _step(z, z, np.zeros((1, 4)), 0, np.zeros(4), np.zeros(4), 0.1, 0.1, COUNTS_PER_RAD, _RAD_PER_COUNT, np.zeros(4))
+        _warmed = True

@@ -5,13 +5,16 @@ loop's answer is not compared)."""
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from amc.sim.config import SensorConfig
+from amc.sim.autopilot import GRAVITY, Autopilot, NominalVehicle, _invert4
+from amc.sim.config import AutopilotGains, SensorConfig, ServoConfig
 from amc.sim.sensors import SensorSuite
+from amc.sim.servo import _RAD_PER_COUNT, COUNTS_PER_RAD, ServoBus
 
 _PLAIN = st.floats(-20.0, 20.0, allow_nan=False, width=64)
 _ANY = st.one_of(_PLAIN, _PLAIN, _PLAIN, st.floats(allow_nan=True, allow_infinity=True, width=64),
@@ -73,3 +76,247 @@ def test_sensors_sample_fresh_arrays() -> None:
     s.sample(0.002, z + 1.0, np.array([1.0, 0, 0, 0]), z, np.array([0, 0, 9.81]), np.zeros(4), np.zeros(4), 0.02)
     assert np.array_equal(r1.mocap_pos, keep)
 
+
+# ---------------------------------------------------------------------------------------------- autopilot
+class PythonAutopilot:
+    """The scalar Python autopilot sim/autopilot_kernel.py replaced, as it was (the reference). Cascaded PID flight controller. Call `tick` at the attitude rate; the position loop runs
+    every `position_divider`-th tick."""
+
+    def __init__(self, nominal: NominalVehicle, gains: AutopilotGains, attitude_rate: float = 500.0,
+                 position_rate: float = 100.0) -> None:
+        self.nominal = nominal
+        self.gains = gains
+        self.dt_att = 1.0 / attitude_rate
+        self.position_divider = max(1, round(attitude_rate / position_rate))
+        self.dt_pos = self.dt_att * self.position_divider
+        rows = [[1.0] * 4, [y for _, y in nominal.rotor_xy], [-x for x, _ in nominal.rotor_xy], list(nominal.yaw_coeff)]
+        self._mix = _invert4(rows)
+        self.trans_scale = 1.0
+        self.rot_scale = 1.0
+        self.reset((0.0, 0.0, 1.0), 0.0)
+
+    def reset(self, setpoint: tuple[float, float, float], yaw: float) -> None:
+        """Clear the integrators and set the hover setpoint [m] and yaw [rad]."""
+        self.setpoint = tuple(float(v) for v in setpoint)
+        self.yaw_sp = float(yaw)
+        self._count = 0
+        self._int_pos = [0.0, 0.0, 0.0]
+        self._int_att = [0.0, 0.0, 0.0]
+        self._prev_pos: tuple[float, float, float] | None = None
+        self._vel = [0.0, 0.0, 0.0]
+        self.thrust = self.nominal.mass * GRAVITY
+        self.roll_sp = 0.0
+        self.pitch_sp = 0.0
+        self.rotor_cmd = [self.thrust / 4.0] * 4
+        self._az = GRAVITY
+
+    def set_gain_scale(self, translational: float, rotational: float) -> None:
+        """Scale the loops' gains (a ground-station retune in flight, paper Experiment III)."""
+        self.trans_scale = float(translational)
+        self.rot_scale = float(rotational)
+
+    def _position_loop(self, pos: tuple[float, float, float]) -> None:
+        g = self.gains
+        ts = self.trans_scale
+        if self._prev_pos is None:
+            self._prev_pos = pos
+        # velocity from mocap differences at 100 Hz, low-passed (corner about 16 Hz)
+        alpha = 0.5
+        for i in range(3):
+            raw = (pos[i] - self._prev_pos[i]) / self.dt_pos
+            self._vel[i] += alpha * (raw - self._vel[i])
+        self._prev_pos = pos
+        ex = self.setpoint[0] - pos[0]
+        ey = self.setpoint[1] - pos[1]
+        ez = self.setpoint[2] - pos[2]
+        ip = self._int_pos
+        ip[0] = min(max(ip[0] + ex * self.dt_pos, -0.5), 0.5)
+        ip[1] = min(max(ip[1] + ey * self.dt_pos, -0.5), 0.5)
+        ip[2] = min(max(ip[2] + ez * self.dt_pos, -1.0), 1.0)
+        vx, vy, vz = self._vel
+        ax = ts * (g.kp_xy * ex - g.kd_xy * vx + g.ki_xy * ip[0])
+        ay = ts * (g.kp_xy * ey - g.kd_xy * vy + g.ki_xy * ip[1])
+        az = GRAVITY + ts * (g.kp_z * ez - g.kd_z * vz + g.ki_z * ip[2])
+        az = max(az, 0.3 * GRAVITY)
+        cy, sy = math.cos(self.yaw_sp), math.sin(self.yaw_sp)
+        ax_h = cy * ax + sy * ay
+        ay_h = -sy * ax + cy * ay
+        pitch = math.atan2(ax_h, az)
+        roll = math.atan2(-ay_h * math.cos(pitch), az)
+        lim = g.max_tilt
+        self.pitch_sp = min(max(pitch, -lim), lim)
+        self.roll_sp = min(max(roll, -lim), lim)
+        self._az = az
+
+    def tick(self, pos: tuple[float, float, float], roll: float, pitch: float, yaw: float,
+             rates: tuple[float, float, float]) -> list[float]:
+        """One attitude-loop step from the estimates: position [m], roll/pitch/yaw [rad], body rates
+        [rad/s]. Returns the four rotor thrust commands [N] (fr, fl, rl, rr)."""
+        if self._count % self.position_divider == 0:
+            self._position_loop(pos)
+        self._count += 1
+        g = self.gains
+        rs = self.rot_scale
+        n = self.nominal
+        er = self.roll_sp - roll
+        ep = self.pitch_sp - pitch
+        ey = self.yaw_sp - yaw
+        ey = (ey + math.pi) % (2.0 * math.pi) - math.pi
+        ia = self._int_att
+        dt = self.dt_att
+        ia[0] = min(max(ia[0] + er * dt, -0.2), 0.2)
+        ia[1] = min(max(ia[1] + ep * dt, -0.2), 0.2)
+        ia[2] = min(max(ia[2] + ey * dt, -0.3), 0.3)
+        p, q, r = rates
+        tx = n.inertia[0] * rs * (g.kp_att * er + g.ki_att * ia[0] - g.kd_att * p)
+        ty = n.inertia[1] * rs * (g.kp_att * ep + g.ki_att * ia[1] - g.kd_att * q)
+        tz = n.inertia[2] * rs * (g.kp_yaw * ey + g.ki_yaw * ia[2] - g.kd_yaw * r)
+        tilt = max(math.cos(roll) * math.cos(pitch), 0.5)
+        f = n.mass * self._az / tilt
+        self.thrust = f
+        w = (f, tx, ty, tz)
+        fmax = n.max_thrust
+        out = self.rotor_cmd
+        for i in range(4):
+            row = self._mix[i]
+            v = row[0] * w[0] + row[1] * w[1] + row[2] * w[2] + row[3] * w[3]
+            out[i] = 0.0 if v < 0.0 else (fmax if v > fmax else v)
+        return out
+
+
+_NOMINAL = NominalVehicle(mass=2.31, inertia=(0.031, 0.029, 0.052),
+                          rotor_xy=((0.16, -0.16), (0.16, 0.16), (-0.16, 0.16), (-0.16, -0.16)),
+                          yaw_coeff=(0.016, -0.016, 0.016, -0.016), max_thrust=14.0)
+_ANGLE = st.one_of(st.floats(-0.6, 0.6, width=64), st.floats(-10.0, 10.0, width=64), _ANY)
+
+
+@settings(max_examples=400, deadline=None)
+@given(gains=st.fixed_dictionaries({k: st.floats(1e-3, 400.0) for k in (
+           "kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "kp_att", "kd_att", "ki_att", "kp_yaw", "kd_yaw", "ki_yaw")}),
+       max_tilt=st.floats(0.05, 0.8), scales=st.tuples(st.floats(0.0, 3.0), st.floats(0.0, 3.0)),
+       setpoint=st.tuples(_PLAIN, _PLAIN, _PLAIN), yaw_sp=st.floats(-4.0, 4.0),
+       ticks=st.lists(st.tuples(_vec(3), _ANGLE, _ANGLE, _ANGLE, _vec(3)), min_size=1, max_size=12),
+       arrays=st.booleans())
+def test_autopilot_tick_matches_python(gains, max_tilt, scales, setpoint, yaw_sp, ticks, arrays) -> None:
+    """Autopilot.tick (sim/autopilot_kernel.py) gives the scalar Python form's rotor commands, thrust
+    and setpoints, bit for bit, over up to 12 ticks (the position loop on the first and sixth, the
+    yaw wrap, the clamps, NaN and infinities where the Python form goes on), from arrays or tuples."""
+    g = AutopilotGains(**gains, max_tilt=max_tilt)
+    a, b = Autopilot(_NOMINAL, g), PythonAutopilot(_NOMINAL, g)
+    for x in (a, b):
+        x.reset(setpoint, yaw_sp)
+        x.set_gain_scale(*scales)
+    with np.errstate(all="ignore"):
+        for k, (pos, roll, pitch, yaw, rates) in enumerate(ticks):
+            try:
+                want = list(b.tick(tuple(pos.tolist()), roll, pitch, yaw, tuple(rates.tolist())))
+            except (ValueError, ZeroDivisionError, OverflowError):
+                return    # a diverged state the Python form stopped on (math.cos of an infinity)
+            got = a.tick(pos if arrays else tuple(pos.tolist()), roll, pitch, yaw, rates if arrays else tuple(rates.tolist()))
+            assert _bits(got) == _bits(want), (k, got, want)
+            for f in ("thrust", "roll_sp", "pitch_sp", "rotor_cmd"):
+                assert _bits(getattr(a, f)) == _bits(getattr(b, f)), (k, f)
+
+
+def test_autopilot_clone_is_independent() -> None:
+    """A deep copy (Lab.clone) steps on its own state."""
+    a = Autopilot(_NOMINAL, AutopilotGains())
+    a.reset((0.0, 0.0, 1.0), 0.3)
+    z = np.zeros(3)
+    a.tick(np.array([0.1, 0.0, 1.0]), 0.0, 0.0, 0.3, z)
+    b = copy.deepcopy(a)
+    want = b.tick(np.array([0.2, 0.1, 1.0]), 0.01, 0.0, 0.3, z).copy()
+    a.tick(np.array([0.5, 0.0, 0.0]), 0.0, 0.0, 0.3, z)
+    assert np.array_equal(copy.deepcopy(b).rotor_cmd, want) and not np.array_equal(a.rotor_cmd, want)
+
+
+# ---------------------------------------------------------------------------------------------- servo bus
+class PythonServoBus:
+    """The scalar Python servo bus sim/servo_kernel.py replaced, as it was (the reference). Turns joint commands into position-actuator targets, one control tick at a time.
+
+    Args:
+        cfg: bus and firmware settings.
+        q0: initial joint positions [rad], shape (n,).
+        dt: control tick [s].
+    """
+
+    def __init__(self, cfg: ServoConfig, q0: np.ndarray, dt: float) -> None:
+        q0 = [float(v) for v in q0]
+        self._ring = [list(q0) for _ in range(cfg.bus_latency_ticks)]
+        """Commands on the bus, the oldest at `_slot` (it arrives next) [rad], (latency) lists of n."""
+        self._slot = 0
+        self._target = list(q0)
+        self._integral = [0.0] * len(q0)
+        self._max_step = cfg.profile_velocity * dt
+        self._ki_dt = cfg.integral_rate * dt
+
+    @property
+    def target(self) -> np.ndarray:
+        """Where the profile generator currently is [rad], shape (n,) (a new array)."""
+        return np.array(self._target)
+
+    @property
+    def integral(self) -> np.ndarray:
+        """The firmware integrator's offset on the target [rad], shape (n,) (a new array)."""
+        return np.array(self._integral)
+
+    def step(self, q_cmd: np.ndarray, q_true: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Send q_cmd [rad]; return the actuator targets [rad] for this tick given the true
+        joint positions q_true [rad] (read through the servo's own encoder), written into `out`
+        when given (e.g. MjData.ctrl's servo entries), else a new array.
+
+        Scalar Python on the n = 4 joints (numpy's per-call cost dominates on 4 numbers); element by
+        element the operations of the array form: step clipped to the profile's, the encoder's
+        rint(q counts) / counts, the integral clipped to +-0.3 rad."""
+        cmd = q_cmd.tolist() if isinstance(q_cmd, np.ndarray) else [float(v) for v in q_cmd]
+        ring = self._ring
+        if ring:
+            k = self._slot
+            sent = ring[k]                  # the command sent `latency` ticks ago
+            ring[k] = cmd
+            self._slot = (k + 1) % len(ring)
+        else:
+            sent = cmd
+        hi = self._max_step
+        lo = -hi
+        ki_dt = self._ki_dt
+        target, integral = self._target, self._integral
+        res = []
+        for i, q in enumerate(q_true.tolist()):
+            step = sent[i] - target[i]
+            t = target[i] + (hi if step > hi else (lo if step < lo else step))
+            target[i] = t
+            counts = q * COUNTS_PER_RAD
+            try:
+                r = round(counts)                      # half to even, as np.rint
+            except (ValueError, OverflowError):        # a diverged state: NaN / inf go on as in numpy
+                r = counts
+            enc = r * _RAD_PER_COUNT if r else math.copysign(0.0, counts)   # np.rint keeps a zero's sign
+            v = integral[i] + (t - enc) * ki_dt
+            v = 0.3 if v > 0.3 else (-0.3 if v < -0.3 else v)
+            integral[i] = v
+            res.append(t + v)
+        if out is None:
+            return np.array(res)
+        out[:] = res
+        return out
+
+
+@settings(max_examples=400, deadline=None)
+@given(latency=st.integers(0, 4), velocity=st.floats(0.1, 20.0), rate=st.floats(0.0, 50.0), q0=_vec(4, _PLAIN),
+       ticks=st.lists(st.tuples(_vec(4), _vec(4)), min_size=1, max_size=8), halves=st.booleans(), into=st.booleans())
+def test_servo_bus_step_matches_python(latency, velocity, rate, q0, ticks, halves, into) -> None:
+    """ServoBus.step (sim/servo_kernel.py) gives the scalar Python form's actuator targets, profile
+    targets and integrals, bit for bit, over up to 8 ticks: bus latencies 0 to 4, encoder readings
+    on half counts (half to even), zeros of both signs, NaN and infinities."""
+    cfg = ServoConfig(bus_latency_ticks=latency, profile_velocity=velocity, integral_rate=rate)
+    a, b = ServoBus(cfg, q0, 0.002), PythonServoBus(cfg, q0, 0.002)
+    with np.errstate(all="ignore"):
+        for k, (cmd, q) in enumerate(ticks):
+            if halves:     # exact half counts: rint's ties
+                q = (np.floor(q * 100.0) + 0.5) / COUNTS_PER_RAD
+            want = b.step(cmd, q)
+            got = a.step(cmd, q, out=np.empty(4)) if into else a.step(list(cmd), q)
+            assert _bits(got) == _bits(want), (k, got, want)
+            assert _bits(a.target) == _bits(b.target) and _bits(a.integral) == _bits(b.integral), k
+    assert _RAD_PER_COUNT == 1.0 / COUNTS_PER_RAD
