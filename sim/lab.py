@@ -348,15 +348,9 @@ class Lab:
         cmd[:] = thrust
         # noisy thrust, clamped to [0, rotor_max], straight into MjData.ctrl
         if rl is None or rl.thrust is None:
-            # element by element on the 4 rotors: the bits of np.minimum(np.maximum(cmd + noise, 0), rotor_max)
-            # without three numpy calls on 4 numbers (a NaN passes through; np.maximum gives +0 for -0)
-            top = idx.rotor_max
-            res = []
-            for f, n in zip(thrust.tolist(), self.rotor_noise.step().tolist()):
-                v = f + n
-                v = 0.0 if v <= 0.0 else v
-                res.append(top if v > top else v)
-            self._ctrl_rotors[:] = res
+            # element by element on the 4 rotors, one compiled loop: the bits of
+            # np.minimum(np.maximum(cmd + noise, 0), rotor_max) (a NaN passes through; np.maximum gives +0 for -0)
+            self.rotor_noise.add_clamped(thrust, idx.rotor_max, self._ctrl_rotors)
         else:
             noisy = np.add(cmd, self.rotor_noise.step(), out=self._ctrl_rotors)
             noisy += rl.rotor_noise()

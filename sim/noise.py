@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 
+from amc.sim.noise_kernel import add_clamped as _add_clamped
+
 __all__ = ["ColouredNoise"]
 
 
@@ -35,6 +37,7 @@ class ColouredNoise:
         self._scaled = np.empty((0, n))
         """b times it (the same products the step would form)."""
         self._k = 0
+        _warm()
 
     def set_std(self, std: float) -> None:
         """Change the stationary standard deviation in flight, scaling the current values with it
@@ -56,3 +59,26 @@ class ColouredNoise:
         v += self._scaled[self._k]
         self._k += 1
         return v
+
+    def add_clamped(self, base: np.ndarray, top: float, out: np.ndarray) -> None:
+        """Advance one sample (as `step`, the values changed in place) and write base + values
+        clamped to [0, top] into `out` (float64 arrays of n): the rotors' noisy thrust, one compiled
+        loop (sim/noise_kernel.py) with the bits of step() and the clamp in scalar Python."""
+        if self._k >= len(self._block):
+            self._block = self.rng.standard_normal((1000, self.n))
+            self._scaled = self._block * self.b
+            self._k = 0
+        _add_clamped(self.value, self.a, self._scaled, self._k, base, top, out)
+        self._k += 1
+
+
+_warmed = False
+
+
+def _warm() -> None:
+    """Load the compiled loop once per process (from numba's cache after the first install)."""
+    global _warmed
+    if not _warmed:
+        z = np.zeros(4)
+        _add_clamped(z.copy(), 0.5, np.zeros((1, 4)), 0, z, 1.0, z.copy())
+        _warmed = True

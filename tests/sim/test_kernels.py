@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from amc.sim.autopilot import GRAVITY, Autopilot, NominalVehicle, _invert4
 from amc.sim.config import AutopilotGains, SensorConfig, ServoConfig
+from amc.sim.noise import ColouredNoise
 from amc.sim.sensors import SensorSuite
 from amc.sim.servo import _RAD_PER_COUNT, COUNTS_PER_RAD, ServoBus
 
@@ -320,3 +321,28 @@ def test_servo_bus_step_matches_python(latency, velocity, rate, q0, ticks, halve
             assert _bits(got) == _bits(want), (k, got, want)
             assert _bits(a.target) == _bits(b.target) and _bits(a.integral) == _bits(b.integral), k
     assert _RAD_PER_COUNT == 1.0 / COUNTS_PER_RAD
+
+
+# ---------------------------------------------------------------------------------------------- rotor noise
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), std=st.sampled_from([0.0, 0.3, 2.0]), corner=st.floats(0.01, 100.0),
+       top=st.floats(0.5, 20.0), ticks=st.lists(_vec(4), min_size=1, max_size=6), refill=st.booleans())
+def test_rotor_noise_add_clamped_matches_python(seed, std, corner, top, ticks, refill) -> None:
+    """ColouredNoise.add_clamped (sim/noise_kernel.py) gives step()'s values and the lab's old scalar
+    clamp of command plus noise, bit for bit, across a block refill, NaN and infinities."""
+    a = ColouredNoise(np.random.default_rng(seed), 4, std, corner, 0.002)
+    if refill:
+        a.step()
+        a._k = 999
+    b = copy.deepcopy(a)
+    with np.errstate(all="ignore"):
+        for k, base in enumerate(ticks):
+            res = []
+            for f, n in zip(base.tolist(), b.step().tolist()):    # sim/lab.py's Python form, as it was
+                v = f + n
+                v = 0.0 if v <= 0.0 else v
+                res.append(top if v > top else v)
+            out = np.empty(4)
+            a.add_clamped(base, top, out)
+            assert _bits(out) == _bits(np.array(res)), k
+            assert _bits(a.value) == _bits(b.value), k
