@@ -222,11 +222,14 @@ class Lab:
         self._ctrl_servos = _view(d.ctrl, idx.act_servos)
         self._ctrl_fingers = _view(d.ctrl, idx.act_fingers)
         self._drag_applied = d.xfrc_applied[idx.uav, 0:3]
+        self._qpos = d.qpos         # MjData.qpos and .qvel make a new view on every access: _check keeps one
+        self._qvel = d.qvel
 
     _STATIC = frozenset({"model", "idx", "cfg", "nominal", "dt"})
     """Attributes that never change after construction: a clone shares them."""
     _VIEWS = frozenset({"data", "_bad", "_gyro", "_accel", "_fingers", "_q", "_qd", "_uav_pos", "_uav_quat",
-                        "_uav_vel", "_ee_pos", "_ctrl_rotors", "_ctrl_servos", "_ctrl_fingers", "_drag_applied"})
+                        "_uav_vel", "_ee_pos", "_ctrl_rotors", "_ctrl_servos", "_ctrl_fingers", "_drag_applied",
+                        "_qpos", "_qvel"})
     """MjData and the views into it: copied with mj_copyData and re-bound."""
 
     def clone(self) -> "Lab":
@@ -377,9 +380,9 @@ class Lab:
         return self.readings
 
     def _check(self) -> None:
-        d = self.data
-        z = float(d.qpos[2])
-        if not math.isfinite(z) or not math.isfinite(float(d.qvel[0] + d.qvel[3] + d.qvel[6])):
+        z = self._qpos.item(2)
+        v = self._qvel
+        if not math.isfinite(z) or not math.isfinite(v.item(0) + v.item(3) + v.item(6)):
             self.diverged = "simulation diverged: non-finite state"
         elif self._bad[0].number or self._bad[1].number or self._bad[2].number:
             self.diverged = "simulation diverged: MuJoCo found a non-finite or huge state and reset it"
