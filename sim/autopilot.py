@@ -12,16 +12,15 @@ scalar Python's attribute look-ups did.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from amc.sim import autopilot_kernel as K
-from amc.sim.autopilot_kernel import tick as _tick
 from amc.sim.config import AutopilotGains
 
 __all__ = ["NominalVehicle", "Autopilot", "GRAVITY"]
 
-GRAVITY = K.GRAVITY
+GRAVITY = 9.81
 
 
 @dataclass(frozen=True)
@@ -70,6 +69,7 @@ class Autopilot:
         self.dt_pos = self.dt_att * self.position_divider
         rows = [[1.0] * 4, [y for _, y in nominal.rotor_xy], [-x for x, _ in nominal.rotor_xy], list(nominal.yaw_coeff)]
         self._mix = _invert4(rows)
+        _load()
         self._st = np.zeros(K.STATE)
         self._par = np.zeros(K.PARAMS)
         par = self._par
@@ -81,7 +81,6 @@ class Autopilot:
         self.trans_scale = 1.0
         self.rot_scale = 1.0
         self.reset((0.0, 0.0, 1.0), 0.0)
-        _warm()
 
     @property
     def gains(self) -> AutopilotGains:
@@ -166,17 +165,21 @@ class Autopilot:
             rates = np.array(rates, float)
         k = self._count
         self._count = k + 1
-        _tick(self._st, self._par, k % self.position_divider == 0, pos, roll, pitch, yaw, rates)
+        K.tick(self._st, self._par, k % self.position_divider == 0, pos, roll, pitch, yaw, rates)
         return self._st[K.ROTOR_CMD:]
 
 
-_warmed = False
+K: Any = None
+"""sim/autopilot_kernel.py (the compiled tick, its state's and parameters' layout) once `_load` has
+imported it: it loads numba, so the first autopilot does, not `amc`'s import."""
 
 
-def _warm() -> None:
-    """Load the compiled tick once per process (from numba's cache after the first install)."""
-    global _warmed
-    if not _warmed:
+def _load() -> None:
+    """Import the compiled tick and load it (from numba's cache after the first install)."""
+    global K
+    if K is None:
+        from amc.sim import autopilot_kernel as k
+
         z = np.zeros(3)
-        _tick(np.zeros(K.STATE), np.ones(K.PARAMS), True, z, 0.0, 0.0, 0.0, z)
-        _warmed = True
+        k.tick(np.zeros(k.STATE), np.ones(k.PARAMS), True, z, 0.0, 0.0, 0.0, z)
+        K = k

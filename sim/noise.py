@@ -4,10 +4,9 @@ process sampled exactly), with a stationary standard deviation that does not dep
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
-
-from amc.sim.noise_kernel import add_clamped as _add_clamped
 
 __all__ = ["ColouredNoise"]
 
@@ -37,7 +36,7 @@ class ColouredNoise:
         self._scaled = np.empty((0, n))
         """b times it (the same products the step would form)."""
         self._k = 0
-        _warm()
+        _load()
 
     def set_std(self, std: float) -> None:
         """Change the stationary standard deviation in flight, scaling the current values with it
@@ -68,17 +67,21 @@ class ColouredNoise:
             self._block = self.rng.standard_normal((1000, self.n))
             self._scaled = self._block * self.b
             self._k = 0
-        _add_clamped(self.value, self.a, self._scaled, self._k, base, top, out)
+        _K.add_clamped(self.value, self.a, self._scaled, self._k, base, top, out)
         self._k += 1
 
 
-_warmed = False
+_K: Any = None
+"""sim/noise_kernel.py once `_load` has imported it: it loads numba, so the first noise source does,
+not `amc`'s import."""
 
 
-def _warm() -> None:
-    """Load the compiled loop once per process (from numba's cache after the first install)."""
-    global _warmed
-    if not _warmed:
+def _load() -> None:
+    """Import the compiled loop and load it (from numba's cache after the first install)."""
+    global _K
+    if _K is None:
+        from amc.sim import noise_kernel as k
+
         z = np.zeros(4)
-        _add_clamped(z.copy(), 0.5, np.zeros((1, 4)), 0, z, 1.0, z.copy())
-        _warmed = True
+        k.add_clamped(z.copy(), 0.5, np.zeros((1, 4)), 0, z, 1.0, z.copy())
+        _K = k

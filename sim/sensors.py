@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
 from amc.sim.config import SensorConfig
-from amc.sim.sensors_kernel import DISABLED, FILTERING, LEVELLING
-from amc.sim.sensors_kernel import sample as _sample_kernel
 
 __all__ = ["Readings", "SensorSuite", "quat_to_euler"]
 
@@ -126,7 +125,7 @@ class SensorSuite:
         self.roll = 0.0
         self.pitch = 0.0
         self._initialised = False
-        _warm()
+        _load()
 
     def with_config(self, cfg: SensorConfig) -> "SensorSuite":
         """A suite with another configuration that keeps this one's generator and the attitude
@@ -160,12 +159,12 @@ class SensorSuite:
         self._k = k + 1
         block = self._block
         if not self.cfg.enabled:
-            mode, h = DISABLED, 0.0
+            mode, h = _K.DISABLED, 0.0
         elif not self._initialised:
-            mode, h = LEVELLING, math.hypot(accel.item(1), accel.item(2))
+            mode, h = _K.LEVELLING, math.hypot(accel.item(1), accel.item(2))
         else:
-            mode, h = FILTERING, math.hypot(accel.item(1) + block.item(k, 10), accel.item(2) + block.item(k, 11))
-        out, roll, pitch, yaw = _sample_kernel(pos, quat, gyro, accel, q, qd, block, k, self._par, self.roll,
+            mode, h = _K.FILTERING, math.hypot(accel.item(1) + block.item(k, 10), accel.item(2) + block.item(k, 11))
+        out, roll, pitch, yaw = _K.sample(pos, quat, gyro, accel, q, qd, block, k, self._par, self.roll,
                                                self.pitch, mode, h)
         self.roll, self.pitch = roll, pitch
         self._initialised = True
@@ -224,14 +223,18 @@ class SensorSuite:
         )
 
 
-_warmed = False
+_K: Any = None
+"""sim/sensors_kernel.py once `_load` has imported it: it loads numba, so the first sensor suite
+does, not `amc`'s import."""
 
 
-def _warm() -> None:
-    """Load the compiled sample once per process (from numba's cache after the first install)."""
-    global _warmed
-    if not _warmed:
+def _load() -> None:
+    """Import the compiled sample and load it (from numba's cache after the first install)."""
+    global _K
+    if _K is None:
+        from amc.sim import sensors_kernel as k
+
         z3, z4 = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
-        _sample_kernel(z3, z4, z3, np.array([0.0, 0.0, 9.81]), np.zeros(4), np.zeros(4), np.zeros((1, 12)), 0,
-                       np.zeros(7), 0.0, 0.0, FILTERING, 1.0)
-        _warmed = True
+        k.sample(z3, z4, z3, np.array([0.0, 0.0, 9.81]), np.zeros(4), np.zeros(4), np.zeros((1, 12)), 0,
+                 np.zeros(7), 0.0, 0.0, k.FILTERING, 1.0)
+        _K = k

@@ -8,11 +8,11 @@ limit are the MJCF's position actuators (class "servo"), so MuJoCo integrates th
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from amc.sim.config import ServoConfig
-from amc.sim.servo_kernel import step as _step
 
 __all__ = ["ServoBus", "COUNTS_PER_RAD"]
 
@@ -39,7 +39,7 @@ class ServoBus:
         self._integral = np.zeros(len(q0))
         self._max_step = cfg.profile_velocity * dt
         self._ki_dt = cfg.integral_rate * dt
-        _warm()
+        _load()
 
     @property
     def target(self) -> np.ndarray:
@@ -65,18 +65,22 @@ class ServoBus:
             q_true = np.asarray(q_true, float)
         if out is None:
             out = np.empty(len(self._target))
-        self._slot = _step(q_cmd, q_true, self._ring, self._slot, self._target, self._integral, self._max_step,
+        self._slot = _K.step(q_cmd, q_true, self._ring, self._slot, self._target, self._integral, self._max_step,
                            self._ki_dt, COUNTS_PER_RAD, _RAD_PER_COUNT, out)
         return out
 
 
-_warmed = False
+_K: Any = None
+"""sim/servo_kernel.py once `_load` has imported it: it loads numba, so the first bus does, not
+`amc`'s import."""
 
 
-def _warm() -> None:
-    """Load the compiled step once per process (from numba's cache after the first install)."""
-    global _warmed
-    if not _warmed:
+def _load() -> None:
+    """Import the compiled step and load it (from numba's cache after the first install)."""
+    global _K
+    if _K is None:
+        from amc.sim import servo_kernel as k
+
         z = np.zeros(4)
-        _step(z, z, np.zeros((1, 4)), 0, np.zeros(4), np.zeros(4), 0.1, 0.1, COUNTS_PER_RAD, _RAD_PER_COUNT, np.zeros(4))
-        _warmed = True
+        k.step(z, z, np.zeros((1, 4)), 0, np.zeros(4), np.zeros(4), 0.1, 0.1, COUNTS_PER_RAD, _RAD_PER_COUNT, np.zeros(4))
+        _K = k

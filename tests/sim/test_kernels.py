@@ -346,3 +346,15 @@ def test_rotor_noise_add_clamped_matches_python(seed, std, corner, top, ticks, r
             a.add_clamped(base, top, out)
             assert _bits(out) == _bits(np.array(res)), k
             assert _bits(a.value) == _bits(b.value), k
+
+
+def test_kernels_load_with_their_owner_not_at_import() -> None:
+    """The compiled loops (numba) load when their owners are made, not when amc's modules are imported;
+    the autopilot kernel's gravity is the autopilot's."""
+    import subprocess
+    import sys
+
+    code = ("import sys, amc.console.cli, amc.sim.lab; assert 'numba' not in sys.modules; "
+            "from amc.sim.config import LabConfig; amc.sim.lab.Lab(LabConfig()); assert 'numba' in sys.modules; "
+            "from amc.sim import autopilot, autopilot_kernel; assert autopilot_kernel.GRAVITY == autopilot.GRAVITY")
+    subprocess.run([sys.executable, "-c", code], check=True)
