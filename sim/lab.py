@@ -222,11 +222,14 @@ class Lab:
         self._ctrl_servos = _view(d.ctrl, idx.act_servos)
         self._ctrl_fingers = _view(d.ctrl, idx.act_fingers)
         self._drag_applied = d.xfrc_applied[idx.uav, 0:3]
+        self._qpos = d.qpos         # MjData.qpos and .qvel make a new view on every access: _check keeps one
+        self._qvel = d.qvel
 
     _STATIC = frozenset({"model", "idx", "cfg", "nominal", "dt"})
     """Attributes that never change after construction: a clone shares them."""
     _VIEWS = frozenset({"data", "_bad", "_gyro", "_accel", "_fingers", "_q", "_qd", "_uav_pos", "_uav_quat",
-                        "_uav_vel", "_ee_pos", "_ctrl_rotors", "_ctrl_servos", "_ctrl_fingers", "_drag_applied"})
+                        "_uav_vel", "_ee_pos", "_ctrl_rotors", "_ctrl_servos", "_ctrl_fingers", "_drag_applied",
+                        "_qpos", "_qvel"})
     """MjData and the views into it: copied with mj_copyData and re-bound."""
 
     def clone(self) -> "Lab":
@@ -340,23 +343,17 @@ class Lab:
         r = self.readings
         rl = self.realism
         if rl is None:
-            thrust = self.autopilot.tick(r.mocap_pos.tolist(), r.roll, r.pitch, r.mocap_yaw, r.gyro.tolist())
+            thrust = self.autopilot.tick(r.mocap_pos, r.roll, r.pitch, r.mocap_yaw, r.gyro)
         else:
             roll, pitch, rates = rl.autopilot_view(r.roll, r.pitch, tuple(r.gyro.tolist()))
-            thrust = self.autopilot.tick(tuple(r.mocap_pos.tolist()), roll, pitch, r.mocap_yaw, rates)
+            thrust = self.autopilot.tick(r.mocap_pos, roll, pitch, r.mocap_yaw, rates)
         cmd = self.rotor_thrust_cmd
         cmd[:] = thrust
         # noisy thrust, clamped to [0, rotor_max], straight into MjData.ctrl
         if rl is None or rl.thrust is None:
-            # element by element on the 4 rotors: the bits of np.minimum(np.maximum(cmd + noise, 0), rotor_max)
-            # without three numpy calls on 4 numbers (a NaN passes through; np.maximum gives +0 for -0)
-            top = idx.rotor_max
-            res = []
-            for f, n in zip(thrust, self.rotor_noise.step().tolist()):
-                v = f + n
-                v = 0.0 if v <= 0.0 else v
-                res.append(top if v > top else v)
-            self._ctrl_rotors[:] = res
+            # element by element on the 4 rotors, one compiled loop: the bits of
+            # np.minimum(np.maximum(cmd + noise, 0), rotor_max) (a NaN passes through; np.maximum gives +0 for -0)
+            self.rotor_noise.add_clamped(thrust, idx.rotor_max, self._ctrl_rotors)
         else:
             noisy = np.add(cmd, self.rotor_noise.step(), out=self._ctrl_rotors)
             noisy += rl.rotor_noise()
@@ -383,9 +380,9 @@ class Lab:
         return self.readings
 
     def _check(self) -> None:
-        d = self.data
-        z = float(d.qpos[2])
-        if not math.isfinite(z) or not math.isfinite(float(d.qvel[0] + d.qvel[3] + d.qvel[6])):
+        z = self._qpos.item(2)
+        v = self._qvel
+        if not math.isfinite(z) or not math.isfinite(v.item(0) + v.item(3) + v.item(6)):
             self.diverged = "simulation diverged: non-finite state"
         elif self._bad[0].number or self._bad[1].number or self._bad[2].number:
             self.diverged = "simulation diverged: MuJoCo found a non-finite or huge state and reset it"

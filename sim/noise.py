@@ -4,6 +4,7 @@ process sampled exactly), with a stationary standard deviation that does not dep
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -35,6 +36,7 @@ class ColouredNoise:
         self._scaled = np.empty((0, n))
         """b times it (the same products the step would form)."""
         self._k = 0
+        _load()
 
     def set_std(self, std: float) -> None:
         """Change the stationary standard deviation in flight, scaling the current values with it
@@ -56,3 +58,30 @@ class ColouredNoise:
         v += self._scaled[self._k]
         self._k += 1
         return v
+
+    def add_clamped(self, base: np.ndarray, top: float, out: np.ndarray) -> None:
+        """Advance one sample (as `step`, the values changed in place) and write base + values
+        clamped to [0, top] into `out` (float64 arrays of n): the rotors' noisy thrust, one compiled
+        loop (sim/noise_kernel.py) with the bits of step() and the clamp in scalar Python."""
+        if self._k >= len(self._block):
+            self._block = self.rng.standard_normal((1000, self.n))
+            self._scaled = self._block * self.b
+            self._k = 0
+        _K.add_clamped(self.value, self.a, self._scaled, self._k, base, top, out)
+        self._k += 1
+
+
+_K: Any = None
+"""sim/noise_kernel.py once `_load` has imported it: it loads numba, so the first noise source does,
+not `amc`'s import."""
+
+
+def _load() -> None:
+    """Import the compiled loop and load it (from numba's cache after the first install)."""
+    global _K
+    if _K is None:
+        from amc.sim import noise_kernel as k
+
+        z = np.zeros(4)
+        k.add_clamped(z.copy(), 0.5, np.zeros((1, 4)), 0, z, 1.0, z.copy())
+        _K = k
