@@ -29,6 +29,7 @@ Exit status: 0 success, 2 invalid input (mission, option, value), 3 run aborted 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import shutil
 import signal
@@ -36,6 +37,7 @@ import sys
 import textwrap
 import threading
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -225,10 +227,15 @@ def _fly(args: argparse.Namespace, runner: Any, record: Path | None) -> Any:
     # after the referee: the recorder's snapshots copy its watch as of the tick just flown
     recorder = (_start_recording(record, runner, task, snapshots=args.snapshots)
                 if record is not None else None)
-    progress = None if args.quiet else sim_progress(runner.mission.name, runner.mission.duration)
+    shown = None if args.quiet else sim_progress(runner.mission.name, runner.mission.duration)
     t0 = time.perf_counter()
     try:
-        result = runner.run(progress)
+        with _stops_between_ticks() as check:
+            def progress(t: float, duration: float) -> None:    # called between two ticks
+                check()
+                if shown is not None:
+                    shown(t, duration)
+            result = runner.run(progress)
     except KeyboardInterrupt as exc:    # Ctrl-C, or SIGTERM / SIGHUP (Stopped): keep what was flown
         runner.abort(_stop_reason(exc))
         result = None
@@ -903,6 +910,40 @@ def _stop_reason(exc: BaseException) -> str:
 
 def _raise_stopped(signum: int, frame: Any) -> None:
     raise Stopped(signal.Signals(signum).name)
+
+
+@contextlib.contextmanager
+def _stops_between_ticks() -> Iterator[Callable[[], None]]:
+    """While a flight runs, Ctrl-C, SIGTERM and SIGHUP are taken between two ticks instead of
+    wherever the interpreter is: raised inside the recorder's per-tick copy (its scene-frame lists
+    half renewed), an interrupt left a block the writer could not encode, and the recording
+    unfinished. Yields the check that raises what arrived (KeyboardInterrupt, or Stopped); a
+    second signal before the check raises at once (an operator who insists). A signal that was
+    ignored stays ignored; off the main thread nothing changes."""
+    pending: list[KeyboardInterrupt] = []
+
+    def take(signum: int, frame: Any) -> None:
+        exc = KeyboardInterrupt() if signum == signal.SIGINT else Stopped(signal.Signals(signum).name)
+        if pending:
+            raise exc
+        pending.append(exc)
+
+    def check() -> None:
+        if pending:
+            raise pending[0]
+
+    if threading.current_thread() is not threading.main_thread():
+        yield check
+        return
+    old = {}
+    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(s) is not signal.SIG_IGN:
+            old[s] = signal.signal(s, take)
+    try:
+        yield check
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
 
 
 def main(argv: list[str] | None = None) -> int:

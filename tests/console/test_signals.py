@@ -114,3 +114,29 @@ def test_an_interrupted_write_leaves_the_old_file_and_no_temporary(tmp_path: Pat
     with atomic_file(path) as f:
         f.write(b"new")
     assert path.read_text() == "new" and [p.name for p in tmp_path.iterdir()] == ["metrics.json"]
+
+
+def test_a_flights_stop_signals_wait_for_the_end_of_the_tick_and_a_second_one_does_not() -> None:
+    """`amc run` takes Ctrl-C, SIGTERM and SIGHUP between two ticks (cli._stops_between_ticks): one
+    raised inside the recorder's per-tick copy once left a block its writer could not encode
+    (IndexError) and the recording unfinished. The first signal waits for the check; a second one
+    before it raises at once; the handlers are restored after."""
+    from amc.console.cli import Stopped, _stops_between_ticks
+
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    for sig, kind in ((signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, Stopped), (signal.SIGHUP, Stopped)):
+        with _stops_between_ticks() as check:
+            check()                                 # nothing pending
+            os.kill(os.getpid(), sig)               # delivered here, in the main thread
+            time.sleep(0.01)                        # the interpreter runs the handler: no raise
+            with pytest.raises(kind) as got:
+                check()
+            if kind is Stopped:
+                assert got.value.signame == signal.Signals(sig).name
+        with pytest.raises(KeyboardInterrupt):
+            with _stops_between_ticks():
+                os.kill(os.getpid(), sig)
+                time.sleep(0.01)
+                os.kill(os.getpid(), sig)           # the operator insists: raised where it lands
+                time.sleep(0.01)
+    assert {s: signal.getsignal(s) for s in before} == before
