@@ -915,9 +915,9 @@ def _raise_stopped(signum: int, frame: Any) -> None:
 @contextlib.contextmanager
 def _stops_between_ticks() -> Iterator[Callable[[], None]]:
     """While a flight runs, Ctrl-C, SIGTERM and SIGHUP are taken between two ticks instead of
-    wherever the interpreter is: raised inside the recorder's per-tick copy (its scene-frame lists
-    half renewed), an interrupt left a block the writer could not encode, and the recording
-    unfinished. Yields the check that raises what arrived (KeyboardInterrupt, or Stopped); a
+    wherever the interpreter is: raised between two of the recorder's appends to its scene-frame
+    lists, an interrupt left them of unequal lengths, the writer failed on them (IndexError) and
+    the recording stayed unfinished. Yields the check that raises what arrived (KeyboardInterrupt, or Stopped); a
     second signal before the check raises at once (an operator who insists). A signal that was
     ignored stays ignored; off the main thread nothing changes."""
     pending: list[KeyboardInterrupt] = []
