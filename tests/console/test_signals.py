@@ -121,8 +121,27 @@ def test_a_flights_stop_signals_wait_for_the_end_of_the_tick_and_a_second_one_do
     raised inside the recorder's per-tick copy once left a block its writer could not encode
     (IndexError) and the recording unfinished. The first signal waits for the check; a second one
     before it raises at once; the handlers are restored after."""
-    from amc.console.cli import Stopped, _stops_between_ticks
+    from amc.console.cli import Stopped, _raise_stopped, _stops_between_ticks
 
+    sigs = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    before = {s: signal.getsignal(s) for s in sigs}
+    try:      # as `amc` sets them (pytest under nohup or CI may have them ignored)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, _raise_stopped)
+        signal.signal(signal.SIGHUP, _raise_stopped)
+        _check_stops_between_ticks(_stops_between_ticks, Stopped)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)        # an ignored signal stays ignored
+        with _stops_between_ticks() as check:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.01)
+            check()
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, handler)
+
+
+def _check_stops_between_ticks(_stops_between_ticks, Stopped) -> None:
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     for sig, kind in ((signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, Stopped), (signal.SIGHUP, Stopped)):
         with _stops_between_ticks() as check:
