@@ -49,26 +49,28 @@ class ColouredNoise:
 
     def step(self) -> np.ndarray:
         """Advance one sample and return the current values, shape (n,) (a new array)."""
+        k = self._row()                             # first: it may draw a new block
+        v = self.value = self.value * self.a       # value = a value + b w (b w formed per block)
+        v += self._scaled[k]
+        return v
+
+    def _row(self) -> int:
+        """The row of b w for this sample; draws in blocks: one generator call per 1000 samples,
+        not per tick."""
         if self._k >= len(self._block):
-            # draw in blocks: one generator call per 1000 samples, not per tick
             self._block = self.rng.standard_normal((1000, self.n))
             self._scaled = self._block * self.b
             self._k = 0
-        v = self.value = self.value * self.a       # value = a value + b w (b w formed per block)
-        v += self._scaled[self._k]
-        self._k += 1
-        return v
+        k = self._k
+        self._k = k + 1
+        return k
 
     def add_clamped(self, base: np.ndarray, top: float, out: np.ndarray) -> None:
         """Advance one sample (as `step`, the values changed in place) and write base + values
         clamped to [0, top] into `out` (float64 arrays of n): the rotors' noisy thrust, one compiled
         loop (sim/noise_kernel.py) with the bits of step() and the clamp in scalar Python."""
-        if self._k >= len(self._block):
-            self._block = self.rng.standard_normal((1000, self.n))
-            self._scaled = self._block * self.b
-            self._k = 0
-        _K.add_clamped(self.value, self.a, self._scaled, self._k, base, top, out)
-        self._k += 1
+        k = self._row()
+        _K.add_clamped(self.value, self.a, self._scaled, k, base, top, out)
 
 
 _K: Any = None

@@ -135,14 +135,19 @@ class SensorSuite:
         new._initialised = self._initialised
         return new
 
-    def _noise(self) -> list[float]:
-        """This tick's 12 noise samples (a row of the block, as floats)."""
+    def _row(self) -> int:
+        """The block's row of this tick's 12 noise samples (a new block drawn when one is used up)."""
         if self._k >= len(self._block):
             self._block = self.rng.standard_normal((1000, self._CHANNELS)) * self._scale
             self._k = 0
-        n = self._block[self._k].tolist()
-        self._k += 1
-        return n
+        k = self._k
+        self._k = k + 1
+        return k
+
+    def _noise(self) -> list[float]:
+        """This tick's 12 noise samples (a row of the block, as floats)."""
+        k = self._row()                 # first: it may draw a new block
+        return self._block[k].tolist()
 
     def sample(self, t: float, pos: np.ndarray, quat: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
                q: np.ndarray, qd: np.ndarray, gripper: float) -> Readings:
@@ -152,11 +157,7 @@ class SensorSuite:
 
         One compiled loop (sim/sensors_kernel.py) with the bits of `sample_python`; the readings'
         arrays are views of one new array. The filter's one hypot is CPython's, here."""
-        if self._k >= len(self._block):
-            self._block = self.rng.standard_normal((1000, self._CHANNELS)) * self._scale
-            self._k = 0
-        k = self._k
-        self._k = k + 1
+        k = self._row()
         block = self._block
         if not self.cfg.enabled:
             mode, h = _K.DISABLED, 0.0
