@@ -84,6 +84,10 @@ _reference_along = None
 _SIGNS = np.diag(R_DELTA_FLU).copy()
 """The diagonal of R_Delta^FLU (diagonal: the signs of the y and z flips), for `_reference_kernel`."""
 
+_READ_ONLY_ROW = np.zeros((1, 3))
+_READ_ONLY_ROW.flags.writeable = False
+"""A read-only (1, 3) array, to warm `_reference_kernel` for a fixed reference's window."""
+
 
 def _clip(x: float, lo: float, hi: float) -> float:
     """np.clip / np.minimum(np.maximum(x, lo), hi) of one float (a NaN passes through)."""
@@ -356,8 +360,11 @@ class MPCController:
         self._pending: MPCConfig | None = None
         self._apply_config(cfg)
         # load the compiled reference and pseudo-inverse loops now, not in the flight's first tick (a
-        # paced console would count numba's load, about 0.5 s, as missed ticks)
-        _reference_kernel()(np.zeros((1, 3)), np.zeros((1, 3)), np.eye(3)[None], P_DELTA_FLU, _SIGNS, np.empty((1, 3)))
+        # paced console would count numba's load, about 0.5 s, as missed ticks; on an empty cache a
+        # compile, seconds). Both kinds of reference window: a fixed reference's is read-only, which
+        # numba compiles apart (tests/console/test_warm_kernels.py)
+        for p in (np.zeros((1, 3)), _READ_ONLY_ROW):
+            _reference_kernel()(p, np.zeros((1, 3)), np.eye(3)[None], P_DELTA_FLU, _SIGNS, np.empty((1, 3)))
         pinv_kernel()
         self._q_cmd = np.zeros(4)
         self._q_nom = np.zeros(4)
