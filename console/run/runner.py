@@ -36,6 +36,34 @@ HORIZON = MAX_HORIZON
 DEGRADED_TILT_DEG = 30.0
 """A run whose UAV tilted beyond this [deg] (anywhere in it) is `degraded`, not `ok`."""
 
+
+def _row_kernel() -> Any:
+    """console/run/row_kernel.py's `write_row`, imported on first use (it loads numba, which `amc`
+    itself does not), then kept."""
+    global _write_row, _ROW_WIDTHS
+    if _write_row is None:
+        from amc.console.run.row_kernel import WIDTHS, write_row
+
+        _write_row, _ROW_WIDTHS = write_row, WIDTHS
+    return _write_row
+
+
+_write_row = None
+"""row_kernel.write_row once `_row_kernel` has loaded it."""
+_ROW_WIDTHS = None
+"""row_kernel.WIDTHS, loaded with it."""
+
+
+def _row_error(bad: int, forecast: Forecast) -> str:
+    """What `write_row`'s answer `bad` says was wrong with the tick's values."""
+    from amc.console.run.row_kernel import PIECES
+
+    if bad < len(PIECES):
+        return f"telemetry: {PIECES[bad]} has the wrong length (must be {Telemetry.SPEC[PIECES[bad]]})"
+    return (f"telemetry: the forecast ({np.shape(forecast.pos)} positions, {np.shape(forecast.rot)} rotations) "
+            f"must have (N, 3) and (N, 3, 3) rows up to step {PREDICTION_HORIZONS[-1]}")
+
+
 @dataclass
 class RunResult:
     """What a run produced."""
@@ -130,10 +158,9 @@ class Runner:
         attach = getattr(self.predictor, "attach", None)
         if attach is not None:  # analysis predictors that read the simulator (oracle): non-causal
             attach(self)
-        steps = np.diff(PREDICTION_HORIZONS)
-        # the forecast rows telemetry keeps: a strided slice (a view) when the horizons are evenly spaced
-        self._fc_rows: slice | np.ndarray = (slice(PREDICTION_HORIZONS[0] - 1, PREDICTION_HORIZONS[-1], int(steps[0]))
-                                             if len(set(steps.tolist())) == 1 else np.array(PREDICTION_HORIZONS) - 1)
+        self._fc_rows = np.array(PREDICTION_HORIZONS, np.int64) - 1
+        """The forecast rows telemetry keeps (steps 5, 10, 15, 20 ahead)."""
+        _row_kernel()     # numba's load (about 0.5 s the first time in a process) now, not in the first tick
         self.on_tick: list[Callable[["Runner"], None]] = []
         """Called after every recorded tick (recorders, live views); must be quick."""
         self.adapter = MeasurementAdapter(self.dt)
@@ -216,20 +243,19 @@ class Runner:
     def _record(self, meas: Measurement, ref: ReferenceWindow, cmd: ArmCommand, forecast: Forecast,
                 pred_us: float, ctrl_us: float) -> None:
         lab = self.lab
-        rows = self._fc_rows
-        # TelemetryRow's fields in order, as a plain tuple (building the NamedTuple by keyword costs
-        # 1.5 us a tick): t, uav_pos, uav_quat, uav_vel, uav_pos_meas, uav_rpy_meas, imu_rp, ee_pos,
-        # ee_ref, q, qd, q_meas, q_cmd, servo_target, gripper, gripper_cmd, rotor_cmd, wind, drag,
-        # forecast_pos, forecast_rot, predictor_us, controller_us
-        self.telemetry.append_values((
-            (lab.t,), lab.uav_pos, lab.uav_quat, lab.uav_vel, meas.uav_pos,
-            meas.uav_rpy, (lab.readings.roll, lab.readings.pitch),
-            lab.ee_pos if ref.tool is None else lab.tool_point(ref.tool), ref.pos[0],
-            lab.q, lab.qd, meas.q, cmd.q, lab.servo_target,
-            (lab.gripper_opening,), (cmd.gripper,), lab.rotor_thrust_cmd,
-            lab.wind.last_wind, lab.drag_force, forecast.pos[rows].ravel(),
-            forecast.rot[rows].ravel(), (pred_us,), (ctrl_us,),
-        ))
+        readings = lab.readings
+        tel = self.telemetry
+        block, i = tel.next_row()
+        # TelemetryRow's fields in order, written in place by one compiled call (row_kernel.py:
+        # 1.5 us against 6 us for the tuple and np.concatenate of `Telemetry.append_values`)
+        bad = _row_kernel()(
+            block, i, _ROW_WIDTHS, lab.t, lab.uav_pos, lab.uav_quat, lab.uav_vel, meas.uav_pos, meas.uav_rpy,
+            readings.roll, readings.pitch, lab.ee_pos if ref.tool is None else lab.tool_point(ref.tool), ref.pos[0],
+            lab.q, lab.qd, meas.q, cmd.q, lab.servo_target, lab.gripper_opening, cmd.gripper, lab.rotor_thrust_cmd,
+            lab.wind.last_wind, lab.drag_force, forecast.pos, forecast.rot, self._fc_rows, pred_us, ctrl_us)
+        if bad >= 0:
+            tel.unwrite_row()
+            raise ValueError(_row_error(bad, forecast))
 
         if meas.ee_mocap is not None:     # the paper's scoring: OptiTrack's end-effector (realism `ee_mocap`)
             p = meas.ee_mocap[:3] if ref.tool is None else meas.ee_mocap[:3] + meas.ee_mocap[3:].reshape(3, 3) @ ref.tool

@@ -100,15 +100,32 @@ class Telemetry:
     def append_values(self, values: tuple) -> None:
         """`append` with the row as a plain tuple of its values in TelemetryRow's field order (the
         runner's tick, which does not build the NamedTuple)."""
+        block, i = self.next_row()
+        r = block[i]
+        try:
+            np.concatenate(values, out=r[: self._tick_col])
+        except BaseException:
+            self.unwrite_row()
+            raise
+        r[self._tick_col] = np.nan             # until set_tick_time
+
+    def next_row(self) -> tuple[np.ndarray, int]:
+        """(block, index) of the next row, counted as recorded: the caller writes the whole row
+        now, tick_us NaN until `set_tick_time` (the runner's tick, console/run/row_kernel.py)."""
         if self.k >= self.n:
             raise IndexError(f"telemetry is full ({self.n} rows)")
         if self._fill == self.block_rows:
             self._new_block()
-        r = self._blocks[-1][self._fill]
-        np.concatenate(values, out=r[: self._tick_col])
-        r[self._tick_col] = np.nan             # until set_tick_time
+        i = self._fill
         self._fill += 1
         self.k += 1
+        return self._blocks[-1], i
+
+    def unwrite_row(self) -> None:
+        """Take back the row `next_row` just gave (its writer failed): blanked, not recorded."""
+        self._fill -= 1
+        self.k -= 1
+        self._blocks[-1][self._fill] = np.nan
 
     def set_tick_time(self, us: float) -> None:
         """Fill tick_us of the last recorded row [us]."""
