@@ -188,18 +188,18 @@ class SupervisorEvent:
         return {"t": self.t, "kind": self.kind, "reason": self.reason, "text": self.text, "values": dict(self.values)}
 
 
-def _ee_kernel() -> Any:
-    """control/supervisor_kernel.py's `ee_error`, imported on first use (it loads numba), then kept."""
-    global _ee_error
-    if _ee_error is None:
-        from amc.control.supervisor_kernel import ee_error
+def _kernel() -> Any:
+    """control/supervisor_kernel.py, imported on first use (it loads numba), then kept."""
+    global _supervisor_kernel
+    if _supervisor_kernel is None:
+        from amc.control import supervisor_kernel
 
-        _ee_error = ee_error
-    return _ee_error
+        _supervisor_kernel = supervisor_kernel
+    return _supervisor_kernel
 
 
-_ee_error = None
-"""supervisor_kernel.ee_error once `_ee_kernel` has loaded it."""
+_supervisor_kernel: Any = None
+"""control/supervisor_kernel.py once `_kernel` has loaded it."""
 
 
 class _OscillationDetector:
@@ -208,44 +208,38 @@ class _OscillationDetector:
     first-order low-pass at f_hi) of a 3-vector y, the
     exponentially averaged mean squares of y and of its rate, and from them the frequency
     sqrt(E[y'^2] / E[y^2]) / (2 pi): half of Rice's mean rate of sign changes, exactly f for a
-    sinusoid of frequency f."""
+    sinusoid of frequency f.
+
+    Its coefficients and state are the float64 array `st` (control/supervisor_kernel.py's layout),
+    which the compiled update (`osc_update`, or `fly_signals` on the flying path) changes in place;
+    tests/control/test_supervisor_kernel.py keeps the scalar Python form it replaced as the oracle."""
 
     def __init__(self, cfg: SupervisorConfig, dt: float) -> None:
         rc_lo = 1.0 / (2.0 * math.pi * cfg.osc_low_hz)
         rc_hi = 1.0 / (2.0 * math.pi * cfg.osc_high_hz)
-        self.a_hp = rc_lo / (rc_lo + dt)
-        self.a_lp = dt / (rc_hi + dt)
-        self.a_ms = 1.0 - math.exp(-dt / cfg.osc_tau)
-        self.dt = dt
-        self.reset(None)
+        k = _kernel()
+        self.st = np.zeros(k.OSC_SIZE)
+        """a_hp, a_lp, a_ms, dt, then the state (supervisor_kernel.py)."""
+        self.st[:k.OSC_STATE] = (rc_lo / (rc_lo + dt), dt / (rc_hi + dt), 1.0 - math.exp(-dt / cfg.osc_tau), dt)
+        # compile (or load) the update now, not in the flight's first tick
+        k.osc_update(self.st.copy(), 0.0, 0.0, 0.0)
 
     def reset(self, x: np.ndarray | None) -> None:
-        self._x = None if x is None else [float(v) for v in x]
-        self._hp = [0.0, 0.0, 0.0]
-        self._hp2 = [0.0, 0.0, 0.0]
-        self._y = [0.0, 0.0, 0.0]
-        self._ms = 0.0
-        self._ms_rate = 0.0
+        """Forget every input (x None), or start as if x had been the last one."""
+        st = self.st
+        st[_kernel().OSC_STATE:] = 0.0
+        if x is not None:
+            st[4] = 1.0
+            st[5:8] = [float(v) for v in x]
 
     def update(self, x: "np.ndarray | list[float]") -> tuple[float, float]:
-        """(RMS of the band-passed x [x's unit], its frequency [Hz], 0 before any energy).
+        """(RMS of the band-passed x [x's unit], its frequency [Hz], 0 before any energy)."""
+        x0, x1, x2 = x.tolist() if isinstance(x, np.ndarray) else x
+        return _supervisor_kernel.osc_update(self.st, float(x0), float(x1), float(x2))
 
-        Scalar Python, element-wise the same operations as on arrays; the mean squares summed
-        x0^2 + x1^2 + x2^2 in order, the bits numpy's dot gives on 3-vectors."""
-        xs = x.tolist() if isinstance(x, np.ndarray) else (x if isinstance(x, list) else [float(v) for v in x])
-        xp = xs if self._x is None else self._x
-        a_hp, a_lp, dt = self.a_hp, self.a_lp, self.dt
-        hp0, hp20, y0 = self._hp, self._hp2, self._y
-        # written out, not as comprehensions (each a function object and a call per tick)
-        hp = [a_hp * (hp0[0] + xs[0] - xp[0]), a_hp * (hp0[1] + xs[1] - xp[1]), a_hp * (hp0[2] + xs[2] - xp[2])]
-        hp2 = [a_hp * (hp20[0] + hp[0] - hp0[0]), a_hp * (hp20[1] + hp[1] - hp0[1]), a_hp * (hp20[2] + hp[2] - hp0[2])]
-        y = [y0[0] + a_lp * (hp2[0] - y0[0]), y0[1] + a_lp * (hp2[1] - y0[1]), y0[2] + a_lp * (hp2[2] - y0[2])]
-        r0, r1, r2 = (y[0] - y0[0]) / dt, (y[1] - y0[1]) / dt, (y[2] - y0[2]) / dt
-        self._x, self._hp, self._hp2, self._y = xs, hp, hp2, y
-        self._ms += self.a_ms * ((y[0] * y[0] + y[1] * y[1] + y[2] * y[2]) - self._ms)
-        self._ms_rate += self.a_ms * ((r0 * r0 + r1 * r1 + r2 * r2) - self._ms_rate)
-        hz = math.sqrt(self._ms_rate / self._ms) / (2.0 * math.pi) if self._ms > 0.0 else 0.0
-        return math.sqrt(self._ms), hz
+    def last_input(self) -> list[float]:
+        """The last input x (three floats; zeros before any)."""
+        return self.st[5:8].tolist()
 
 
 @dataclass(frozen=True)
@@ -305,19 +299,26 @@ class Supervisor:
         self.hover_rot = euler_to_mat(0.0, 0.0, float(hover_yaw))
         self.arm = arm
         self._arm_tool = arm
-        self._fk: tuple[ArmModel | None, np.ndarray | None, np.ndarray | None] = (None, None, None)
+        self._fk: tuple[ArmModel | None, np.ndarray | None] = (None, None)
         """`_fk_of`'s last answer."""
-        # load the compiled error loop now, not in the flight's first tick (numba: about 0.5 s)
-        _ee_kernel()(np.zeros(4), np.zeros((4, 3)), np.zeros(3), np.eye(3), np.zeros(3), P_DELTA_FLU, np.zeros(3))
         self._osc = _OscillationDetector(cfg, self.dt)
+        # load the compiled tick now, not in the flight's first one (numba: about 0.5 s), for the
+        # arrays a flight passes: float64, C-contiguous, the reference window's positions writeable
+        # or read-only (a trajectory's cached window)
+        k = _kernel()
+        ref_pos = np.zeros((3, 3))
+        for r in (ref_pos, ref_pos.view()):
+            r.flags.writeable = r is ref_pos
+            k.fly_signals(np.zeros(4), np.zeros(4), np.eye(3), np.zeros(3), r, np.zeros((k.GEOM_ROWS, 3)),
+                          self._osc.st.copy())
         self.events: list[SupervisorEvent] = []
         """Every trip and resume so far."""
         self.on_event: Callable[[SupervisorEvent], None] | None = None
         """Called with each trip and resume as it happens (on the tick's thread; must be quick)."""
         self.hold_time = 0.0
         """Time spent in the hold and the return from it [s]."""
-        self.last: SupervisorSignals | None = None
-        """The signals of the last tick watched."""
+        self._last: SupervisorSignals | tuple | None = None
+        """`last`, or the tuple of its fields (the tick's path makes no object it may not need)."""
         self.mode = "fly"
         """'fly', 'hold' or 'return' (see the class docstring)."""
         self._move: _Move | None = None
@@ -326,6 +327,14 @@ class Supervisor:
         self._resumed = False
         self._t = 0.0
         self._arm_from(0.0)
+
+    @property
+    def last(self) -> SupervisorSignals | None:
+        """The signals of the last tick watched (None before any)."""
+        s = self._last
+        if type(s) is tuple:
+            s = self._last = SupervisorSignals(*s)
+        return s
 
     @property
     def holding(self) -> bool:
@@ -343,14 +352,15 @@ class Supervisor:
         self._ee_armed = False
         self._armed_at = t
 
-    def _fk_of(self, arm: ArmModel) -> tuple[ArmModel, np.ndarray | None, np.ndarray | None]:
-        """(arm, its joint points (4, 3), its home point (3,)) for control/supervisor_kernel.py, or
-        (arm, None, None) for an arm that is not z-y-y-y (the Python path); kept for the next tick."""
+    def _fk_of(self, arm: ArmModel) -> tuple[ArmModel, np.ndarray | None]:
+        """(arm, control/supervisor_kernel.py's geometry for it: its joint points, its home point,
+        P_Delta^FLU, the hover setpoint, (7, 3)), or (arm, None) for an arm that is not z-y-y-y (the
+        Python path); kept for the next tick."""
         c = arm._fast  # type: ignore[attr-defined]
         if c.zyyy and len(c.points_t) == 4:
-            self._fk = (arm, np.array(c.points_t, float), np.array(c.t0_t, float))
+            self._fk = (arm, np.array([*c.points_t, c.t0_t, P_DELTA_FLU.tolist(), self._hover], float))
         else:
-            self._fk = (arm, None, None)
+            self._fk = (arm, None)
         return self._fk
 
     def _tool_arm(self, ref: ReferenceWindow) -> ArmModel:
@@ -367,21 +377,29 @@ class Supervisor:
         return s, np.array(e)
 
     def _signals(self, meas: Measurement, ref: ReferenceWindow) -> tuple[SupervisorSignals, list[float]]:
-        """`signals` with the error vector as three floats (the tick's path, which does not keep it)."""
-        arm = self._tool_arm(ref)
+        """`signals` with the error vector as three floats."""
+        s = self._raw(meas, ref)
+        return SupervisorSignals(*s), self._osc.last_input()
+
+    def _raw(self, meas: Measurement, ref: ReferenceWindow) -> tuple[float, float, int, float, float, float, float]:
+        """This tick's signals as the tuple of `SupervisorSignals`' fields (the tick's path); the
+        error vector is the oscillation detector's last input."""
+        arm = self.arm if ref.tool is None else self._tool_arm(ref)
+        fk = self._fk
+        if fk[0] is not arm:
+            fk = self._fk_of(arm)
+        if fk[1] is not None:     # the z-y-y-y arm: all of the below in control/supervisor_kernel.py's loop
+            return _supervisor_kernel.fly_signals(meas.q, meas.qd, meas.uav_rot, meas.uav_pos, ref.pos, fk[1],
+                                                  self._osc.st)
         rot = meas.uav_rot
         px, py, pz = meas.uav_pos.tolist()
-        fk = self._fk if self._fk[0] is arm else self._fk_of(arm)
-        if fk[1] is not None:     # the z-y-y-y arm: all of the below in control/supervisor_kernel.py's loop
-            e = list(_ee_kernel()(meas.q, fk[1], fk[2], rot, meas.uav_pos, P_DELTA_FLU, ref.pos[0]))
-        else:
-            x, y, z = arm.point_xyz(meas.q)
-            # arm_base_pose's origin + R_Delta^W p with R_Delta^W p = R (S p) (S = diag(1, -1, -1): sign
-            # flips are exact, so these are the bits of (R S) p); the sums element by element in the
-            # array form's order, P_b + R P_Delta + R S p - P_e^d
-            (a0, a1, a2), (b0, b1, b2) = (rot @ P_DELTA_FLU).tolist(), (rot @ np.array((x, -y, -z))).tolist()
-            r0, r1, r2 = ref.pos[0].tolist()
-            e = [px + a0 + b0 - r0, py + a1 + b1 - r1, pz + a2 + b2 - r2]
+        x, y, z = arm.point_xyz(meas.q)
+        # arm_base_pose's origin + R_Delta^W p with R_Delta^W p = R (S p) (S = diag(1, -1, -1): sign
+        # flips are exact, so these are the bits of (R S) p); the sums element by element in the
+        # array form's order, P_b + R P_Delta + R S p - P_e^d
+        (a0, a1, a2), (b0, b1, b2) = (rot @ P_DELTA_FLU).tolist(), (rot @ np.array((x, -y, -z))).tolist()
+        r0, r1, r2 = ref.pos[0].tolist()
+        e = [px + a0 + b0 - r0, py + a1 + b1 - r1, pz + a2 + b2 - r2]
         rate, j = -1.0, 0
         for i, v in enumerate(meas.qd.tolist()):     # the largest |rate|, the last joint of equal ones
             if abs(v) >= rate:
@@ -391,41 +409,42 @@ class Supervisor:
         dx, dy, dz = px - hx, py - hy, pz - hz
         rms, hz = self._osc.update(e)
         # |v| as sqrt(v0^2 + v1^2 + v2^2), summed in order: the bits of sqrt(v @ v)
-        return SupervisorSignals(ee_error=math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), joint_rate=rate,
-                                 joint=j + 1, tilt=tilt, distance=math.sqrt(dx * dx + dy * dy + dz * dz),
-                                 osc_rms=rms, osc_hz=hz), e
+        return (math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), rate, j + 1, tilt,
+                math.sqrt(dx * dx + dy * dy + dz * dz), rms, hz)
 
     def _persist(self, key: str, over: bool, limit: float) -> bool:
         """Count how long `over` has held [s]; True once that reaches `limit` [s]."""
         self._over[key] = self._over[key] + self.dt if over else 0.0
         return over and self._over[key] >= limit - 1e-12
 
-    def _verdict(self, s: SupervisorSignals, t: float, tracking: bool = True) -> tuple[str, str] | None:
-        """(reason, text) of the first check the signals fail, or None. `tracking`: also the
-        checks on the end-effector error (oscillation, error), which mean nothing in a return."""
+    def _verdict(self, s: tuple[float, float, int, float, float, float, float], t: float,
+                 tracking: bool = True) -> tuple[str, str] | None:
+        """(reason, text) of the first check the signals (`_raw`'s tuple) fail, or None. `tracking`:
+        also the checks on the end-effector error (oscillation, error), which mean nothing in a return."""
+        ee_error, joint_rate, joint, tilt, distance, osc_rms, osc_hz = s
         c = self.cfg
-        if s.tilt > c.tilt_max:
-            return "tilt", f"UAV tilt {s.tilt:.1f} deg > {c.tilt_max:g} deg"
-        if s.distance > c.geofence_radius:
-            return "geofence", f"UAV {s.distance:.2f} m from the hover point > {c.geofence_radius:g} m (geofence)"
-        if self._persist("joint_rate", s.joint_rate > c.joint_rate_max, c.joint_rate_time):
-            return "joint_rate", (f"joint {s.joint} rate {s.joint_rate:.2f} rad/s > {c.joint_rate_max:g} rad/s "
+        if tilt > c.tilt_max:
+            return "tilt", f"UAV tilt {tilt:.1f} deg > {c.tilt_max:g} deg"
+        if distance > c.geofence_radius:
+            return "geofence", f"UAV {distance:.2f} m from the hover point > {c.geofence_radius:g} m (geofence)"
+        if self._persist("joint_rate", joint_rate > c.joint_rate_max, c.joint_rate_time):
+            return "joint_rate", (f"joint {joint} rate {joint_rate:.2f} rad/s > {c.joint_rate_max:g} rad/s "
                                   f"for {c.joint_rate_time:g} s")
         if not tracking:
             return None
-        in_band = c.osc_low_hz <= s.osc_hz <= c.osc_high_hz
-        if self._persist("oscillation", s.osc_rms > c.osc_rms_max and in_band, c.osc_time):
-            return "oscillation", (f"end-effector error oscillates at {s.osc_hz:.1f} Hz, "
-                                   f"{s.osc_rms * 1000:.1f} mm RMS > {c.osc_rms_max * 1000:g} mm for {c.osc_time:g} s")
+        in_band = c.osc_low_hz <= osc_hz <= c.osc_high_hz
+        if self._persist("oscillation", osc_rms > c.osc_rms_max and in_band, c.osc_time):
+            return "oscillation", (f"end-effector error oscillates at {osc_hz:.1f} Hz, "
+                                   f"{osc_rms * 1000:.1f} mm RMS > {c.osc_rms_max * 1000:g} mm for {c.osc_time:g} s")
         if not self._ee_armed:
-            if s.ee_error <= c.ee_error_max:
+            if ee_error <= c.ee_error_max:
                 self._ee_armed = True
             elif t - self._armed_at > c.recover_time:
-                return "no_recovery", (f"end-effector error {s.ee_error * 1000:.0f} mm still > "
+                return "no_recovery", (f"end-effector error {ee_error * 1000:.0f} mm still > "
                                        f"{c.ee_error_max * 1000:g} mm {c.recover_time:g} s after the start or resume")
             return None
-        if self._persist("ee_error", s.ee_error > c.ee_error_max, c.ee_error_time):
-            return "ee_error", (f"end-effector error {s.ee_error * 1000:.0f} mm > {c.ee_error_max * 1000:g} mm "
+        if self._persist("ee_error", ee_error > c.ee_error_max, c.ee_error_time):
+            return "ee_error", (f"end-effector error {ee_error * 1000:.0f} mm > {c.ee_error_max * 1000:g} mm "
                                 f"for {c.ee_error_time:g} s")
         return None
 
@@ -451,15 +470,14 @@ class Supervisor:
         if self.mode == "hold":
             self.hold_time += self.dt
             return self._move.command(t)
-        s, _ = self._signals(meas, ref)
-        self.last = s
+        s = self._last = self._raw(meas, ref)
         verdict = self._verdict(s, t, tracking=self.mode == "fly")
         if verdict is None:
             if self.mode == "fly":
                 return None
             return self._returning(meas, ref, t)
         reason, text = verdict
-        self._emit(SupervisorEvent(t, "trip", reason, text, s.values()))
+        self._emit(SupervisorEvent(t, "trip", reason, text, self.last.values()))  # type: ignore[union-attr]
         gripper = ref.gripper if last is None else last.gripper
         q0 = np.clip(np.asarray(meas.q, float), self.arm.q_min, self.arm.q_max)
         self._trip_q = q0

@@ -104,7 +104,7 @@ def test_ee_error_loop_has_the_python_forms_bits(seed: int, tool: tuple[float, f
     sup = fresh()
     _, e = sup._signals(m, r)
     assert sup._fk[1] is not None                   # the compiled loop flew it
-    sup._fk = (sup._tool_arm(r), None, None)       # the Python path
+    sup._fk = (sup._tool_arm(r), None)             # the Python path
     _, e_py = sup._signals(m, r)
     assert np.array_equal(np.array(e).view(np.int64), np.array(e_py).view(np.int64))
 
