@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from amc.control.predict.base import MAX_HORIZON, PredictorContext, forecast_origin
-from amc.control.predict.features import N_FEATURES, StateFeatures, forecast_from_increments, heading_rot, pose_kernel
+from amc.control.predict.features import N_FEATURES, StateFeatures, forecast_from_increments, heading_rot
 from amc.control.predict.models import hyper_arrays, hyper_from_arrays, save_arrays
 from amc.control.types import Forecast, Measurement
 from amc.control.validate import ControlConfigError
@@ -537,14 +537,13 @@ class ESNRLSPredictor(ESNPredictor):
         """Load the compiled loops now, not in the flight's first tick (numba: about 0.55 s of CPU
         from its cache, 2-3 s more to compile after an install), which a paced console would count
         as missed ticks. They run once on copies of the arrays they write (the same array types, so
-        the same compiled code): nothing of the predictor changes."""
-        h, r, cfg = self.horizon, self.rls, self.rls_cfg
+        the same compiled code): nothing of the predictor changes. (The forecast's pose loop is warmed
+        by the features, `StateFeatures`.)"""
+        r, cfg = self.rls, self.rls_cfg
         w = [a.copy(order="K") for a in (self.reservoir.g, self.reservoir._h, self.xi, self.features.pose,
                                          self._xi_ring, self._pose_ring, self._fc_ring, r.w, r._phi)]
         _kernel().esn_rls_tick(False, cfg.combine, False, 0, 1, cfg.combine_forgetting, r.forgetting, r._scale,
                                self.reservoir.gamma, *w, self.w_fixed, self._work.copy())
-        pose_kernel()(np.zeros(3), np.eye(3), np.zeros(3), np.zeros((h, 6)), np.empty((h, 3)), np.empty((h, 3)),
-                      np.empty((h, 3, 3)))
 
     def reset(self, meas: Measurement) -> None:
         super().reset(meas)

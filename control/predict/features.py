@@ -142,6 +142,10 @@ class StateFeatures:
         features_kernel()(self._rot_c, self.ref_pos, 0.0, self._fit, self.alpha, self.dt, True, False, v3, v3.copy(),
                           v3.copy(), v4, v4.copy(), self._hist.copy(), self._est.copy(), self._filt.copy(),
                           self.pose.copy(), self.x.copy())
+        # and the forecast's pose loop, which every owner of these features calls (the array types
+        # `forecast_from_increments` passes: all C-ordered)
+        pose_kernel()(v3.copy(), np.eye(3), v3.copy(), np.zeros((1, 6)), np.empty((1, 3)), np.empty((1, 3)),
+                      np.empty((1, 3, 3)))
 
     def reset(self, meas: Measurement) -> None:
         """Take the reference pose from this measurement and clear the filters."""
@@ -179,7 +183,10 @@ def forecast_from_increments(meas: Measurement, inc: np.ndarray, heading_rot: np
     3:6])` (tested) without a BLAS call and two dozen numpy calls."""
     n = len(inc)
     pos, rot = np.empty((n, 3)), np.empty((n, 3, 3))
-    pose_kernel()(np.asarray(meas.uav_pos, float), heading_rot, np.asarray(meas.uav_rpy, float), np.asarray(inc, float),
+    # C order throughout (AR's einsum gives its increments in Fortran order): the one layout the
+    # loop was warmed for, so numba compiles no other version inside a flight
+    pose_kernel()(np.ascontiguousarray(meas.uav_pos, float), np.ascontiguousarray(heading_rot, float),
+                  np.ascontiguousarray(meas.uav_rpy, float), np.ascontiguousarray(inc, float),
                   pos, np.empty((n, 3)) if rpy_out is None else rpy_out, rot)
     return Forecast(t0=meas.t, dt=dt, pos=pos, rot=rot)
 
