@@ -52,7 +52,7 @@ if TYPE_CHECKING:
     from amc.console.run.runner import Runner
 
 __all__ = ["SnapshotFileError", "SnapshotInfo", "VERSION", "ALLOWED_MODULES", "write_snapshot", "read_snapshot",
-           "snapshot_info", "list_snapshots", "snapshot_name"]
+           "snapshot_info", "list_snapshots", "snapshot_name", "code_fingerprint"]
 
 VERSION = 1
 """The format's version; a reader refuses others."""
@@ -317,6 +317,31 @@ def _mjdata(d: mujoco.MjData, enc: _Encoder) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------------ files
+_CODE: list[str] = []
+"""`code_fingerprint`'s answer, once computed."""
+
+
+def code_fingerprint() -> str:
+    """SHA-256 (first 16 hex digits) of the installed amc code: every .py file of amc.console,
+    amc.control, amc.sim and amc.assets, by relative path and content. A snapshot is the object
+    graph of the code that wrote it (attribute names, state layouts): another version's would
+    decode into objects this code does not know how to fly, so `read_snapshot` refuses it."""
+    if not _CODE:
+        import amc.assets
+        import amc.console
+        import amc.control
+        import amc.sim
+
+        h = hashlib.sha256()
+        for pkg in (amc.assets, amc.console, amc.control, amc.sim):
+            root = Path(next(iter(pkg.__path__)))
+            for f in sorted(root.rglob("*.py")):
+                h.update(f"{pkg.__name__}/{f.relative_to(root).as_posix()}\0".encode())
+                h.update(f.read_bytes())
+        _CODE.append(h.hexdigest()[:16])
+    return _CODE[0]
+
+
 def write_snapshot(snap: Snapshot, runner: "Runner", path: Path | str, compress: bool = True) -> Path:
     """Write `snap` (taken of `runner`, whose live objects it names rather than copies) to `path`
     (an .npz, written whole or not at all). Raises SnapshotFileError for state it cannot store."""
@@ -328,7 +353,7 @@ def write_snapshot(snap: Snapshot, runner: "Runner", path: Path | str, compress:
             "model": enc.encode(snap.model, (("r", "model"),))}
     from amc.console.mission.schema import mission_to_toml
 
-    header = {"format": FORMAT, "version": VERSION, "k": int(snap.k), "t": float(snap.t),
+    header = {"format": FORMAT, "version": VERSION, "code": code_fingerprint(), "k": int(snap.k), "t": float(snap.t),
               "mission": mission_to_toml(snap.state["_mission"]), "controller": snap.state["controller_name"],
               "predictor": snap.state["predictor_name"], "root": root}
     graph = np.frombuffer(json.dumps(header, allow_nan=False).encode(), dtype=np.uint8)
@@ -673,6 +698,11 @@ def read_snapshot(path: Path | str, template: "Runner", extras: dict[str, Any] |
     extras, rewind=False)` after `template.telemetry.start_at(snap.k)`. Raises SnapshotFileError."""
     path = Path(path)
     header, z = _open(path)
+    if header.get("code") != code_fingerprint():
+        z.close()
+        raise SnapshotFileError(f"snapshot {str(path)!r}: written by another version of amc (code "
+                                f"{header.get('code', 'unrecorded')}, this console's {code_fingerprint()}); its "
+                                "recording replays, but only the version that wrote it can fly on from it")
     try:
         dec = _Decoder(path, z, template)
         dec.extras = dict(extras or {})

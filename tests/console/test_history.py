@@ -315,7 +315,7 @@ def test_a_snapshot_file_is_refused_when_it_does_not_fit(tmp_path) -> None:
     """A snapshot file names what it shares with the run it was taken of; read into a run with
     another controller it is refused with a message saying so, and a file of another format or a
     version this console does not read is refused by name (nothing in it is unpickled)."""
-    from amc.console.run.snapshot_file import SnapshotFileError, read_snapshot, write_snapshot
+    from amc.console.run.snapshot_file import SnapshotFileError, code_fingerprint, read_snapshot, write_snapshot
 
     r = _runner("setpoint", [])
     _fly(r, None, 20)
@@ -332,6 +332,16 @@ def test_a_snapshot_file_is_refused_when_it_does_not_fit(tmp_path) -> None:
     with pytest.raises(SnapshotFileError, match="version 99"):
         read_snapshot(tmp_path / "v99.npz", _runner("setpoint", []))
     doc["version"] = 1
+    for code in ("0123456789abcdef", None):     # another version of the code, or a file from before it was recorded
+        if code is None:
+            del doc["code"]
+        else:
+            doc["code"] = code
+        z["graph"] = np.frombuffer(json.dumps(doc).encode(), dtype=np.uint8)
+        np.savez(tmp_path / "old.npz", **z)
+        with pytest.raises(SnapshotFileError, match="another version of amc .*replays, but"):
+            read_snapshot(tmp_path / "old.npz", _runner("setpoint", []))
+    doc["code"] = code_fingerprint()
     doc["root"]["state"]["v"][0][1] = {"$": "obj", "cls": ["os", "system"], "a": {}}
     z["graph"] = np.frombuffer(json.dumps(doc).encode(), dtype=np.uint8)
     np.savez(tmp_path / "evil.npz", **z)
