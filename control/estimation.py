@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 
-from amc.control.frames import quat_to_mat
 from amc.control.types import Measurement
 
 __all__ = ["MeasurementAdapter"]
@@ -24,26 +23,38 @@ class MeasurementAdapter:
     def __init__(self, dt: float, corner_hz: float = 25.0) -> None:
         self.dt = dt
         self.alpha = 1.0 - math.exp(-2.0 * math.pi * corner_hz * dt)
-        self._prev: list[float] | None = None
-        self._vel = [0.0, 0.0, 0.0]
+        self._state = np.zeros(7)
+        """The velocity filter: the last position [m], the filtered velocity [m/s], 1.0 once a
+        position has been seen (control/estimation_kernel.py `measure`)."""
+        # load the compiled tick now, not in the flight's first tick (numba), on scratch state
+        _measure_kernel()(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(7), 0.002, 0.5, 0.0,
+                          np.empty(3), np.empty((3, 3)), np.empty(3))
 
     def __call__(self, r: Any) -> Measurement:
         """One tick's measurement from the raw readings `r` (amc.sim.sensors.Readings: mocap_pos [m],
-        mocap_quat (w, x, y, z), mocap_yaw [rad], gyro [rad/s], q [rad], qd [rad/s], gripper [m])."""
+        mocap_quat (w, x, y, z), mocap_yaw [rad], gyro [rad/s], q [rad], qd [rad/s], gripper [m]).
+
+        control/estimation_kernel.py's `measure`: vel += alpha ((p - prev) / dt - vel) element by
+        element, the rotation matrix with control/frames.py `quat_to_mat`'s bits, roll and pitch from
+        it (yaw is the reading's, of the same quaternion), written into three new arrays (the
+        measurement owns them: runner, recorders and the sequencer keep measurements)."""
         p = r.mocap_pos
-        pl = p.tolist()
-        if self._prev is not None:
-            # vel += alpha ((p - prev) / dt - vel), element by element (the array form's bits)
-            dt, al, prev, vel = self.dt, self.alpha, self._prev, self._vel
-            self._vel = [vel[0] + ((pl[0] - prev[0]) / dt - vel[0]) * al, vel[1] + ((pl[1] - prev[1]) / dt - vel[1]) * al,
-                         vel[2] + ((pl[2] - prev[2]) / dt - vel[2]) * al]
-        self._prev = pl
-        rot = quat_to_mat(r.mocap_quat)
-        # roll and pitch from the matrix; yaw is the reading's (the same quaternion)
-        r20, r21, r22 = rot[2].tolist()
-        pitch = math.asin(max(-1.0, min(1.0, -r20)))
-        roll = math.atan2(r21, r22)
-        return Measurement(
-            t=r.t, uav_pos=p, uav_vel=np.array(self._vel), uav_rot=rot, uav_rpy=np.array((roll, pitch, r.mocap_yaw)),
-            uav_omega=r.gyro, q=r.q, qd=r.qd, gripper=r.gripper,
-        )
+        vel, rot, rpy = _empty(3), _empty((3, 3)), _empty(3)
+        _measure_kernel()(p, r.mocap_quat, self._state, self.dt, self.alpha, r.mocap_yaw, vel, rot, rpy)
+        return Measurement(r.t, p, vel, rot, rpy, r.gyro, r.q, r.qd, r.gripper)
+
+
+_empty = np.empty
+
+_measure: Any = None
+"""estimation_kernel.measure once `_measure_kernel` has loaded it."""
+
+
+def _measure_kernel() -> Any:
+    """control/estimation_kernel.py's `measure`, imported on first use (it loads numba), then kept."""
+    global _measure
+    if _measure is None:
+        from amc.control.estimation_kernel import measure
+
+        _measure = measure
+    return _measure
