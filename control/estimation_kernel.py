@@ -1,5 +1,6 @@
-"""The measurement adapter's tick (control/estimation.py `MeasurementAdapter.__call__`) as one
-compiled loop (numba).
+"""The measurement adapter's tick (control/estimation.py `MeasurementAdapter.__call__`) and the
+'none' predictor's held forecast (control/predict/base.py `HoldPose.forecast`) as compiled loops
+(numba).
 
 In Python the tick is the velocity filter in scalar code, control/frames.py `quat_to_mat` (nine
 scalar expressions, then a numpy array), two `tolist`s, libm's asin, CPython's atan2 and two more
@@ -13,8 +14,12 @@ and infinite quaternions give the Python form's bits too, but for the sign and p
 made from two NaNs, which depend on the compiler's operand order (tested against the Python form,
 tests/control/test_scalar_forms.py).
 
+The held forecast was two `repeat`s (about 1.4 us); `hold_poses` copies the pose into the two new
+arrays the caller allocates (the forecast owns them: consumers keep forecasts).
+
 Compiled once per install and CPU and cached on disk as the predictors' loops (control/predict/
-jit.py); loaded, and run once on dummy arrays, when an adapter is made, not by `amc` itself.
+jit.py); loaded, and run once on dummy arrays, when an adapter or a HoldPose is made, not by `amc`
+itself.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ import numpy as np
 
 from amc.control.predict.jit import compiled
 
-__all__ = ["measure", "py_atan2"]
+__all__ = ["measure", "py_atan2", "hold_poses"]
 
 
 @compiled
@@ -85,3 +90,18 @@ def measure(pos: np.ndarray, quat: np.ndarray, state: np.ndarray, dt: float, alp
     rpy[0] = py_atan2(r21, r22)
     rpy[1] = math.asin(c)
     rpy[2] = yaw
+
+
+@compiled
+def hold_poses(pos: np.ndarray, rot: np.ndarray, fpos: np.ndarray, frot: np.ndarray) -> bool:
+    """pos (3,) into every row of fpos (n, 3), rot (3, 3) into every matrix of frot (n, 3, 3) (of
+    their dtypes: copies). False, and nothing written, if a shape is not that."""
+    if pos.shape[0] != 3 or rot.shape[0] != 3 or rot.shape[1] != 3 or fpos.shape[1] != 3 \
+            or frot.shape[0] != fpos.shape[0] or frot.shape[1] != 3 or frot.shape[2] != 3:
+        return False
+    for k in range(fpos.shape[0]):
+        for i in range(3):
+            fpos[k, i] = pos[i]
+            for j in range(3):
+                frot[k, i, j] = rot[i, j]
+    return True

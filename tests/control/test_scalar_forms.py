@@ -1,7 +1,7 @@
 """The tick's scalar forms of small numpy operations give numpy's bits, NaN and signed zeros included
 (control/mpc/controller.py's _peak and _clip, control/types.py's quick_init), and the compiled
-measurement adapter (control/estimation_kernel.py) the Python form's it replaced (kept here as
-the oracle)."""
+measurement adapter and held forecast (control/estimation_kernel.py) the Python forms' they
+replaced (kept here as the oracles)."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from amc.control.estimation import MeasurementAdapter
 from amc.control.estimation_kernel import py_atan2
 from amc.control.frames import euler_to_quat, quat_to_mat
 from amc.control.mpc.controller import _clip, _peak
+from amc.control.predict.base import MAX_HORIZON, HoldConfig, HoldPose, PredictorContext
 from amc.control.types import ArmCommand, Forecast, Measurement, quick_init
 
 _floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
@@ -95,6 +96,11 @@ class _AdapterPython:
             t=r.t, uav_pos=p, uav_vel=np.array(self._vel), uav_rot=rot, uav_rpy=np.array((roll, pitch, r.mocap_yaw)),
             uav_omega=r.gyro, q=r.q, qd=r.qd, gripper=r.gripper,
         )
+
+
+def _hold_forecast_python(m: Measurement, dt: float, n: int) -> Forecast:
+    """control/predict/base.py's HoldPose.forecast before its compiled copy: the oracle."""
+    return Forecast(t0=m.t, dt=dt, pos=m.uav_pos[None].repeat(n, axis=0), rot=m.uav_rot[None].repeat(n, axis=0))
 
 
 def _bits(a) -> np.ndarray:
@@ -191,25 +197,65 @@ def test_each_measurement_owns_new_arrays_of_the_old_types():
     assert not any(np.shares_memory(a, b) for i, a in enumerate(arrays) for b in arrays[i + 1:])
 
 
+_meas_arrays = st.tuples(st.lists(_any, min_size=3, max_size=3), st.lists(_any, min_size=9, max_size=9))
+
+
+@settings(deadline=None)      # float32's first example compiles its copy
+@given(_meas_arrays, st.integers(0, MAX_HORIZON), st.sampled_from([np.float64, np.float32]))
+def test_the_held_forecast_is_the_old_one(arrays, n, dtype):
+    """HoldPose.forecast's compiled copy gives the two repeats' bits, shapes and dtypes, into new
+    arrays that later forecasts do not touch."""
+    with np.errstate(over="ignore"):       # float32: large doubles become infinities
+        pos, rot = np.array(arrays[0], dtype), np.array(arrays[1], dtype).reshape(3, 3)
+    m = Measurement(0.25, pos, np.zeros(3), rot, np.zeros(3), np.zeros(3), np.zeros(4), np.zeros(4), 0.02)
+    hp = HoldPose(HoldConfig(), PredictorContext(dt=0.002))
+    hp.update(m)
+    a, b = hp.forecast(n), _hold_forecast_python(m, 0.002, n)
+    assert (a.t0, a.dt) == (b.t0, b.dt)
+    for x, y in ((a.pos, b.pos), (a.rot, b.rot)):
+        assert x.shape == y.shape and x.dtype == y.dtype
+        assert x.flags.c_contiguous and x.flags.writeable and x.flags.owndata
+        np.testing.assert_array_equal(x.view(np.uint8), y.view(np.uint8))
+        assert not np.shares_memory(x, pos) and not np.shares_memory(x, rot)
+    kept = a.pos.copy(), a.rot.copy()
+    hp.update(Measurement(0.5, pos + 1, np.zeros(3), rot + 1, np.zeros(3), np.zeros(3), np.zeros(4), np.zeros(4), 0.02))
+    c = hp.forecast(n)
+    np.testing.assert_array_equal(a.pos.view(np.uint8), kept[0].view(np.uint8))
+    np.testing.assert_array_equal(a.rot.view(np.uint8), kept[1].view(np.uint8))
+    assert not np.shares_memory(c.pos, a.pos) and not np.shares_memory(c.rot, a.rot)
+
+
+def test_the_held_forecast_of_other_shapes_is_the_repeats():
+    """Shapes other than (3,) and (3, 3) are left to the repeats, as before."""
+    hp = HoldPose(HoldConfig(), PredictorContext(dt=0.002))
+    for pos, rot in ((np.arange(4.0), np.eye(3)), (np.arange(3.0), np.arange(6.0).reshape(2, 3)),
+                     (np.arange(3.0), np.arange(12.0).reshape(3, 4))):
+        m = Measurement(0.0, pos, np.zeros(3), rot, np.zeros(3), np.zeros(3), np.zeros(4), np.zeros(4), 0.02)
+        hp.update(m)
+        a, b = hp.forecast(5), _hold_forecast_python(m, 0.002, 5)
+        assert a.pos.shape == b.pos.shape and a.rot.shape == b.rot.shape
+        assert np.array_equal(a.pos, b.pos) and np.array_equal(a.rot, b.rot)
+
+
 _WARM_CHECK = """
 from amc.console.mission.schema import load_mission, resolve_mission
 from amc.console.run.runner import Runner
 from amc.control import estimation_kernel as k
 for name, extra in (("hold", []), ("setpoint", []), ("setpoint", ['lab.realism="paper"'])):
     r = Runner(load_mission(resolve_mission(name), ["duration=0.1", "metrics.start=0", 'predictor.name="none"'] + extra))
-    made = k.measure.signatures[:]
-    assert len(made) == 1, made
+    made = k.measure.signatures[:], k.hold_poses.signatures[:]
+    assert len(made[0]) == 1 and len(made[1]) == 1, made
     while r.tick():
         pass
     assert r.telemetry.k == 50, r.telemetry.k
-    assert k.measure.signatures == made, (made, k.measure.signatures)
+    assert (k.measure.signatures, k.hold_poses.signatures) == made, (made, k.measure.signatures, k.hold_poses.signatures)
 print("ok")
 """
 
 
 def test_the_kernels_are_warmed_by_their_owners():
-    """Building the adapter compiles (or loads) its loop for exactly the flight's types: in a fresh
-    interpreter, one signature after a runner is made, none added by its
+    """Building the adapter and HoldPose compiles (or loads) their loops for exactly the flight's
+    types: in a fresh interpreter, one signature each after a runner is made, none added by its
     ticks (the hold mission, setpoint's MPC flight, and that under the paper's realism profile, whose
     motion capture arrives through the mocap link)."""
     out = subprocess.run([sys.executable, "-c", _WARM_CHECK], capture_output=True, text=True, timeout=240)
