@@ -70,9 +70,11 @@ class Autopilot:
         rows = [[1.0] * 4, [y for _, y in nominal.rotor_xy], [-x for x, _ in nominal.rotor_xy], list(nominal.yaw_coeff)]
         self._mix = _invert4(rows)
         _load()
-        self._st = np.zeros(K.STATE)
-        self._par = np.zeros(K.PARAMS)
-        par = self._par
+        self.state = np.zeros(K.STATE)
+        """The loops' state, sim/autopilot_kernel.py's layout (the compiled tick steps it in place)."""
+        self.params = np.zeros(K.PARAMS)
+        """The loops' parameters, sim/autopilot_kernel.py's layout."""
+        par = self.params
         par[K.DT_ATT], par[K.DT_POS] = self.dt_att, self.dt_pos
         par[K.INERTIA: K.INERTIA + 3] = nominal.inertia
         par[K.MASS], par[K.FMAX] = nominal.mass, nominal.max_thrust
@@ -89,61 +91,62 @@ class Autopilot:
     @gains.setter
     def gains(self, gains: AutopilotGains) -> None:
         self._gains = gains
-        self._par[K.GAINS: K.GAINS + 12] = (gains.kp_xy, gains.kd_xy, gains.ki_xy, gains.kp_z, gains.kd_z, gains.ki_z,
+        self.params[K.GAINS: K.GAINS + 12] = (gains.kp_xy, gains.kd_xy, gains.ki_xy, gains.kp_z, gains.kd_z, gains.ki_z,
                                             gains.kp_att, gains.kd_att, gains.ki_att, gains.kp_yaw, gains.kd_yaw,
                                             gains.ki_yaw)
-        self._par[K.MAX_TILT] = gains.max_tilt
+        self.params[K.MAX_TILT] = gains.max_tilt
 
     @property
     def trans_scale(self) -> float:
-        return float(self._par[K.TS])
+        return float(self.params[K.TS])
 
     @trans_scale.setter
     def trans_scale(self, v: float) -> None:
-        self._par[K.TS] = v
+        self.params[K.TS] = v
 
     @property
     def rot_scale(self) -> float:
-        return float(self._par[K.RS])
+        return float(self.params[K.RS])
 
     @rot_scale.setter
     def rot_scale(self, v: float) -> None:
-        self._par[K.RS] = v
+        self.params[K.RS] = v
 
     @property
     def setpoint(self) -> tuple[float, float, float]:
         """Hover setpoint [m]."""
-        return tuple(self._par[K.SETPOINT: K.SETPOINT + 3].tolist())
+        return tuple(self.params[K.SETPOINT: K.SETPOINT + 3].tolist())
 
     @property
     def yaw_sp(self) -> float:
         """Yaw setpoint [rad]."""
-        return float(self._par[K.YAW_SP])
+        return float(self.params[K.YAW_SP])
 
     @property
     def thrust(self) -> float:
         """Collective thrust of the last tick [N]."""
-        return float(self._st[K.THRUST])
+        return float(self.state[K.THRUST])
 
     @property
     def roll_sp(self) -> float:
-        return float(self._st[K.ROLL_SP])
+        return float(self.state[K.ROLL_SP])
 
     @property
     def pitch_sp(self) -> float:
-        return float(self._st[K.PITCH_SP])
+        return float(self.state[K.PITCH_SP])
 
     @property
     def rotor_cmd(self) -> list[float]:
         """The last tick's four rotor thrust commands [N] (fr, fl, rl, rr)."""
-        return self._st[K.ROTOR_CMD:].tolist()
+        return self.state[K.ROTOR_CMD:].tolist()
 
     def reset(self, setpoint: tuple[float, float, float], yaw: float) -> None:
         """Clear the integrators and set the hover setpoint [m] and yaw [rad]."""
-        self._par[K.SETPOINT: K.SETPOINT + 3] = tuple(float(v) for v in setpoint)
-        self._par[K.YAW_SP] = float(yaw)
-        self._count = 0
-        st = self._st
+        self.params[K.SETPOINT: K.SETPOINT + 3] = tuple(float(v) for v in setpoint)
+        self.params[K.YAW_SP] = float(yaw)
+        self.count = 0
+        """Ticks since the reset (the position loop runs on every `position_divider`-th from the first)."""
+        st = self.state
         st[:] = 0.0                      # no previous position, velocity and integrators zero, level setpoints
         thrust = self.nominal.mass * GRAVITY
         st[K.THRUST] = thrust
@@ -163,10 +166,10 @@ class Autopilot:
             pos = np.array(pos, float)
         if type(rates) is not np.ndarray:
             rates = np.array(rates, float)
-        k = self._count
-        self._count = k + 1
-        K.tick(self._st, self._par, k % self.position_divider == 0, pos, roll, pitch, yaw, rates)
-        return self._st[K.ROTOR_CMD:]
+        k = self.count
+        self.count = k + 1
+        K.tick(self.state, self.params, k % self.position_divider == 0, pos, roll, pitch, yaw, rates)
+        return self.state[K.ROTOR_CMD:]
 
 
 K: Any = None

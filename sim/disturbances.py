@@ -95,6 +95,9 @@ class WindField:
         self.k_xy = 0.5 * cfg.air_density * cfg.drag_area_xy
         self.k_z = 0.5 * cfg.air_density * cfg.drag_area_z
         self.last_wind = np.zeros(3)
+        self._still = self.steady.copy()
+        self._still.flags.writeable = False
+        """The wind without fans (the steady wind), read-only: `wind_now`'s `last_wind` every tick."""
 
     def wind_at(self, p: np.ndarray) -> np.ndarray:
         """Wind velocity [m/s] at world point p (advances the gusts one sample)."""
@@ -104,8 +107,18 @@ class WindField:
         self.last_wind = w
         return w
 
+    def wind_now(self, p: np.ndarray) -> np.ndarray:
+        """`wind_at(p)` for the lab's own use (read it, do not keep it): with no fan, `steady` itself
+        and `last_wind` a read-only copy of it, the same every tick, not a new copy each time."""
+        if not self.fans:
+            self.last_wind = self._still
+            return self.steady
+        return self.wind_at(p)
+
     def drag(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Aerodynamic drag force [N] on the airframe at position p [m] moving at v [m/s] (world)."""
+        """Aerodynamic drag force [N] on the airframe at position p [m] moving at v [m/s] (world).
+        (The ideal lab's tick computes it in sim/lab_kernel.py `drag`, the same operations, after
+        `wind_now`.)"""
         (wx, wy, wz), (vx, vy, vz) = self.wind_at(p).tolist(), np.asarray(v, float).tolist()
         hx, hy, vz = wx - vx, wy - vy, wz - vz      # the relative airflow, element by element
         h = math.hypot(hx, hy)

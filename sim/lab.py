@@ -13,6 +13,7 @@ import copy
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -24,7 +25,7 @@ from amc.sim.disturbances import GainSchedule, WindField
 from amc.sim.noise import ColouredNoise
 from amc.sim.realism import Realism
 from amc.sim.sensors import Readings, SensorSuite
-from amc.sim.servo import ServoBus
+from amc.sim.servo import COUNTS_PER_RAD, ServoBus
 
 __all__ = ["Lab", "ModelIndex", "JOINTS", "ROTORS"]
 
@@ -198,10 +199,30 @@ class Lab:
         self.servos = ServoBus(cfg.servo if self.realism is None else self.realism.servo_config(cfg.servo),
                                np.array(cfg.q0, float), self.dt)
         self.rotor_thrust_cmd = np.full(4, hover_each)
-        self.drag_force = np.zeros(3)
         self.diverged: str | None = None
         self._bind_views()
+        self._set_kernel_constants()
         self.readings = self._measure()
+
+    def _set_kernel_constants(self) -> None:
+        """The ideal lab's compiled tick (sim/lab_kernel.py): MjData addresses and the constants of
+        its parts, as they are after `reset`."""
+        K, idx = _lab_kernel(), self.idx
+        lay = np.zeros(K.LAY, np.int64)
+        lay[K.ROT], lay[K.SRV], lay[K.FIN] = idx.act_rotors[0], idx.act_servos[0], idx.act_fingers[0]
+        _view(self.data.ctrl, idx.act_rotors), _view(self.data.ctrl, idx.act_servos)       # consecutive ids
+        _view(self.data.ctrl, idx.act_fingers), _view(self.data.qpos, idx.qpos_fingers)
+        lay[K.QARM], lay[K.DARM], lay[K.QFIN] = idx.qpos_arm.start, idx.dof_arm.start, idx.qpos_fingers[0]
+        lay[K.UAV], lay[K.GYRO], lay[K.ACCEL], lay[K.NQ] = idx.uav, idx.gyro_adr, idx.accel_adr, len(JOINTS)
+        w = mujoco.mjtWarning
+        lay[K.BADQPOS], lay[K.BADQVEL], lay[K.BADQACC] = w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC
+        par = np.zeros(K.PAR)
+        par[K.ROTOR_MAX], par[K.NOISE_A] = idx.rotor_max, self.rotor_noise.a
+        par[K.MAX_STEP], par[K.KI_DT] = self.servos.max_step, self.servos.ki_dt
+        par[K.COUNTS], par[K.RAD_PER_COUNT] = COUNTS_PER_RAD, 1.0 / COUNTS_PER_RAD     # sim/servo.py's
+        par[K.K_XY], par[K.K_Z] = self.wind.k_xy, self.wind.k_z
+        self._lay, self._par = lay, par
+        self._out_len = 13 + 2 * len(JOINTS)
 
     def _bind_views(self) -> None:
         """Views into this lab's MjData that the tick reads (re-made for a clone's own MjData)."""
@@ -222,14 +243,19 @@ class Lab:
         self._ctrl_servos = _view(d.ctrl, idx.act_servos)
         self._ctrl_fingers = _view(d.ctrl, idx.act_fingers)
         self._drag_applied = d.xfrc_applied[idx.uav, 0:3]
-        self._qpos = d.qpos         # MjData.qpos and .qvel make a new view on every access: _check keeps one
+        self._qpos = d.qpos         # MjData's fields make a new view on every access: the tick keeps one each
         self._qvel = d.qvel
+        self._ctrl = d.ctrl
+        self._xpos = d.xpos
+        self._xquat = d.xquat
+        self._sensordata = d.sensordata
+        self._warnings = d.warning.number   # MjData.warning's counts, a strided view (int32)
 
     _STATIC = frozenset({"model", "idx", "cfg", "nominal", "dt"})
     """Attributes that never change after construction: a clone shares them."""
     _VIEWS = frozenset({"data", "_bad", "_gyro", "_accel", "_fingers", "_q", "_qd", "_uav_pos", "_uav_quat",
                         "_uav_vel", "_ee_pos", "_ctrl_rotors", "_ctrl_servos", "_ctrl_fingers", "_drag_applied",
-                        "_qpos", "_qvel"})
+                        "_qpos", "_qvel", "_ctrl", "_xpos", "_xquat", "_sensordata", "_warnings"})
     """MjData and the views into it: copied with mj_copyData and re-bound."""
 
     def clone(self) -> "Lab":
@@ -276,6 +302,11 @@ class Lab:
         tool frame (the end-effector site's frame: x along the tool axis), e.g. a held pen's tip."""
         i = self.idx.ee_site
         return self.data.site_xpos[i] + self.data.site_xmat[i].reshape(3, 3) @ np.asarray(offset, float)
+
+    @property
+    def drag_force(self) -> np.ndarray:
+        """The airframe drag applied over the last tick, world frame [N], shape (3,) (a new array)."""
+        return self._drag_applied.copy()
 
     @property
     def q(self) -> np.ndarray:
@@ -343,14 +374,13 @@ class Lab:
         r = self.readings
         rl = self.realism
         if rl is None:
-            thrust = self.autopilot.tick(r.mocap_pos, r.roll, r.pitch, r.mocap_yaw, r.gyro)
-        else:
-            roll, pitch, rates = rl.autopilot_view(r.roll, r.pitch, tuple(r.gyro.tolist()))
-            thrust = self.autopilot.tick(r.mocap_pos, roll, pitch, r.mocap_yaw, rates)
+            return self._step_ideal(r, q_cmd, gripper_cmd)
+        roll, pitch, rates = rl.autopilot_view(r.roll, r.pitch, tuple(r.gyro.tolist()))
+        thrust = self.autopilot.tick(r.mocap_pos, roll, pitch, r.mocap_yaw, rates)
         cmd = self.rotor_thrust_cmd
         cmd[:] = thrust
         # noisy thrust, clamped to [0, rotor_max], straight into MjData.ctrl
-        if rl is None or rl.thrust is None:
+        if rl.thrust is None:
             # element by element on the 4 rotors, one compiled loop: the bits of
             # np.minimum(np.maximum(cmd + noise, 0), rotor_max) (a NaN passes through; np.maximum gives +0 for -0)
             self.rotor_noise.add_clamped(thrust, idx.rotor_max, self._ctrl_rotors)
@@ -358,26 +388,57 @@ class Lab:
             noisy = np.add(cmd, self.rotor_noise.step(), out=self._ctrl_rotors)
             noisy += rl.rotor_noise()
             np.minimum(np.maximum(noisy, 0.0, out=noisy), idx.rotor_max, out=noisy)
-        if rl is not None and rl.rotors is not None:
+        if rl.rotors is not None:
             rl.rotors.step(self._ctrl_rotors)       # the thrust the rotors give over this tick (in place)
-        if rl is None or rl.gearing is None:
+        if rl.gearing is None:
             self.servos.step(q_cmd, self._q, out=self._ctrl_servos)
         else:
             self.servos.step(rl.gearing.command(q_cmd), self._q, out=self._ctrl_servos)
             rl.gearing.actuate(self._ctrl_servos, self._q, self._qd)
-        if rl is not None:
-            rl.after_rotors(self._ctrl_rotors)
+        rl.after_rotors(self._ctrl_rotors)
         half = 0.5 * min(max(float(gripper_cmd), 0.0), 0.05)
         self._ctrl_fingers[:] = half
         # aerodynamic drag of the airframe from the local wind
-        self.drag_force = self.wind.drag(self._uav_pos, self._uav_vel)
-        self._drag_applied[:] = self.drag_force
+        self._drag_applied[:] = self.wind.drag(self._uav_pos, self._uav_vel)
         mujoco.mj_step(self.model, d, self.cfg.substeps)
         self.ticks += 1
         self.t = self.ticks * self.dt
         self._check()
         self.readings = self._measure()
         return self.readings
+
+    def _step_ideal(self, r: Readings, q_cmd: np.ndarray, gripper_cmd: float) -> Readings:
+        """`step` of the ideal lab (no realism profile): one compiled loop before the physics and
+        one after (sim/lab_kernel.py), on the state of the autopilot, the rotor noise, the servo bus
+        and the sensors, with the bits of their own methods (`Autopilot.tick`,
+        `ColouredNoise.add_clamped`, `ServoBus.step`, `WindField.drag`, `_check`,
+        `SensorSuite.sample`; tests/sim/test_kernels.py flies both)."""
+        K = _LK
+        ap, noise, bus, s = self.autopilot, self.rotor_noise, self.servos, self.sensors
+        k = ap.count
+        ap.count = k + 1
+        row = noise.next_row()              # first: it may draw a new block
+        if type(q_cmd) is not np.ndarray or q_cmd.dtype != np.float64:      # as ServoBus.step
+            q_cmd = np.array([float(v) for v in q_cmd])
+        bus.slot = K.actuate(ap.state, ap.params, k % ap.position_divider == 0, r.mocap_pos, r.roll, r.pitch,
+                             r.mocap_yaw, r.gyro, self.rotor_thrust_cmd, noise.value, noise.scaled, row, q_cmd,
+                             bus.state, bus.slot, float(gripper_cmd), self.wind.wind_now(self._uav_pos), self._ctrl,
+                             self._qpos, self._qvel, self._drag_applied, self._par, self._lay)
+        mujoco.mj_step(self.model, self.data, self.cfg.substeps)
+        self.ticks += 1
+        t = self.t = self.ticks * self.dt
+        row = s.next_row()
+        out = np.empty(self._out_len)       # the readings' arrays: new every tick (the control side keeps them)
+        roll, pitch, yaw, grip, suspect = K.sense(self._qpos, self._qvel, self._xpos, self._xquat, self._sensordata,
+                                                  self._warnings, s.block, row, s.params, s.roll, s.pitch, s.mode(),
+                                                  out, self._lay)
+        s.roll, s.pitch = roll, pitch
+        s.initialised = True
+        if suspect:
+            self._check()
+        r = self.readings = Readings(t, out[0:3], out[3:7], yaw, roll, pitch, out[7:10], out[10:13], out[13:17],
+                                     out[17:21], grip)
+        return r
 
     def _check(self) -> None:
         z = self._qpos.item(2)
@@ -393,3 +454,30 @@ class Lab:
             cos_tilt = 1.0 - 2.0 * (x * x + y * y)
             if cos_tilt < 0.2:
                 self.diverged = f"vehicle tilted {math.degrees(math.acos(max(-1.0, cos_tilt))):.0f} deg (crash)"
+
+
+_LK: Any = None
+"""sim/lab_kernel.py once `_lab_kernel` has imported it: it loads numba, so the first lab does, not
+`amc`'s import."""
+
+
+def _lab_kernel() -> Any:
+    """Import the ideal lab's compiled tick and load it (from numba's cache after the first
+    install), warmed on arrays of the flight's dtypes and layouts."""
+    global _LK
+    if _LK is None:
+        from amc.sim import autopilot_kernel as A
+        from amc.sim import lab_kernel as k
+
+        lay = np.array([0, 4, 8, 0, 4, 0, 1, 0, 3, 4, 3, 4, 5], np.int64)
+        par = np.array([10.0, 0.5, 0.1, 0.1, COUNTS_PER_RAD, 1.0 / COUNTS_PER_RAD, 0.1, 0.1])
+        z3, ctrl, qpos = np.zeros(3), np.zeros(10), np.zeros(8)
+        k.actuate(np.zeros(A.STATE), np.ones(A.PARAMS), True, z3, 0.0, 0.0, 0.0, z3, np.zeros(4), np.zeros(4),
+                  np.zeros((1, 4)), 0, np.zeros(4), np.zeros((3, 4)), 0, 0.02, z3, ctrl, qpos, np.zeros(10),
+                  np.zeros(6)[0:3], par, lay)
+        xquat = np.zeros((2, 4))
+        xquat[:, 0] = 1.0
+        k.sense(qpos, np.zeros(10), np.zeros((2, 3)), xquat, np.array([0.0, 0.0, 0.0, 0.0, 0.0, 9.81]),
+                np.zeros((8, 2), np.int32)[:, 1], np.zeros((1, 12)), 0, np.zeros(7), 0.0, 0.0, 2, np.empty(21), lay)
+        _LK = k
+    return _LK

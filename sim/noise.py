@@ -33,7 +33,7 @@ class ColouredNoise:
         self.value = rng.standard_normal(n) * self.std
         self._block = np.empty((0, n))
         """The block of white samples being used, shape (1000, n)."""
-        self._scaled = np.empty((0, n))
+        self.scaled = np.empty((0, n))
         """b times it (the same products the step would form)."""
         self._k = 0
         _load()
@@ -45,21 +45,21 @@ class ColouredNoise:
         self.std = float(std)
         self.b = self.std * math.sqrt(1.0 - self.a * self.a)
         self.value = self.value * ratio
-        np.multiply(self._block, self.b, out=self._scaled)
+        np.multiply(self._block, self.b, out=self.scaled)
 
     def step(self) -> np.ndarray:
         """Advance one sample and return the current values, shape (n,) (a new array)."""
-        k = self._row()                             # first: it may draw a new block
+        k = self.next_row()                             # first: it may draw a new block
         v = self.value = self.value * self.a       # value = a value + b w (b w formed per block)
-        v += self._scaled[k]
+        v += self.scaled[k]
         return v
 
-    def _row(self) -> int:
+    def next_row(self) -> int:
         """The row of b w for this sample; draws in blocks: one generator call per 1000 samples,
         not per tick."""
         if self._k >= len(self._block):
             self._block = self.rng.standard_normal((1000, self.n))
-            self._scaled = self._block * self.b
+            self.scaled = self._block * self.b
             self._k = 0
         k = self._k
         self._k = k + 1
@@ -69,8 +69,8 @@ class ColouredNoise:
         """Advance one sample (as `step`, the values changed in place) and write base + values
         clamped to [0, top] into `out` (float64 arrays of n): the rotors' noisy thrust, one compiled
         loop (sim/noise_kernel.py) with the bits of step() and the clamp in scalar Python."""
-        k = self._row()
-        _K.add_clamped(self.value, self.a, self._scaled, k, base, top, out)
+        k = self.next_row()
+        _K.add_clamped(self.value, self.a, self.scaled, k, base, top, out)
 
 
 _K: Any = None

@@ -110,6 +110,7 @@ class SensorSuite:
         self.cfg = cfg
         self.rng = rng
         self.dt = dt
+        self._on = bool(cfg.enabled)
         on = 1.0 if cfg.enabled else 0.0
         self._scale = on * np.array(
             [cfg.mocap_pos_noise] * 3 + [cfg.mocap_att_noise] * 3 + [cfg.gyro_noise] * 3 + [cfg.accel_noise] * 3
@@ -119,12 +120,12 @@ class SensorSuite:
         self._alpha = cfg.complementary_tau / (cfg.complementary_tau + dt)
         self._q_step = cfg.encoder_resolution if cfg.enabled else 0.0
         self._qd_step = cfg.encoder_velocity_resolution if cfg.enabled else 0.0
-        self._block = np.empty((0, self._CHANNELS))
+        self.block = np.empty((0, self._CHANNELS))
         self._k = 0
-        self._par = np.array([self._alpha, dt, self._q_step, self._qd_step, *self._bias], float)
+        self.params = np.array([self._alpha, dt, self._q_step, self._qd_step, *self._bias], float)
         self.roll = 0.0
         self.pitch = 0.0
-        self._initialised = False
+        self.initialised = False
         _load()
 
     def with_config(self, cfg: SensorConfig) -> "SensorSuite":
@@ -132,13 +133,13 @@ class SensorSuite:
         filter's state (no jump in roll and pitch when noise is switched in flight)."""
         new = SensorSuite(cfg, self.rng, self.dt)
         new.roll, new.pitch = self.roll, self.pitch
-        new._initialised = self._initialised
+        new.initialised = self.initialised
         return new
 
-    def _row(self) -> int:
+    def next_row(self) -> int:
         """The block's row of this tick's 12 noise samples (a new block drawn when one is used up)."""
-        if self._k >= len(self._block):
-            self._block = self.rng.standard_normal((1000, self._CHANNELS)) * self._scale
+        if self._k >= len(self.block):
+            self.block = self.rng.standard_normal((1000, self._CHANNELS)) * self._scale
             self._k = 0
         k = self._k
         self._k = k + 1
@@ -146,8 +147,8 @@ class SensorSuite:
 
     def _noise(self) -> list[float]:
         """This tick's 12 noise samples (a row of the block, as floats)."""
-        k = self._row()                 # first: it may draw a new block
-        return self._block[k].tolist()
+        k = self.next_row()                 # first: it may draw a new block
+        return self.block[k].tolist()
 
     def sample(self, t: float, pos: np.ndarray, quat: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
                q: np.ndarray, qd: np.ndarray, gripper: float) -> Readings:
@@ -156,21 +157,30 @@ class SensorSuite:
         [rad/s], gripper opening [m]; float64 arrays.
 
         One compiled loop (sim/sensors_kernel.py) with the bits of `sample_python`; the readings'
-        arrays are views of one new array. The filter's one hypot is CPython's, here."""
-        k = self._row()
-        block = self._block
-        if not self.cfg.enabled:
+        arrays are views of one new array. The filter's one hypot is CPython's, here. (The ideal
+        lab's tick does all this in sim/lab_kernel.py `sense`, the same loop.)"""
+        k = self.next_row()
+        block = self.block
+        if not self._on:
             mode, h = _K.DISABLED, 0.0
-        elif not self._initialised:
+        elif not self.initialised:
             mode, h = _K.LEVELLING, math.hypot(accel.item(1), accel.item(2))
         else:
             mode, h = _K.FILTERING, math.hypot(accel.item(1) + block.item(k, 10), accel.item(2) + block.item(k, 11))
-        out, roll, pitch, yaw = _K.sample(pos, quat, gyro, accel, q, qd, block, k, self._par, self.roll,
-                                               self.pitch, mode, h)
+        out = np.empty(13 + len(q) + len(qd))
+        roll, pitch, yaw = _K.sample(pos, quat, gyro, accel, q, qd, block, k, self.params, self.roll, self.pitch, mode, h,
+                                     out)
         self.roll, self.pitch = roll, pitch
-        self._initialised = True
+        self.initialised = True
         e = 13 + len(q)
         return Readings(t, out[0:3], out[3:7], yaw, roll, pitch, out[7:10], out[10:13], out[13:e], out[e:], gripper)
+
+    def mode(self) -> int:
+        """The compiled sample's `mode` for the next sample (sim/sensors_kernel.py: noise off, the
+        filter's levelling sample, the filter running)."""
+        if not self._on:
+            return _K.DISABLED
+        return _K.FILTERING if self.initialised else _K.LEVELLING
 
     def sample_python(self, t: float, pos: np.ndarray, quat: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
                       q: np.ndarray, qd: np.ndarray, gripper: float) -> Readings:
@@ -186,7 +196,7 @@ class SensorSuite:
         w, x, y, z = quat.tolist()
         if not self.cfg.enabled:
             self.roll, self.pitch, _ = quat_to_euler(w, x, y, z)
-        elif not self._initialised:
+        elif not self.initialised:
             # levelled on the ground before take-off: the filter starts from the averaged gravity
             self.roll = math.atan2(a1, a2)
             self.pitch = math.atan2(-a0, math.hypot(a1, a2))
@@ -199,7 +209,7 @@ class SensorSuite:
             al = self._alpha
             self.roll = al * (self.roll + roll_rate * self.dt) + (1.0 - al) * roll_acc
             self.pitch = al * (self.pitch + pitch_rate * self.dt) + (1.0 - al) * pitch_acc
-        self._initialised = True
+        self.initialised = True
         # attitude noise as a small body-frame rotation: q (x) (1, n/2)
         n3, n4, n5 = n[3], n[4], n[5]
         hx, hy, hz = 0.5 * n3, 0.5 * n4, 0.5 * n5
@@ -237,5 +247,5 @@ def _load() -> None:
 
         z3, z4 = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
         k.sample(z3, z4, z3, np.array([0.0, 0.0, 9.81]), np.zeros(4), np.zeros(4), np.zeros((1, 12)), 0,
-                 np.zeros(7), 0.0, 0.0, k.FILTERING, 1.0)
+                 np.zeros(7), 0.0, 0.0, k.FILTERING, 1.0, np.empty(21))
         _K = k

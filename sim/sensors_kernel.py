@@ -21,7 +21,7 @@ import numpy as np
 
 from amc.sim.jit import compiled
 
-__all__ = ["sample"]
+__all__ = ["sample", "DISABLED", "LEVELLING", "FILTERING"]
 
 DISABLED, LEVELLING, FILTERING = 0, 1, 2
 """`mode`: noise off (roll and pitch are the truth's), the filter's first sample, the filter running."""
@@ -43,14 +43,13 @@ def _quantise(v: np.ndarray, step: float, out: np.ndarray, at: int) -> None:
 @compiled
 def sample(pos: np.ndarray, quat: np.ndarray, gyro: np.ndarray, accel: np.ndarray, q: np.ndarray,
            qd: np.ndarray, block: np.ndarray, k: int, par: np.ndarray, roll: float, pitch: float, mode: int,
-           h: float) -> tuple[np.ndarray, float, float, float]:
-    """(out, roll, pitch, yaw): out the new readings' arrays end to end, mocap position (3), mocap
-    quaternion (4), gyro (3), accelerometer (3), q (len q), qd (len qd); roll and pitch the filter's
-    new state from its old (`roll`, `pitch`); yaw the mocap quaternion's. `block[k]` is the tick's
-    12 scaled noise samples, `par` (alpha, dt, q_step, qd_step, gyro bias x 3), `h` the hypot of
-    the filter's accelerometer pair (`SensorSuite.sample`)."""
-    nq, nqd = len(q), len(qd)
-    out = np.empty(13 + nq + nqd)
+           h: float, out: np.ndarray) -> tuple[float, float, float]:
+    """(roll, pitch, yaw), the readings' arrays written into `out` end to end: mocap position (3),
+    mocap quaternion (4), gyro (3), accelerometer (3), q (len q), qd (len qd) (`out` has 13 + len q +
+    len qd entries); roll and pitch the filter's new state from its old (`roll`, `pitch`); yaw the
+    mocap quaternion's. `block[k]` is the tick's 12 scaled noise samples, `par` (alpha, dt, q_step,
+    qd_step, gyro bias x 3), `h` the hypot of the filter's accelerometer pair (`SensorSuite.sample`)."""
+    nq = len(q)
     g0 = gyro[0] + par[4] + block[k, 6]
     g1 = gyro[1] + par[5] + block[k, 7]
     g2 = gyro[2] + par[6] + block[k, 8]
@@ -86,4 +85,4 @@ def sample(pos: np.ndarray, quat: np.ndarray, gyro: np.ndarray, accel: np.ndarra
     out[10], out[11], out[12] = ax, ay, az
     _quantise(q, par[2], out, 13)
     _quantise(qd, par[3], out, 13 + nq)
-    return out, roll, pitch, yaw
+    return roll, pitch, yaw

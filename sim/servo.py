@@ -32,24 +32,28 @@ class ServoBus:
 
     def __init__(self, cfg: ServoConfig, q0: np.ndarray, dt: float) -> None:
         q0 = np.array([float(v) for v in q0])
-        self._ring = np.tile(q0, (cfg.bus_latency_ticks, 1))
-        """Commands on the bus, the oldest at `_slot` (it arrives next) [rad], (latency, n)."""
-        self._slot = 0
-        self._target = q0.copy()
-        self._integral = np.zeros(len(q0))
-        self._max_step = cfg.profile_velocity * dt
-        self._ki_dt = cfg.integral_rate * dt
+        latency = cfg.bus_latency_ticks
+        self.state = np.vstack([np.tile(q0, (latency, 1)), q0, np.zeros(len(q0))])
+        """The bus's and the firmware's state [rad], (latency + 2, n), stepped in place by the compiled
+        step (sim/servo_kernel.py): the commands on the bus (rows 0 to latency - 1, the oldest at
+        `slot`, it arrives next), where the profile generator is (row latency) and the integrator's
+        offset on it (the last row)."""
+        self.slot = 0
+        self.max_step = cfg.profile_velocity * dt
+        """The profile's largest step in a tick [rad]."""
+        self.ki_dt = cfg.integral_rate * dt
+        """The firmware integrator's gain times the tick [-]."""
         _load()
 
     @property
     def target(self) -> np.ndarray:
         """Where the profile generator currently is [rad], shape (n,) (a new array)."""
-        return self._target.copy()
+        return self.state[-2].copy()
 
     @property
     def integral(self) -> np.ndarray:
         """The firmware integrator's offset on the target [rad], shape (n,) (a new array)."""
-        return self._integral.copy()
+        return self.state[-1].copy()
 
     def step(self, q_cmd: np.ndarray, q_true: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Send q_cmd [rad]; return the actuator targets [rad] for this tick given the true
@@ -64,9 +68,9 @@ class ServoBus:
         if type(q_true) is not np.ndarray or q_true.dtype != np.float64:
             q_true = np.asarray(q_true, float)
         if out is None:
-            out = np.empty(len(self._target))
-        self._slot = _K.step(q_cmd, q_true, self._ring, self._slot, self._target, self._integral, self._max_step,
-                           self._ki_dt, COUNTS_PER_RAD, _RAD_PER_COUNT, out)
+            out = np.empty(self.state.shape[1])
+        self.slot = _K.step(q_cmd, q_true, self.state, self.slot, self.max_step, self.ki_dt, COUNTS_PER_RAD,
+                            _RAD_PER_COUNT, out)
         return out
 
 
@@ -82,5 +86,5 @@ def _load() -> None:
         from amc.sim import servo_kernel as k
 
         z = np.zeros(4)
-        k.step(z, z, np.zeros((1, 4)), 0, np.zeros(4), np.zeros(4), 0.1, 0.1, COUNTS_PER_RAD, _RAD_PER_COUNT, np.zeros(4))
+        k.step(z, z, np.zeros((3, 4)), 0, 0.1, 0.1, COUNTS_PER_RAD, _RAD_PER_COUNT, np.zeros(4))
         _K = k

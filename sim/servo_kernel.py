@@ -19,29 +19,29 @@ __all__ = ["step"]
 
 
 @compiled
-def step(q_cmd: np.ndarray, q_true: np.ndarray, ring: np.ndarray, slot: int, target: np.ndarray,
-         integral: np.ndarray, max_step: float, ki_dt: float, counts_per_rad: float, rad_per_count: float,
-         out: np.ndarray) -> int:
-    """Write this tick's actuator targets into `out` (n,), stepping `ring` (latency, n; the oldest
-    command at `slot`), `target` and `integral` (n,) in place; returns the ring's next slot."""
-    n = len(target)
+def step(q_cmd: np.ndarray, q_true: np.ndarray, state: np.ndarray, slot: int, max_step: float, ki_dt: float,
+         counts_per_rad: float, rad_per_count: float, out: np.ndarray) -> int:
+    """Write this tick's actuator targets into `out` (n,), stepping `state` (latency + 2, n: the bus's
+    ring of commands, the oldest at `slot`, then the profile's target, then the integral) in place;
+    returns the ring's next slot."""
+    latency = state.shape[0] - 2
+    n = state.shape[1]
     hi = max_step
     lo = -hi
-    latency = ring.shape[0]
     for i in range(n):
         if latency:
-            sent = ring[slot, i]                   # the command sent `latency` ticks ago
-            ring[slot, i] = q_cmd[i]
+            sent = state[slot, i]                  # the command sent `latency` ticks ago
+            state[slot, i] = q_cmd[i]
         else:
             sent = q_cmd[i]
-        s = sent - target[i]
-        t = target[i] + (hi if s > hi else (lo if s < lo else s))
-        target[i] = t
+        s = sent - state[latency, i]
+        t = state[latency, i] + (hi if s > hi else (lo if s < lo else s))
+        state[latency, i] = t
         counts = q_true[i] * counts_per_rad
         r = np.rint(counts)
         enc = r * rad_per_count if r != 0.0 else math.copysign(0.0, counts)
-        v = integral[i] + (t - enc) * ki_dt
+        v = state[latency + 1, i] + (t - enc) * ki_dt
         v = 0.3 if v > 0.3 else (-0.3 if v < -0.3 else v)
-        integral[i] = v
+        state[latency + 1, i] = v
         out[i] = t + v
     return (slot + 1) % latency if latency else 0

@@ -8,11 +8,13 @@ import copy
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from amc.sim.autopilot import GRAVITY, Autopilot, NominalVehicle, _invert4
-from amc.sim.config import AutopilotGains, SensorConfig, ServoConfig
+from amc.sim.config import AutopilotGains, LabConfig, SensorConfig, ServoConfig
+from amc.sim.lab import Lab
 from amc.sim.noise import ColouredNoise
 from amc.sim.sensors import SensorSuite
 from amc.sim.servo import _RAD_PER_COUNT, COUNTS_PER_RAD, ServoBus
@@ -49,7 +51,7 @@ def test_sensors_sample_matches_python(seed, enabled, start, steps, ticks, scale
     cfg = SensorConfig(enabled=enabled, accel_noise=0.05 * scale, gyro_noise=3e-3 * scale, **kw)
     a = SensorSuite(cfg, np.random.default_rng(seed), 0.002)
     if start:     # past the levelling sample, from a random attitude
-        a._initialised, a.roll, a.pitch = True, float(ticks[0][0][0]) * 0.05, float(ticks[0][0][1]) * 0.05
+        a.initialised, a.roll, a.pitch = True, float(ticks[0][0][0]) * 0.05, float(ticks[0][0][1]) * 0.05
     b = copy.deepcopy(a)
     with np.errstate(all="ignore"):
         _compare(a, b, ticks, scale)
@@ -358,3 +360,239 @@ def test_kernels_load_with_their_owner_not_at_import() -> None:
             "from amc.sim.config import LabConfig; amc.sim.lab.Lab(LabConfig()); assert 'numba' in sys.modules; "
             "from amc.sim import autopilot, autopilot_kernel; assert autopilot_kernel.GRAVITY == autopilot.GRAVITY")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# ---------------------------------------------------------------------------------------------- the ideal lab's tick
+def _drag_python(w: np.ndarray, v: np.ndarray, k_xy: float, k_z: float) -> np.ndarray:
+    """WindField.drag's force from the wind w (the Python form sim/lab_kernel.py `drag` replaced in the tick)."""
+    (wx, wy, wz), (vx, vy, vz) = w.tolist(), np.asarray(v, float).tolist()
+    hx, hy, vz = wx - vx, wy - vy, wz - vz
+    h = math.hypot(hx, hy)
+    return np.array([k_xy * h * hx, k_xy * h * hy, k_z * abs(vz) * vz])
+
+
+_EXP = st.builds(lambda m, e: math.ldexp(m, e), st.floats(-0.9999, 0.9999, width=64), st.integers(-1080, 1024))
+_HYPOT = st.one_of(_ANY, _EXP, st.sampled_from([5e-324, -5e-324, 2.2250738585072014e-308, 1e-310, 1.7976931348623157e308]))
+
+
+@settings(max_examples=3000, deadline=None)
+@given(x=_HYPOT, y=_HYPOT, near=st.booleans())
+def test_py_hypot_is_cpythons(x, y, near) -> None:
+    """lab_kernel.py_hypot gives math.hypot's bits (CPython's own algorithm, not libm's): zeros,
+    subnormals, overflow to infinity, NaN and infinities (an infinity wins over a NaN), near-equal
+    coordinates."""
+    from amc.sim.lab_kernel import py_hypot
+
+    if near and math.isfinite(x):
+        y = x * (1.0 + 1e-9 * (y if math.isfinite(y) and abs(y) < 1.0 else 0.5))
+    with np.errstate(all="ignore"):
+        assert _bits(py_hypot(x, y)) == _bits(math.hypot(x, y)), (x, y)
+
+
+def _lab_state(lab) -> list[bytes]:
+    r = lab.readings
+    d = lab.data
+    return [_bits(getattr(r, f)) for f in ("t", "mocap_pos", "mocap_quat", "mocap_yaw", "roll", "pitch", "gyro", "accel",
+                                           "q", "qd", "gripper")] + [
+        _bits(d.qpos), _bits(d.qvel), _bits(d.act), _bits(d.ctrl), _bits(d.xfrc_applied), _bits(lab.rotor_thrust_cmd),
+        _bits(lab.drag_force), _bits(lab.wind.last_wind), _bits(lab.autopilot.state), _bits(lab.servos.state), _bits(lab.rotor_noise.value), _bits([lab.sensors.roll, lab.sensors.pitch]),
+        str(lab.diverged).encode(), str(lab.servos.slot).encode(), str(lab.sensors._k).encode()]
+
+
+def _step_python(lab, q_cmd, gripper_cmd: float = 0.02):
+    """Lab.step of the ideal lab as it was before sim/lab_kernel.py (the reference): the owners' own
+    methods one after the other."""
+    import mujoco
+
+    d, idx = lab.data, lab.idx
+    if lab.schedule.phases:
+        ts, rs, k = lab.schedule.at(lab.t)
+        if k != lab.gain_phase:
+            lab.gain_phase = k
+            lab.autopilot.set_gain_scale(ts, rs)
+    r = lab.readings
+    thrust = lab.autopilot.tick(r.mocap_pos, r.roll, r.pitch, r.mocap_yaw, r.gyro)
+    cmd = lab.rotor_thrust_cmd
+    cmd[:] = thrust
+    lab.rotor_noise.add_clamped(thrust, idx.rotor_max, lab._ctrl_rotors)
+    lab.servos.step(q_cmd, lab._q, out=lab._ctrl_servos)
+    half = 0.5 * min(max(float(gripper_cmd), 0.0), 0.05)
+    lab._ctrl_fingers[:] = half
+    lab._drag_applied[:] = lab.wind.drag(lab._uav_pos, lab._uav_vel)
+    mujoco.mj_step(lab.model, d, lab.cfg.substeps)
+    lab.ticks += 1
+    lab.t = lab.ticks * lab.dt
+    lab._check()
+    lab.readings = lab._measure()
+    return lab.readings
+
+
+def _lab_configs():
+    from amc.sim.config import FanConfig, GainPhase, LabConfig, RotorNoiseConfig, WindConfig
+
+    fans = (FanConfig(position=(0.0, -1.0, 1.0), target=(0.0, 0.0, 1.0), speed=6.0),
+            FanConfig(position=(0.0, 1.0, 1.0), target=(0.0, 0.0, 1.0), speed=4.0, enabled=False))
+    yield LabConfig(q0=(-0.124, -0.231, 0.046, 0.186), seed=3)
+    yield LabConfig(seed=5, wind=WindConfig(steady=(1.5, -0.5, 0.2), fans=fans), servo=ServoConfig(bus_latency_ticks=0),
+                    gain_schedule=(GainPhase(start=0.1, translational=1.3, rotational=0.8),))
+    yield LabConfig(seed=7, rotor_noise=RotorNoiseConfig(enabled=False), sensors=SensorConfig(enabled=False),
+                    servo=ServoConfig(bus_latency_ticks=3), wind=WindConfig(steady=(-2.0, 1.0, 0.0)))
+
+
+@pytest.mark.parametrize("which", [0, 1, 2])
+def test_ideal_lab_step_flies_as_the_python_form(which) -> None:
+    """Lab.step (the ideal lab: sim/lab_kernel.py's two loops) gives the owners' methods one after
+    the other (`_step_python`, the tick as it was) bit for bit: readings, MjData, the autopilot's,
+    servo bus's, noise's and filter's state, drag and wind, over 600 ticks with the arm swinging
+    (a rotor noise block refill), lists and arrays as commands, fans, a steady wind, a gain
+    schedule, latencies 0 to 3, noise off; then a floor strike, a tilt and a non-finite state
+    detected with the same messages."""
+    cfg = list(_lab_configs())[which]
+    a, b = Lab(cfg), Lab(cfg)
+    rng = np.random.default_rng(which)
+    with np.errstate(all="ignore"):
+        for k in range(600):
+            q = np.array(cfg.q0) + 0.4 * np.sin(0.01 * k + np.arange(4)) + 0.01 * rng.standard_normal(4)
+            g = float(rng.uniform(-0.01, 0.07))
+            ra = a.step(q if k % 3 else q.tolist(), g)
+            rb = _step_python(b, q if k % 3 else q.tolist(), g)
+            assert _lab_state(a) == _lab_state(b), k
+            assert ra is a.readings and rb is b.readings
+        for poke in ("floor", "tilt", "nan"):
+            for lab in (a, b):
+                if poke == "floor":
+                    lab.data.qpos[2] = 0.25
+                elif poke == "tilt":
+                    lab.data.qpos[2], lab.data.qpos[3:7] = 1.0, (0.5, 0.7, 0.5, 0.1)
+                else:
+                    lab.data.qvel[0] = np.nan
+                lab.diverged = None
+            a.step(np.array(cfg.q0))
+            _step_python(b, np.array(cfg.q0))
+            assert a.diverged is not None and _lab_state(a) == _lab_state(b), poke
+
+
+def test_ideal_lab_step_readings_are_new_arrays_and_no_compile_in_flight() -> None:
+    """Each tick's readings are new arrays (a kept reading does not change), drag_force is a copy,
+    and the first ticks of a new lab compile nothing (its loops were warmed when it was made)."""
+    from amc.sim import lab_kernel
+
+    lab = Lab(LabConfig())
+    n = (len(lab_kernel.actuate.signatures), len(lab_kernel.sense.signatures))
+    r1 = lab.step(np.zeros(4))
+    keep = [r1.mocap_pos.copy(), r1.gyro.copy(), r1.q.copy()]
+    f = lab.drag_force
+    f[:] = 99.0
+    for _ in range(3):
+        r2 = lab.step([0.1, 0.0, 0.0, 0.0], 0)
+    assert all(np.array_equal(x, y) for x, y in zip(keep, [r1.mocap_pos, r1.gyro, r1.q]))
+    assert r2.mocap_pos.base is not r1.mocap_pos.base and not np.array_equal(lab.drag_force, 99.0)
+    assert (len(lab_kernel.actuate.signatures), len(lab_kernel.sense.signatures)) == n
+
+
+def test_lab_kernel_cache_is_stale_with_the_loops_it_calls() -> None:
+    """The lab's loops' numba cache entries carry the stamps of the modules they call (sim/jit.py
+    compiled_with), so an edit to any of them recompiles the lab's loops too."""
+    from amc.sim import autopilot_kernel, lab_kernel, noise_kernel, sensors_kernel, servo_kernel
+    from amc.sim.jit import _stamp
+
+    for fn, deps in ((lab_kernel.actuate, (autopilot_kernel, noise_kernel, servo_kernel)),
+                     (lab_kernel.sense, (sensors_kernel,))):
+        stamp = fn._cache._cache_file._source_stamp
+        assert stamp[1:] == tuple(_stamp(m) for m in deps)
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), latency=st.integers(0, 3), ticks=st.lists(st.tuples(
+           _vec(3), _ANGLE, _ANGLE, _ANGLE, _vec(3), _vec(4), _vec(4), _ANY, _vec(3), _vec(3)), min_size=1, max_size=7),
+       std=st.sampled_from([0.0, 0.3]), top=st.floats(0.5, 20.0), k=st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 1.0)))
+def test_lab_actuate_matches_the_owners_methods(seed, latency, ticks, std, top, k) -> None:
+    """lab_kernel.actuate gives Autopilot.tick, the command's copy, ColouredNoise.add_clamped,
+    ServoBus.step, the gripper's clamp and WindField.drag's Python form one after the other, bit
+    for bit, over up to 7 ticks (the position loop on the first and sixth), NaN and infinities."""
+    from amc.sim import lab_kernel as K
+    from amc.sim.lab import _lab_kernel
+
+    _lab_kernel()
+    ap = Autopilot(_NOMINAL, AutopilotGains())
+    noise = ColouredNoise(np.random.default_rng(seed), 4, std, 2.0, 0.002)
+    bus = ServoBus(ServoConfig(bus_latency_ticks=latency), np.zeros(4), 0.002)
+    ap2, noise2, bus2 = copy.deepcopy(ap), copy.deepcopy(noise), copy.deepcopy(bus)
+    lay = np.zeros(K.LAY, np.int64)
+    lay[K.ROT], lay[K.SRV], lay[K.FIN], lay[K.QARM], lay[K.NQ] = 1, 5, 9, 2, 4
+    par = np.zeros(K.PAR)
+    par[K.ROTOR_MAX], par[K.NOISE_A], par[K.MAX_STEP], par[K.KI_DT] = top, noise.a, bus.max_step, bus.ki_dt
+    par[K.COUNTS], par[K.RAD_PER_COUNT], par[K.K_XY], par[K.K_Z] = COUNTS_PER_RAD, _RAD_PER_COUNT, *k
+    ctrl, want_ctrl, thrust_cmd, drag = np.zeros(12), np.zeros(12), np.zeros(4), np.zeros((2, 6))
+    with np.errstate(all="ignore"):
+        for n, (pos, roll, pitch, yaw, rates, q_cmd, q_true, grip, wind, vel) in enumerate(ticks):
+            try:
+                want_thrust = ap2.tick(tuple(pos.tolist()), roll, pitch, yaw, tuple(rates.tolist())).copy()
+            except (ValueError, ZeroDivisionError, OverflowError):
+                return
+            noise2.add_clamped(want_thrust, top, want_ctrl[1:5])
+            bus2.step(q_cmd, q_true, out=want_ctrl[5:9])
+            want_ctrl[9:11] = 0.5 * min(max(grip, 0.0), 0.05)
+            want_drag = _drag_python(wind, vel, *k)
+            qpos = np.concatenate([[7.0, 7.0], q_true, [7.0]])
+            row = noise.next_row()
+            bus.slot = K.actuate(ap.state, ap.params, n % ap.position_divider == 0, pos, roll, pitch, yaw, rates,
+                                 thrust_cmd, noise.value, noise.scaled, row, q_cmd, bus.state, bus.slot, grip, wind, ctrl,
+                                 qpos, vel, drag[1, 0:3], par, lay)
+            ap.count += 1
+            assert _bits(thrust_cmd) == _bits(want_thrust), n
+            assert _bits(ctrl) == _bits(want_ctrl), n
+            assert _bits(drag[1, 0:3]) == _bits(want_drag), n
+            assert _bits(ap.state) == _bits(ap2.state) and _bits(noise.value) == _bits(noise2.value), n
+            assert _bits(bus.target) == _bits(bus2.target) and _bits(bus.integral) == _bits(bus2.integral), n
+            assert bus.slot == bus2.slot and noise._k == noise2._k, n
+
+
+def _check_python(z: float, v: list[float], bad: list[int], quat: list[float]) -> bool:
+    """Whether Lab._check (its Python form) would call the state diverged."""
+    if not math.isfinite(z) or not math.isfinite(v[0] + v[3] + v[6]):
+        return True
+    if bad[0] or bad[1] or bad[2]:
+        return True
+    if z < 0.3:
+        return True
+    _, x, y, _ = quat
+    return 1.0 - 2.0 * (x * x + y * y) < 0.2
+
+
+@settings(max_examples=500, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), enabled=st.booleans(), start=st.booleans(), qpos=_vec(9), qvel=_vec(10),
+       pos=_vec(3), quat=_vec(4), sensordata=_vec(7), bad=st.lists(st.sampled_from([0, 0, 0, 1, 3]), min_size=3, max_size=3))
+def test_lab_sense_matches_check_and_sample(seed, enabled, start, qpos, qvel, pos, quat, sensordata, bad) -> None:
+    """lab_kernel.sense gives Lab._check's verdict (as its screen: any state _check would call
+    diverged), SensorSuite.sample_python's readings and filter state and the fingers' sum, bit for
+    bit, NaN and infinities included."""
+    from amc.sim import lab_kernel as K
+    from amc.sim.lab import _lab_kernel
+
+    _lab_kernel()
+    a = SensorSuite(SensorConfig(enabled=enabled), np.random.default_rng(seed), 0.002)
+    if start:
+        a.initialised, a.roll, a.pitch = True, float(pos[0]) * 0.05, float(pos[1]) * 0.05
+    b = copy.deepcopy(a)
+    lay = np.zeros(K.LAY, np.int64)
+    lay[K.QARM], lay[K.QFIN], lay[K.DARM], lay[K.UAV], lay[K.GYRO], lay[K.ACCEL], lay[K.NQ] = 3, 7, 6, 1, 0, 4, 3
+    lay[K.BADQPOS], lay[K.BADQVEL], lay[K.BADQACC] = 2, 3, 5
+    warnings = np.zeros((8, 2), np.int32)
+    warnings[[2, 3, 5], 1] = bad
+    xpos, xquat = np.zeros((2, 3)), np.zeros((2, 4))
+    xpos[1], xquat[1] = pos, quat
+    with np.errstate(all="ignore"):
+        suspect = _check_python(float(qpos[2]), qvel.tolist(), bad, quat.tolist())
+        try:
+            want = b.sample_python(0.0, pos, quat, sensordata[0:3], sensordata[4:7], qpos[3:6], qvel[6:9], 0.0)
+        except (ValueError, ZeroDivisionError, OverflowError):
+            return
+        out = np.empty(13 + 6)
+        row = a.next_row()
+        roll, pitch, yaw, grip, got_suspect = K.sense(qpos, qvel, xpos, xquat, sensordata, warnings[:, 1], a.block, row,
+                                                      a.params, a.roll, a.pitch, a.mode(), out, lay)
+    assert got_suspect == suspect
+    assert _bits(grip) == _bits(qpos[7] + qpos[8])
+    assert _bits([roll, pitch, yaw]) == _bits([want.roll, want.pitch, want.mocap_yaw])
+    assert _bits(out) == _bits(np.concatenate([want.mocap_pos, want.mocap_quat, want.gyro, want.accel, want.q, want.qd]))
