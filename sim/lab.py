@@ -364,7 +364,6 @@ class Lab:
         Returns:
             The sensor readings at the end of the tick.
         """
-        d, idx = self.data, self.idx
         # scheduled retunes (paper Experiment III)
         if self.schedule.phases:
             ts, rs, k = self.schedule.at(self.t)
@@ -375,6 +374,7 @@ class Lab:
         rl = self.realism
         if rl is None:
             return self._step_ideal(r, q_cmd, gripper_cmd)
+        d, idx = self.data, self.idx
         roll, pitch, rates = rl.autopilot_view(r.roll, r.pitch, tuple(r.gyro.tolist()))
         thrust = self.autopilot.tick(r.mocap_pos, roll, pitch, r.mocap_yaw, rates)
         cmd = self.rotor_thrust_cmd
@@ -437,7 +437,7 @@ class Lab:
         if suspect:
             self._check()
         r = self.readings = Readings(t, out[0:3], out[3:7], yaw, roll, pitch, out[7:10], out[10:13], out[13:17],
-                                     out[17:21], grip)
+                                     out[17:21], grip)         # the four joints' q and qd (JOINTS)
         return r
 
     def _check(self) -> None:

@@ -121,11 +121,14 @@ class SensorSuite:
         self._q_step = cfg.encoder_resolution if cfg.enabled else 0.0
         self._qd_step = cfg.encoder_velocity_resolution if cfg.enabled else 0.0
         self.block = np.empty((0, self._CHANNELS))
+        """The scaled noise samples being used, (1000, 12) (`next_row` gives this tick's row)."""
         self._k = 0
         self.params = np.array([self._alpha, dt, self._q_step, self._qd_step, *self._bias], float)
+        """The compiled sample's parameters (sim/sensors_kernel.py: alpha, dt, q_step, qd_step, gyro bias x 3)."""
         self.roll = 0.0
         self.pitch = 0.0
         self.initialised = False
+        """Whether the complementary filter has had its levelling sample."""
         _load()
 
     def with_config(self, cfg: SensorConfig) -> "SensorSuite":

@@ -445,8 +445,8 @@ def test_ideal_lab_step_flies_as_the_python_form(which) -> None:
     the other (`_step_python`, the tick as it was) bit for bit: readings, MjData, the autopilot's,
     servo bus's, noise's and filter's state, drag and wind, over 600 ticks with the arm swinging
     (a rotor noise block refill), lists and arrays as commands, fans, a steady wind, a gain
-    schedule, latencies 0 to 3, noise off; then a floor strike, a tilt and a non-finite state
-    detected with the same messages."""
+    schedule, latencies 0 to 3, noise off; a clone and a copied state on for 50 more; then a floor
+    strike, a tilt and a non-finite state detected with the same messages."""
     cfg = list(_lab_configs())[which]
     a, b = Lab(cfg), Lab(cfg)
     rng = np.random.default_rng(which)
@@ -458,6 +458,14 @@ def test_ideal_lab_step_flies_as_the_python_form(which) -> None:
             rb = _step_python(b, q if k % 3 else q.tolist(), g)
             assert _lab_state(a) == _lab_state(b), k
             assert ra is a.readings and rb is b.readings
+        c, e = a.clone(), Lab(cfg)      # a clone and a copied state fly on as the original
+        e.copy_state_from(a)
+        for k in range(50):
+            q = np.array(cfg.q0) + 0.1 * np.cos(0.02 * k + np.arange(4))
+            for lab in (a, c, e):
+                lab.step(q, 0.03)
+            _step_python(b, q, 0.03)
+            assert _lab_state(a) == _lab_state(b) == _lab_state(c) == _lab_state(e), k
         for poke in ("floor", "tilt", "nan"):
             for lab in (a, b):
                 if poke == "floor":
