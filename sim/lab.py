@@ -420,6 +420,10 @@ class Lab:
         row = noise.next_row()              # first: it may draw a new block
         if type(q_cmd) is not np.ndarray or q_cmd.dtype != np.float64:      # as ServoBus.step
             q_cmd = np.array([float(v) for v in q_cmd])
+        else:
+            f = q_cmd.flags
+            if not (f.c_contiguous and f.writeable):    # the one array type the loop was warmed for: a
+                q_cmd = np.array(q_cmd)                  # strided or read-only one would compile in flight
         bus.slot = K.actuate(ap.state, ap.params, k % ap.position_divider == 0, r.mocap_pos, r.roll, r.pitch,
                              r.mocap_yaw, r.gyro, self.rotor_thrust_cmd, noise.value, noise.scaled, row, q_cmd,
                              bus.state, bus.slot, float(gripper_cmd), self.wind.wind_now(self._uav_pos), self._ctrl,

@@ -493,6 +493,10 @@ def test_ideal_lab_step_readings_are_new_arrays_and_no_compile_in_flight() -> No
     f[:] = 99.0
     for _ in range(3):
         r2 = lab.step([0.1, 0.0, 0.0, 0.0], 0)
+    ro = np.zeros(4)
+    ro.flags.writeable = False
+    lab.step(ro)                            # a read-only and a strided command: copied, not compiled for
+    lab.step(np.zeros(8)[::2])
     assert all(np.array_equal(x, y) for x, y in zip(keep, [r1.mocap_pos, r1.gyro, r1.q]))
     assert r2.mocap_pos.base is not r1.mocap_pos.base and not np.array_equal(lab.drag_force, 99.0)
     assert (len(lab_kernel.actuate.signatures), len(lab_kernel.sense.signatures)) == n
