@@ -65,18 +65,12 @@ def _norm2(a: float, b: float, mx: float) -> float:
     e = math.frexp(mx)[1]
     scale = math.ldexp(1.0, -e)
     csum, frac1, frac2 = 1.0, 0.0, 0.0
-    x = a * scale
-    hi, lo = _sq(x)
-    s = csum + hi
-    frac2 += (csum - s) + hi
-    csum = s
-    frac1 += lo
-    x = b * scale
-    hi, lo = _sq(x)
-    s = csum + hi
-    frac2 += (csum - s) + hi
-    csum = s
-    frac1 += lo
+    for v in (a, b):
+        hi, lo = _sq(v * scale)
+        s = csum + hi
+        frac2 += (csum - s) + hi
+        csum = s
+        frac1 += lo
     h = math.sqrt(csum - 1.0 + (frac1 + frac2))
     hi, lo = _sq(h)                              # dl_mul(-h, h) is (-hi, -lo)
     s = csum - hi

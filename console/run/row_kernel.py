@@ -38,6 +38,9 @@ if tuple(Telemetry.SPEC) != _LAYOUT:    # one list of columns, checked at import
 WIDTHS = np.array([Telemetry.SPEC[name] for name in PIECES], np.int64)
 """Telemetry.SPEC's widths of PIECES, in order (`write_row`'s `widths`)."""
 
+_NOT_A_PIECE = len(PIECES)
+"""`write_row`'s answer for a forecast row out of range or a block row of another width."""
+
 _V = types.Array(types.float64, 1, "A", readonly=True)
 _F = types.float64
 _SIGNATURE = types.int64(
@@ -57,6 +60,18 @@ def _put(r: np.ndarray, c: int, a: np.ndarray, width: int) -> int:
     return c + width
 
 
+@numba.njit(inline="always")
+def _put_all(r: np.ndarray, c: int, k: int, arrays: tuple, widths: np.ndarray) -> tuple[int, int]:
+    """The pieces `arrays` (PIECES[k], PIECES[k + 1], ...) one after the other from r[c]; (the next
+    column, the next piece's index), or (-1, the index of the piece of the wrong length)."""
+    for a in arrays:
+        c = _put(r, c, a, widths[k])
+        if c < 0:
+            return c, k
+        k += 1
+    return c, k
+
+
 @numba.njit(_SIGNATURE, cache=True)
 def write_row(block, i, widths, t, uav_pos, uav_quat, uav_vel, uav_pos_meas, uav_rpy_meas, roll, pitch,
               ee_pos, ee_ref, q, qd, q_meas, q_cmd, servo_target, gripper, gripper_cmd, rotor_cmd, wind, drag,
@@ -69,32 +84,22 @@ def write_row(block, i, widths, t, uav_pos, uav_quat, uav_vel, uav_pos_meas, uav
     for j in range(fc_rows.shape[0]):
         if fc_rows[j] < 0 or fc_rows[j] >= fc_pos.shape[0] or fc_rows[j] >= fc_rot.shape[0] \
                 or fc_pos.shape[1] != 3 or fc_rot.shape[1] != 3 or fc_rot.shape[2] != 3:
-            return 15
+            return _NOT_A_PIECE
     r = block[i]
     r[0] = t
-    c = 1
-    k = 0
-    for a in (uav_pos, uav_quat, uav_vel, uav_pos_meas, uav_rpy_meas):
-        c = _put(r, c, a, widths[k])
-        if c < 0:
-            return k
-        k += 1
+    c, k = _put_all(r, 1, 0, (uav_pos, uav_quat, uav_vel, uav_pos_meas, uav_rpy_meas), widths)
+    if c < 0:
+        return k
     r[c] = roll
     r[c + 1] = pitch
-    c += 2
-    for a in (ee_pos, ee_ref, q, qd, q_meas, q_cmd, servo_target):
-        c = _put(r, c, a, widths[k])
-        if c < 0:
-            return k
-        k += 1
+    c, k = _put_all(r, c + 2, k, (ee_pos, ee_ref, q, qd, q_meas, q_cmd, servo_target), widths)
+    if c < 0:
+        return k
     r[c] = gripper
     r[c + 1] = gripper_cmd
-    c += 2
-    for a in (rotor_cmd, wind, drag):
-        c = _put(r, c, a, widths[k])
-        if c < 0:
-            return k
-        k += 1
+    c, k = _put_all(r, c + 2, k, (rotor_cmd, wind, drag), widths)
+    if c < 0:
+        return k
     for j in range(fc_rows.shape[0]):
         n = fc_rows[j]
         for m in range(3):
@@ -107,7 +112,7 @@ def write_row(block, i, widths, t, uav_pos, uav_quat, uav_vel, uav_pos_meas, uav
                 r[c] = fc_rot[n, m, p]
                 c += 1
     if c + 3 != r.shape[0]:
-        return 15
+        return _NOT_A_PIECE
     r[c] = predictor_us
     r[c + 1] = controller_us
     r[c + 2] = np.nan
