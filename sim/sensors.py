@@ -74,27 +74,6 @@ def quat_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float,
     return roll, pitch, yaw
 
 
-def _quantise(v: list[float], step: float) -> np.ndarray:
-    """A new array: v rounded to multiples of step (v itself for step 0). Element by element the
-    operations of rint(v / step) * step on arrays, the same bits."""
-    if step <= 0.0:
-        return np.array(v)
-    inv = 1.0 / step
-    out = []
-    for x in v:
-        x *= inv
-        try:
-            r = round(x)                      # half to even, as np.rint
-        except (ValueError, OverflowError):   # NaN / inf go on as in numpy
-            r = x
-        out.append(r * step if r else math.copysign(0.0, x))   # np.rint keeps the sign of a zero
-    return np.array(out)
-
-
-def _add3(p: list[float], n: list[float]) -> tuple[float, float, float]:
-    return p[0] + n[0], p[1] + n[1], p[2] + n[2]
-
-
 class SensorSuite:
     """Turns the true state into what the robot measures.
 
@@ -148,18 +127,14 @@ class SensorSuite:
         self._k = k + 1
         return k
 
-    def _noise(self) -> list[float]:
-        """This tick's 12 noise samples (a row of the block, as floats)."""
-        k = self.next_row()                 # first: it may draw a new block
-        return self.block[k].tolist()
-
     def sample(self, t: float, pos: np.ndarray, quat: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
                q: np.ndarray, qd: np.ndarray, gripper: float) -> Readings:
         """Measure the true state: marker position [m], world-from-body quaternion (w, x, y, z),
         true body rate [rad/s], true specific force [m/s^2], joint positions [rad] and velocities
         [rad/s], gripper opening [m]; float64 arrays.
 
-        One compiled loop (sim/sensors_kernel.py) with the bits of `sample_python`; the readings'
+        One compiled loop (sim/sensors_kernel.py) with the bits of its scalar Python form (kept in
+        tests/sim/test_kernels.py, `_sample_python`); the readings'
         arrays are views of one new array. The filter's one hypot is CPython's, here. (The ideal
         lab's tick does all this in sim/lab_kernel.py `sense`, the same loop.)"""
         k = self.next_row()
@@ -184,57 +159,6 @@ class SensorSuite:
         if not self._on:
             return _K.DISABLED
         return _K.FILTERING if self.initialised else _K.LEVELLING
-
-    def sample_python(self, t: float, pos: np.ndarray, quat: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
-                      q: np.ndarray, qd: np.ndarray, gripper: float) -> Readings:
-        """`sample` in scalar Python (the form the compiled loop reproduces; tests compare them)."""
-        n = self._noise()
-        # element by element the array sums gyro + bias + n[6:9], accel + n[9:12], pos + n[0:3]
-        (g0, g1, g2), (b0, b1, b2) = gyro.tolist(), self._bias
-        g = [g0 + b0 + n[6], g1 + b1 + n[7], g2 + b2 + n[8]]
-        a0, a1, a2 = accel.tolist()
-        ax, ay, az = a0 + n[9], a1 + n[10], a2 + n[11]
-        roll_acc = math.atan2(ay, az)
-        pitch_acc = math.atan2(-ax, math.hypot(ay, az))
-        w, x, y, z = quat.tolist()
-        if not self.cfg.enabled:
-            self.roll, self.pitch, _ = quat_to_euler(w, x, y, z)
-        elif not self.initialised:
-            # levelled on the ground before take-off: the filter starts from the averaged gravity
-            self.roll = math.atan2(a1, a2)
-            self.pitch = math.atan2(-a0, math.hypot(a1, a2))
-        else:
-            p, qr, r = g
-            sr, cr = math.sin(self.roll), math.cos(self.roll)
-            tp = math.tan(self.pitch)
-            roll_rate = p + (sr * qr + cr * r) * tp
-            pitch_rate = cr * qr - sr * r
-            al = self._alpha
-            self.roll = al * (self.roll + roll_rate * self.dt) + (1.0 - al) * roll_acc
-            self.pitch = al * (self.pitch + pitch_rate * self.dt) + (1.0 - al) * pitch_acc
-        self.initialised = True
-        # attitude noise as a small body-frame rotation: q (x) (1, n/2)
-        n3, n4, n5 = n[3], n[4], n[5]
-        hx, hy, hz = 0.5 * n3, 0.5 * n4, 0.5 * n5
-        qw, qx = w - x * hx - y * hy - z * hz, w * hx + x + y * hz - z * hy
-        qy, qz = w * hy - x * hz + y + z * hx, w * hz + x * hy - y * hx + z
-        inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        qw, qx, qy, qz = qw * inv, qx * inv, qy * inv, qz * inv
-        mq = np.array((qw, qx, qy, qz))
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        return Readings(
-            t=t,
-            mocap_pos=np.array(_add3(pos.tolist(), n)),
-            mocap_quat=mq,
-            mocap_yaw=yaw,
-            roll=self.roll,
-            pitch=self.pitch,
-            gyro=np.array(g),
-            accel=np.array((ax, ay, az)),
-            q=_quantise(q.tolist(), self._q_step),
-            qd=_quantise(qd.tolist(), self._qd_step),
-            gripper=gripper,
-        )
 
 
 _K: Any = None

@@ -1,6 +1,6 @@
-"""The sensors' sample (sim/sensors.py `SensorSuite.sample_python`: noise sums, the complementary
-filter, the attitude noise's rotation, the encoders' quantisation, six small arrays) as one compiled
-loop (numba).
+"""The sensors' sample (sim/sensors.py `SensorSuite.sample`; its scalar Python form, kept in
+tests/sim/test_kernels.py as `_sample_python`: noise sums, the complementary filter, the attitude
+noise's rotation, the encoders' quantisation, six small arrays) as one compiled loop (numba).
 
 The loop makes the same IEEE operations in the same order as the Python form, with libm's atan2,
 asin, sin, cos and tan (CPython's math module calls the same functions) and `np.rint` for the

@@ -16,12 +16,87 @@ from amc.sim.autopilot import GRAVITY, Autopilot, NominalVehicle, _invert4
 from amc.sim.config import AutopilotGains, LabConfig, SensorConfig, ServoConfig
 from amc.sim.lab import Lab
 from amc.sim.noise import ColouredNoise
-from amc.sim.sensors import SensorSuite
+from amc.sim.sensors import Readings, SensorSuite, quat_to_euler
 from amc.sim.servo import _RAD_PER_COUNT, COUNTS_PER_RAD, ServoBus
 
 _PLAIN = st.floats(-20.0, 20.0, allow_nan=False, width=64)
 _ANY = st.one_of(_PLAIN, _PLAIN, _PLAIN, st.floats(allow_nan=True, allow_infinity=True, width=64),
                  st.sampled_from([0.0, -0.0, 0.5, -0.5, 1.5, 2.5, float("nan"), float("inf"), -float("inf")]))
+
+
+def _quantise(v: list[float], step: float) -> np.ndarray:
+    """A new array: v rounded to multiples of step (v itself for step 0). Element by element the
+    operations of rint(v / step) * step on arrays, the same bits."""
+    if step <= 0.0:
+        return np.array(v)
+    inv = 1.0 / step
+    out = []
+    for x in v:
+        x *= inv
+        try:
+            r = round(x)                      # half to even, as np.rint
+        except (ValueError, OverflowError):   # NaN / inf go on as in numpy
+            r = x
+        out.append(r * step if r else math.copysign(0.0, x))   # np.rint keeps the sign of a zero
+    return np.array(out)
+
+
+def _add3(p: list[float], n: list[float]) -> tuple[float, float, float]:
+    return p[0] + n[0], p[1] + n[1], p[2] + n[2]
+
+
+def _sample_python(self: SensorSuite, t: float, pos: np.ndarray, quat: np.ndarray, gyro: np.ndarray,
+                   accel: np.ndarray, q: np.ndarray, qd: np.ndarray, gripper: float) -> Readings:
+    """SensorSuite.sample in scalar Python: the form its compiled loop (sim/sensors_kernel.py, and
+    sim/lab_kernel.py `sense`) reproduces, kept here as their reference; `self` is the suite."""
+    k = self.next_row()                 # first: it may draw a new block
+    n = self.block[k].tolist()          # this tick's 12 noise samples
+    # element by element the array sums gyro + bias + n[6:9], accel + n[9:12], pos + n[0:3]
+    (g0, g1, g2), (b0, b1, b2) = gyro.tolist(), self._bias
+    g = [g0 + b0 + n[6], g1 + b1 + n[7], g2 + b2 + n[8]]
+    a0, a1, a2 = accel.tolist()
+    ax, ay, az = a0 + n[9], a1 + n[10], a2 + n[11]
+    roll_acc = math.atan2(ay, az)
+    pitch_acc = math.atan2(-ax, math.hypot(ay, az))
+    w, x, y, z = quat.tolist()
+    if not self.cfg.enabled:
+        self.roll, self.pitch, _ = quat_to_euler(w, x, y, z)
+    elif not self.initialised:
+        # levelled on the ground before take-off: the filter starts from the averaged gravity
+        self.roll = math.atan2(a1, a2)
+        self.pitch = math.atan2(-a0, math.hypot(a1, a2))
+    else:
+        p, qr, r = g
+        sr, cr = math.sin(self.roll), math.cos(self.roll)
+        tp = math.tan(self.pitch)
+        roll_rate = p + (sr * qr + cr * r) * tp
+        pitch_rate = cr * qr - sr * r
+        al = self._alpha
+        self.roll = al * (self.roll + roll_rate * self.dt) + (1.0 - al) * roll_acc
+        self.pitch = al * (self.pitch + pitch_rate * self.dt) + (1.0 - al) * pitch_acc
+    self.initialised = True
+    # attitude noise as a small body-frame rotation: q (x) (1, n/2)
+    n3, n4, n5 = n[3], n[4], n[5]
+    hx, hy, hz = 0.5 * n3, 0.5 * n4, 0.5 * n5
+    qw, qx = w - x * hx - y * hy - z * hz, w * hx + x + y * hz - z * hy
+    qy, qz = w * hy - x * hz + y + z * hx, w * hz + x * hy - y * hx + z
+    inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    qw, qx, qy, qz = qw * inv, qx * inv, qy * inv, qz * inv
+    mq = np.array((qw, qx, qy, qz))
+    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return Readings(
+        t=t,
+        mocap_pos=np.array(_add3(pos.tolist(), n)),
+        mocap_quat=mq,
+        mocap_yaw=yaw,
+        roll=self.roll,
+        pitch=self.pitch,
+        gyro=np.array(g),
+        accel=np.array((ax, ay, az)),
+        q=_quantise(q.tolist(), self._q_step),
+        qd=_quantise(qd.tolist(), self._qd_step),
+        gripper=gripper,
+    )
 
 
 def _bits(x: object) -> bytes:
@@ -42,7 +117,7 @@ def _vec(n: int, elems: st.SearchStrategy = _ANY) -> st.SearchStrategy:
        ticks=st.lists(st.tuples(_vec(3), _vec(4), _vec(3), _vec(3), _vec(4), _vec(4)), min_size=1, max_size=4),
        scale=st.sampled_from([1.0, 50.0]))
 def test_sensors_sample_matches_python(seed, enabled, start, steps, ticks, scale) -> None:
-    """SensorSuite.sample (sim/sensors_kernel.py) gives sample_python's readings and filter state, bit
+    """SensorSuite.sample (sim/sensors_kernel.py) gives _sample_python's readings and filter state, bit
     for bit, over a few ticks: noise on and off, the filter's levelling sample and its running
     steps, the encoders' quanta (0: none), quaternions of any norm, halves for the half-to-even
     rounding, NaN and infinities."""
@@ -60,7 +135,7 @@ def test_sensors_sample_matches_python(seed, enabled, start, steps, ticks, scale
 def _compare(a: SensorSuite, b: SensorSuite, ticks: list, scale: float) -> None:
     for k, (pos, quat, gyro, accel, q, qd) in enumerate(ticks):
         try:
-            want = b.sample_python(0.002 * k, pos, quat, gyro, accel, q * scale, qd, 0.02)
+            want = _sample_python(b, 0.002 * k, pos, quat, gyro, accel, q * scale, qd, 0.02)
         except (ValueError, ZeroDivisionError, OverflowError):
             return    # a diverged state the Python form stopped on
         got = a.sample(0.002 * k, pos, quat, gyro, accel, q * scale, qd, 0.02)
@@ -577,7 +652,7 @@ def _check_python(z: float, v: list[float], bad: list[int], quat: list[float]) -
        pos=_vec(3), quat=_vec(4), sensordata=_vec(7), bad=st.lists(st.sampled_from([0, 0, 0, 1, 3]), min_size=3, max_size=3))
 def test_lab_sense_matches_check_and_sample(seed, enabled, start, qpos, qvel, pos, quat, sensordata, bad) -> None:
     """lab_kernel.sense gives Lab._check's verdict (as its screen: any state _check would call
-    diverged), SensorSuite.sample_python's readings and filter state and the fingers' sum, bit for
+    diverged), _sample_python's readings and filter state and the fingers' sum, bit for
     bit, NaN and infinities included."""
     from amc.sim import lab_kernel as K
     from amc.sim.lab import _lab_kernel
@@ -597,7 +672,7 @@ def test_lab_sense_matches_check_and_sample(seed, enabled, start, qpos, qvel, po
     with np.errstate(all="ignore"):
         suspect = _check_python(float(qpos[2]), qvel.tolist(), bad, quat.tolist())
         try:
-            want = b.sample_python(0.0, pos, quat, sensordata[0:3], sensordata[4:7], qpos[3:6], qvel[6:9], 0.0)
+            want = _sample_python(b, 0.0, pos, quat, sensordata[0:3], sensordata[4:7], qpos[3:6], qvel[6:9], 0.0)
         except (ValueError, ZeroDivisionError, OverflowError):
             return
         out = np.empty(13 + 6)
