@@ -282,6 +282,12 @@ class ConsoleApp:
 
 
 # ------------------------------------------------------------------------------ entry points
+STARTING_NOTICE = ("**Starting the console**: the workspace, then the simulation process. The first start "
+                   "after an install also compiles the flight loops (about 20-40 s); the controls appear "
+                   "here when it is ready.")
+"""What a browser shows between the server's start and the console's (`serve`)."""
+
+
 def serve(mission_name: str = "setpoint", host: str = "127.0.0.1", port: int = 8080, block: bool = True,
           out: Any = None, fly_from: str | Path | None = None, at: float = 0.0) -> tuple[Any, ConsoleApp]:
     """Start the console: load the mission, bind the server, start the threads, print the URL.
@@ -296,6 +302,8 @@ def serve(mission_name: str = "setpoint", host: str = "127.0.0.1", port: int = 8
     if not is_loopback(host):
         print(NO_AUTH_WARNING.format(url=f"http://{host}:{port}"), file=sys.stderr)
     server = make_server(host, port)
+    # viser has printed its address: a browser opened now sees this until the console is built
+    starting = server.gui.add_markdown(STARTING_NOTICE)
     try:
         ws = compute_workspace()
         session = SessionProcess(mission, safe_region=ws.region)
@@ -307,6 +315,7 @@ def serve(mission_name: str = "setpoint", host: str = "127.0.0.1", port: int = 8
 
                 raise ConsoleError(f"fly from {str(fly_from)!r} at {at:g} s: {exc}") from exc
             mission = session.mission
+        starting.remove()
         app = ConsoleApp(server, session, ws)
         app.start()
     except BaseException:

@@ -4,6 +4,7 @@ driven through its GUI handles and the session's command queue."""
 from __future__ import annotations
 
 import asyncio
+import io
 import socket
 import threading
 import time
@@ -103,8 +104,6 @@ def test_share_url_requests_are_neutralised(server, monkeypatch) -> None:
 
 
 def test_serve_prints_the_url_and_runs(capsys) -> None:
-    import io
-
     out = io.StringIO()
     srv, app = app_mod.serve("setpoint", host="127.0.0.1", port=0, block=False, out=out)
     try:
@@ -112,6 +111,39 @@ def test_serve_prints_the_url_and_runs(capsys) -> None:
         app.session.submit(Start())
         # the simulation process builds its run and publishes through a pipe: wait for it, not a fixed time
         until(lambda: app.session.status.t > 0.2 and app.frames > 5, 60.0, "the flight to run and be drawn")
+    finally:
+        app.stop()
+        srv.stop()
+
+
+def test_a_browser_sees_the_console_starting_until_it_is_built(monkeypatch) -> None:
+    """Between the server's start (viser prints its address then) and the console's GUI, which
+    waits for the simulation process (on a fresh install: numba compiling the flight loops, tens of
+    seconds), the page says what is happening instead of being blank; the notice is gone after."""
+    from viser._gui_handles import GuiMarkdownHandle
+
+    servers, seen = [], []
+
+    def markdown(srv) -> list[str]:
+        root = srv.gui._container_handle_from_uuid["root"]
+        return [h.content for h in root._children.values() if isinstance(h, GuiMarkdownHandle)]
+
+    def spy_server(host, port):
+        servers.append(make_server(host, port))
+        return servers[-1]
+
+    real_process = app_mod.SessionProcess
+
+    def spy_process(*args, **kwargs):
+        seen.append(markdown(servers[-1]))
+        return real_process(*args, **kwargs)
+
+    monkeypatch.setattr(app_mod, "make_server", spy_server)
+    monkeypatch.setattr(app_mod, "SessionProcess", spy_process)
+    srv, app = app_mod.serve("setpoint", host="127.0.0.1", port=0, block=False, out=io.StringIO())
+    try:
+        assert seen == [[app_mod.STARTING_NOTICE]]
+        assert app_mod.STARTING_NOTICE not in markdown(srv)
     finally:
         app.stop()
         srv.stop()
