@@ -8,6 +8,7 @@ do; each source draws from its own seeded generator.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -39,8 +40,45 @@ class Fan:
         self.s_target = float(np.linalg.norm(target - self.origin))
         self.core = 2.0 * cfg.radius
         self.gusts = ColouredNoise(rng, 3, cfg.turbulence, cfg.gust_corner_hz, dt)
+        for a in (self.origin, self.axis, self.e1, self.e2):
+            a.flags.writeable = False   # the jet's geometry is fixed: the compiled loop's `bank` has a copy
+        K = _wind_kernel()
+        self._bank = np.zeros((1, K.FAN))
+        """Row `_row` of it is this fan's row of sim/wind_kernel.py's `bank`: its own array until a
+        wind field takes the fan in, then the field's. The properties `speed` and `enabled` live
+        there, so that a switch in flight reaches the compiled loop."""
+        self._row = 0
+        self._bank[0] = self._bank_row()
         self.enabled = cfg.enabled
         self.speed = cfg.speed
+
+    @property
+    def speed(self) -> float:
+        """Centre-line wind speed at the target point [m/s] (switched in flight by the console)."""
+        return self._bank.item(self._row, _WK.SPEED)
+
+    @speed.setter
+    def speed(self, value: float) -> None:
+        self._bank[self._row, _WK.SPEED] = float(value)
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the fan blows (switched in flight by the console)."""
+        return self._bank.item(self._row, _WK.ENABLED) != 0.0
+
+    @enabled.setter
+    def enabled(self, value: bool) -> None:
+        self._bank[self._row, _WK.ENABLED] = 1.0 if value else 0.0
+
+    def _bank_row(self) -> np.ndarray:
+        """This fan's row of sim/wind_kernel.py's `bank` (a new array): its geometry, then its speed
+        and switch as they are now."""
+        K = _WK
+        row = self._bank[self._row].copy()
+        row[K.ORIGIN: K.ORIGIN + 3], row[K.AXIS: K.AXIS + 3] = self.origin, self.axis
+        row[K.E1: K.E1 + 3], row[K.E2: K.E2 + 3] = self.e1, self.e2
+        row[K.S_TARGET], row[K.CORE], row[K.RADIUS], row[K.GUST_A] = self.s_target, self.core, self.cfg.radius, self.gusts.a
+        return row
 
     def make_unsteady(self, realism: RealismConfig, rng: np.random.Generator, dt: float) -> None:
         """A real fan's jet (realism profile `paper`): its axis wanders (two angles, coloured) and its
@@ -81,7 +119,12 @@ class Fan:
 
 
 class WindField:
-    """Steady wind plus fans; `drag` gives the force on the airframe from the relative airflow."""
+    """Steady wind plus fans; `drag` gives the force on the airframe from the relative airflow.
+
+    Without the realism profile's unsteady fans, the fans' wind is one compiled loop a tick
+    (sim/wind_kernel.py, the bits of `Fan.velocity` summed as `wind_at`'s Python form): the fans and
+    their jets' geometry are fixed when the field is made; their `speed` and `enabled` may be
+    switched at any time."""
 
     def __init__(self, cfg: WindConfig, rng: np.random.Generator, dt: float,
                  unsteady: tuple[RealismConfig, np.random.Generator] | None = None) -> None:
@@ -98,9 +141,21 @@ class WindField:
         self._still = self.steady.copy()
         self._still.flags.writeable = False
         """The wind without fans (the steady wind), read-only: `wind_now`'s `last_wind` every tick."""
+        self._gusts: tuple[ColouredNoise, ...] | None = None
+        """The fans' gusts when the compiled loop gives the wind (steady fans), else None."""
+        if self.fans and unsteady is None:
+            self._bank = np.array([fan._bank_row() for fan in self.fans])
+            for i, fan in enumerate(self.fans):
+                fan._bank, fan._row = self._bank, i
+            self._gusts = tuple(fan.gusts for fan in self.fans)
+            _warm(len(self.fans))
 
     def wind_at(self, p: np.ndarray) -> np.ndarray:
         """Wind velocity [m/s] at world point p (advances the gusts one sample)."""
+        if self._gusts is not None and type(p) is np.ndarray and p.dtype == np.float64 and p.shape == (3,):
+            f = p.flags
+            if f.c_contiguous and f.writeable:      # the array type the loop was warmed for
+                return self._compiled_wind(p)
         w = self.steady.copy()
         for fan in self.fans:
             w += fan.velocity(p)
@@ -109,11 +164,29 @@ class WindField:
 
     def wind_now(self, p: np.ndarray) -> np.ndarray:
         """`wind_at(p)` for the lab's own use (read it, do not keep it): with no fan, `steady` itself
-        and `last_wind` a read-only copy of it, the same every tick, not a new copy each time."""
+        and `last_wind` a read-only copy of it, the same every tick, not a new copy each time. With
+        steady fans, p must be a writeable C-contiguous float64 array of 3 (the lab's view of the
+        UAV's position: another type would compile the loop again)."""
+        if self._gusts is not None:
+            return self._compiled_wind(p)
         if not self.fans:
             self.last_wind = self._still
             return self.steady
         return self.wind_at(p)
+
+    def _compiled_wind(self, p: np.ndarray) -> np.ndarray:
+        """`wind_at`'s Python form as sim/wind_kernel.py's loop (a new array, also `last_wind`)."""
+        gusts = self._gusts
+        assert gusts is not None
+        rows = tuple([g.next_row() for g in gusts])        # first: each may draw a new block
+        w = np.empty(3)
+        i = _WK.wind(self.steady, p, self._bank, rows, tuple([g.value for g in gusts]),
+                     tuple([g.scaled for g in gusts]), 2.0, w)
+        if i >= 0:      # the Python form raises in fan i's mean speed (the later fans have taken their row)
+            self.fans[i].mean_speed(p)
+            raise AssertionError(f"fan {i}'s mean speed: the compiled loop stopped where the Python form goes on")
+        self.last_wind = w
+        return w
 
     def drag(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Aerodynamic drag force [N] on the airframe at position p [m] moving at v [m/s] (world).
@@ -141,3 +214,26 @@ class GainSchedule:
             return 1.0, 1.0, -1
         p = self.phases[k]
         return p.translational, p.rotational, k
+
+
+_WK: Any = None
+"""sim/wind_kernel.py once `_wind_kernel` has imported it: it loads numba, so the first fan does,
+not `amc`'s import."""
+
+
+def _wind_kernel() -> Any:
+    """Import the fans' compiled loop (numba loads it from its cache on the first call)."""
+    global _WK
+    if _WK is None:
+        from amc.sim import wind_kernel
+
+        _WK = wind_kernel
+    return _WK
+
+
+def _warm(n: int) -> None:
+    """Load (or compile) the loop for a field of n fans, on arrays of the flight's types and layouts."""
+    K = _wind_kernel()
+    bank = np.zeros((n, K.FAN))
+    K.wind(np.zeros(3), np.zeros(3), bank, (0,) * n, tuple(np.zeros(3) for _ in range(n)),
+           tuple(np.zeros((1, 3)) for _ in range(n)), 2.0, np.empty(3))

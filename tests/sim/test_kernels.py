@@ -683,3 +683,136 @@ def test_lab_sense_matches_check_and_sample(seed, enabled, start, qpos, qvel, po
     assert _bits(grip) == _bits(qpos[7] + qpos[8])
     assert _bits([roll, pitch, yaw]) == _bits([want.roll, want.pitch, want.mocap_yaw])
     assert _bits(out) == _bits(np.concatenate([want.mocap_pos, want.mocap_quat, want.gyro, want.accel, want.q, want.qd]))
+
+
+# ---------------------------------------------------------------------------------------------- the fans' wind
+def _wind_python(field, p) -> np.ndarray:
+    """WindField.wind_at's Python form (the steady wind plus each fan's `velocity`: its gusts' step,
+    `mean_speed`'s `rel @ axis` and `np.linalg.norm`), the reference of sim/wind_kernel.py."""
+    w = field.steady.copy()
+    for fan in field.fans:
+        w += fan.velocity(p)
+    field.last_wind = w
+    return w
+
+
+_SPOT = st.floats(-3.0, 3.0, width=64)
+_FAN = st.builds(lambda pos, aim, speed, radius, turb, corner, on: (pos, aim, speed, radius, turb, corner, on),
+                 st.tuples(_SPOT, _SPOT, _SPOT), st.tuples(_SPOT, _SPOT, _SPOT), st.floats(0.0, 15.0),
+                 st.floats(0.02, 1.0), st.sampled_from([0.0, 0.3, 1.0]), st.floats(0.01, 50.0), st.booleans())
+_POINT = st.one_of(_vec(3, _SPOT), _vec(3, _SPOT), _vec(3), _vec(3, _HYPOT),
+                   st.sampled_from(["target", "origin", "axis", "behind", "core"]))
+_SWITCH = st.one_of(st.none(), st.tuples(st.booleans(), st.one_of(st.floats(0.0, 15.0), _ANY)))
+
+
+def _fan_configs(fans):
+    from amc.sim.config import FanConfig, SimConfigError
+
+    out = []
+    for pos, aim, speed, radius, turb, corner, on in fans:
+        try:
+            out.append(FanConfig(position=pos, target=aim, speed=speed, radius=radius, turbulence=turb,
+                                 gust_corner_hz=corner, enabled=on))
+        except SimConfigError:
+            pass
+    return tuple(out)
+
+
+def _point(p, fan) -> np.ndarray:
+    """p, or a point where the jet's special cases are: on the axis (r = 0), at the fan, behind it, in the core."""
+    if not isinstance(p, str):
+        return p
+    o, a = fan.origin, fan.axis
+    s = {"target": fan.s_target, "origin": 0.0, "axis": 0.5 * fan.s_target, "behind": -0.3, "core": 0.5 * fan.core}[p]
+    return np.array(o + s * a)
+
+
+@settings(max_examples=400, deadline=None)
+@given(fans=st.lists(_FAN, min_size=1, max_size=3), steady=_vec(3, st.one_of(_SPOT, st.sampled_from([0.0, -0.0]))),
+       seed=st.integers(0, 2**32 - 1), ticks=st.lists(st.tuples(_POINT, _SWITCH), min_size=1, max_size=6),
+       refill=st.booleans())
+def test_fans_wind_matches_python(fans, steady, seed, ticks, refill) -> None:
+    """WindField.wind_now and wind_at (sim/wind_kernel.py, steady fans) give the Python form's wind,
+    last_wind and gusts bit for bit (1 to 3 fans, on and off, switched in flight to any speed, a
+    block refill, points on the axis, at and behind the fan, in the core, NaN and infinities);
+    where the Python form raises, they raise the same error."""
+    from amc.sim.config import WindConfig
+    from amc.sim.disturbances import WindField
+
+    cfgs = _fan_configs(fans)
+    if not cfgs:
+        return
+    a = WindField(WindConfig(steady=tuple(steady.tolist()), fans=cfgs), np.random.default_rng(seed), 0.002)
+    assert a._gusts is not None
+    if refill:
+        for fan in a.fans:
+            fan.gusts.step()
+            fan.gusts._k = 999
+    b = copy.deepcopy(a)
+    with np.errstate(all="ignore"):
+        for k, (p, switch) in enumerate(ticks):
+            p = _point(p, a.fans[k % len(a.fans)])
+            if switch is not None:
+                i = k % len(a.fans)
+                for f in (a, b):
+                    f.fans[i].enabled, f.fans[i].speed = switch
+            try:
+                want = _wind_python(b, p)
+            except (OverflowError, ZeroDivisionError) as e:
+                with pytest.raises(type(e)):
+                    (a.wind_now if k % 2 else a.wind_at)(p)
+                return
+            got = (a.wind_now if k % 2 else a.wind_at)(p)
+            assert _bits(got) == _bits(want), k
+            assert got is a.last_wind and got is not want
+            for fa, fb in zip(a.fans, b.fans):
+                assert _bits(fa.gusts.value) == _bits(fb.gusts.value) and fa.gusts._k == fb.gusts._k, k
+                assert (fa.speed, fa.enabled) == (fb.speed, fb.enabled) or math.isnan(fa.speed), k
+
+
+def test_fans_wind_matches_python_over_the_jets() -> None:
+    """The same over 20000 ticks of the wind mission's two fans at points all over their jets (a
+    gusts' block refill every 1000): enough `(r / width) ** 2` for libm's pow to differ from
+    `x * x` some 30 times (a loop squaring by a product fails here, at tick 510)."""
+    from amc.sim.config import FanConfig, WindConfig
+    from amc.sim.disturbances import WindField
+
+    fans = (FanConfig(position=(0.0, -1.0, 1.0)), FanConfig(position=(0.0, 1.0, 1.0), turbulence=0.0))
+    a = WindField(WindConfig(steady=(0.3, -0.0, 0.1), fans=fans), np.random.default_rng(2), 0.002)
+    b = copy.deepcopy(a)
+    pts = np.random.default_rng(3).uniform((-0.6, -1.5, 0.4), (0.6, 1.5, 1.6), (20000, 3))
+    squares = 0
+    for k, p in enumerate(pts):
+        assert _bits(a.wind_now(p)) == _bits(_wind_python(b, p)), k
+        for fan in a.fans:
+            rel = p - fan.origin
+            s = float(rel @ fan.axis)
+            if s > 0.0:
+                q = float(np.linalg.norm(rel - s * fan.axis)) / (fan.cfg.radius + 0.12 * s)
+                squares += q ** 2 != q * q
+    assert squares >= 5
+
+
+def test_fans_wind_other_points_the_python_form_and_clones() -> None:
+    """wind_at on a point the loop was not warmed for (a list, a read-only or strided array) takes the
+    Python form; a clone's fans switch its own loop's bank; no call compiles after the field is made."""
+    from amc.sim import wind_kernel
+    from amc.sim.config import FanConfig, WindConfig
+    from amc.sim.disturbances import WindField
+
+    fans = (FanConfig(position=(0.0, -1.0, 1.0)), FanConfig(position=(0.0, 1.0, 1.0), speed=3.0))
+    a = WindField(WindConfig(fans=fans), np.random.default_rng(1), 0.002)
+    n = len(wind_kernel.wind.signatures)
+    b = copy.deepcopy(a)
+    ro = np.array([0.1, 0.2, 0.9])
+    ro.flags.writeable = False
+    for p in ([0.1, 0.2, 0.9], ro, np.array([0.1, 0.0, 0.2, 0.0, 0.9])[::2], np.array([0.1, 0.2, 0.9])):
+        assert _bits(a.wind_at(p)) == _bits(_wind_python(b, np.array(p, float)))
+    c = copy.deepcopy(a)
+    c.fans[1].enabled = False
+    assert a.fans[1].enabled and c._bank[1, wind_kernel.ENABLED] == 0.0 and c.fans[1]._bank is c._bank
+    assert a.fans[0].origin.flags.writeable is False
+    p = np.array([0.0, 0.3, 1.0])
+    a.fans[1].enabled = False
+    assert _bits(c.wind_now(p)) == _bits(a.wind_now(p))
+    assert len(wind_kernel.wind.signatures) == n
