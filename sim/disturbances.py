@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from amc.sim.config import FanConfig, GainPhase, RealismConfig, WindConfig
-from amc.sim.noise import ColouredNoise
+from amc.sim.noise import ColouredNoise, NoiseBank
 
 __all__ = ["Fan", "WindField", "GainSchedule"]
 
@@ -141,13 +141,13 @@ class WindField:
         self._still = self.steady.copy()
         self._still.flags.writeable = False
         """The wind without fans (the steady wind), read-only: `wind_now`'s `last_wind` every tick."""
-        self._gusts: tuple[ColouredNoise, ...] | None = None
-        """The fans' gusts when the compiled loop gives the wind (steady fans), else None."""
+        self._gusts: NoiseBank | None = None
+        """The fans' gusts in one bank when the compiled loop gives the wind (steady fans), else None."""
         if self.fans and unsteady is None:
             self._bank = np.array([fan._bank_row() for fan in self.fans])
             for i, fan in enumerate(self.fans):
                 fan._bank, fan._row = self._bank, i
-            self._gusts = tuple(fan.gusts for fan in self.fans)
+            self._gusts = NoiseBank([fan.gusts for fan in self.fans])
             _warm(len(self.fans))
 
     def wind_at(self, p: np.ndarray) -> np.ndarray:
@@ -176,13 +176,14 @@ class WindField:
 
     def _compiled_wind(self, p: np.ndarray) -> np.ndarray:
         """`wind_at`'s Python form as sim/wind_kernel.py's loop (a new array, also `last_wind`)."""
-        gusts = self._gusts
-        assert gusts is not None
-        rows = tuple([g.next_row() for g in gusts])        # first: each may draw a new block
+        g = self._gusts
+        assert g is not None
         w = np.empty(3)
-        i = _WK.wind(self.steady, p, self._bank, rows, tuple([g.value for g in gusts]),
-                     tuple([g.scaled for g in gusts]), 2.0, w)
-        if i >= 0:      # the Python form raises in fan i's mean speed (the later fans have taken their row)
+        i = _WK.wind(self.steady, p, self._bank, g.value, g.scaled, g.k, g.rows, 2.0, w)
+        if i == -2:         # a fan's block is used up (every 1000 ticks): draw the next, then the same loop
+            g.refill()
+            i = _WK.wind(self.steady, p, self._bank, g.value, g.scaled, g.k, g.rows, 2.0, w)
+        if i >= 0:          # the Python form raises in fan i's mean speed
             self.fans[i].mean_speed(p)
             raise AssertionError(f"fan {i}'s mean speed: the compiled loop stopped where the Python form goes on")
         self.last_wind = w
@@ -232,8 +233,8 @@ def _wind_kernel() -> Any:
 
 
 def _warm(n: int) -> None:
-    """Load (or compile) the loop for a field of n fans, on arrays of the flight's types and layouts."""
+    """Load (or compile) the loop, on arrays of the flight's types and layouts (n fans: any n is the same)."""
     K = _wind_kernel()
     bank = np.zeros((n, K.FAN))
-    K.wind(np.zeros(3), np.zeros(3), bank, (0,) * n, tuple(np.zeros(3) for _ in range(n)),
-           tuple(np.zeros((1, 3)) for _ in range(n)), 2.0, np.empty(3))
+    K.wind(np.zeros(3), np.zeros(3), bank, np.zeros((n, 3)), np.zeros((n, 1000, 3)), np.zeros(n, np.int64),
+           np.full(n, 1000, np.int64), 2.0, np.empty(3))

@@ -15,10 +15,12 @@ replaces (tests/sim/test_kernels.py compares them, bit for bit):
 - Python's `max(s, core)` keeps `s` unless `core > s`.
 
 Where the Python form raises (`(r / width) ** 2` overflowing, a zero width), the loop stops after
-that fan's gusts and returns the fan's index, so its caller can raise as the Python form does.
+that fan's gusts (the later fans' untouched, as there) and returns the fan's index, so its caller
+can raise as the Python form does.
 
-Compiled once per install and CPU and cached on disk (sim/jit.py); loaded (and warmed for the
-field's number of fans) when a wind field with fans is made, not in a flight's first tick.
+Its arguments are whole arrays (the fans' constants, their gusts' NoiseBank), one call for any
+number of fans. Compiled once per install and CPU and cached on disk (sim/jit.py); loaded when a
+wind field with steady fans is made, not in a flight's first tick.
 """
 
 from __future__ import annotations
@@ -40,23 +42,29 @@ FAN = 18
 
 
 @compiled
-def wind(steady: np.ndarray, p: np.ndarray, bank: np.ndarray, rows: tuple, values: tuple, scaled: tuple, two: float,
-         out: np.ndarray) -> int:
+def wind(steady: np.ndarray, p: np.ndarray, bank: np.ndarray, gusts: np.ndarray, scaled: np.ndarray, row: np.ndarray,
+         rows: np.ndarray, two: float, out: np.ndarray) -> int:
     """The wind at world point `p` (3,) into `out` (3,): `steady` plus each fan's jet at its gusts'
-    next sample. Fan i's gusts are `values[i]` (3,), advanced in place by `scaled[i][rows[i]]`
-    (ColouredNoise.step); its constants and switches are `bank[i]`. `two` is 2.0. Returns -1, or
-    the index of the fan whose mean speed the Python form cannot compute (it raises there)."""
+    next sample. Fan i's constants and switches are `bank[i]`; its gusts (sim/noise.py NoiseBank)
+    are `gusts[i]` (3,), advanced in place by `scaled[i, row[i]]` (ColouredNoise.step), `row[i]`
+    then moved on (`rows[i]` is its block's length). `two` is 2.0. Returns -1; or -2, having changed
+    nothing, when a fan's block is used up (its caller draws the next and calls again); or the
+    index of the fan whose mean speed the Python form cannot compute (it raises there)."""
+    for i in range(len(row)):
+        if row[i] >= rows[i]:
+            return -2
     w0, w1, w2 = steady[0], steady[1], steady[2]
     p0, p1, p2 = p[0], p[1], p[2]
-    for i in range(len(values)):
+    for i in range(len(row)):
         f = bank[i]
-        v, sc, k, a = values[i], scaled[i], rows[i], f[GUST_A]
+        v, k, a = gusts[i], row[i], f[GUST_A]
+        row[i] = k + 1
         g0 = v[0] * a                  # value = value * a, then += scaled[k]
-        g0 += sc[k, 0]
+        g0 += scaled[i, k, 0]
         g1 = v[1] * a
-        g1 += sc[k, 1]
+        g1 += scaled[i, k, 1]
         g2 = v[2] * a
-        g2 += sc[k, 2]
+        g2 += scaled[i, k, 2]
         v[0], v[1], v[2] = g0, g1, g2
         if f[ENABLED] == 0.0 or f[SPEED] <= 0.0:
             w0 += 0.0                  # += np.zeros(3)

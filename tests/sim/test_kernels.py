@@ -425,6 +425,43 @@ def test_rotor_noise_add_clamped_matches_python(seed, std, corner, top, ticks, r
             assert _bits(a.value) == _bits(b.value), k
 
 
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), std=st.sampled_from([0.0, 0.3, 2.0]), corner=st.floats(0.01, 100.0),
+       m=st.integers(1, 3), ops=st.lists(st.sampled_from(["step", "step", "row", "set_std", "refill", "copy"]),
+                                         min_size=1, max_size=12), early=st.booleans())
+def test_noise_bank_sources_are_the_plain_ones(seed, std, corner, m, ops, early) -> None:
+    """Sources in a NoiseBank (sim/noise.py, the fans' gusts) give the plain ColouredNoise's values,
+    rows, blocks and draws bit for bit through step, next_row, set_std, a block's end and a deep
+    copy; the bank's arrays are their state."""
+    from amc.sim.noise import NoiseBank
+
+    plain = [ColouredNoise(np.random.default_rng(seed + i), 3, std, corner, 0.002) for i in range(m)]
+    if early:
+        for s in plain:
+            s.step()
+    banked = copy.deepcopy(plain)
+    bank = NoiseBank(banked)
+    for op in ops:
+        for i, (a, b) in enumerate(zip(plain, banked)):
+            if op == "step":
+                assert _bits(a.step()) == _bits(b.step())
+            elif op == "row":
+                assert a.next_row() == b.next_row()
+            elif op == "set_std":
+                a.set_std(0.5 * std)
+                b.set_std(0.5 * std)
+            elif op == "refill":
+                a._k = b._k = 1000
+            elif op == "copy" and i == 0:
+                banked = copy.deepcopy(banked)
+                bank = banked[0]._bank
+                assert bank.sources == tuple(banked)
+            assert _bits(a.value) == _bits(b.value) and _bits(a.scaled) == _bits(b.scaled), op
+            assert a._k == b._k == bank.k[i] and len(a.scaled) == bank.rows[i], op
+            assert _bits(b.value) == _bits(bank.value[i]) and _bits(a._block) == _bits(b._block), op
+    assert all(_bits(a.rng.standard_normal(2)) == _bits(b.rng.standard_normal(2)) for a, b in zip(plain, banked))
+
+
 def test_kernels_load_with_their_owner_not_at_import() -> None:
     """The compiled loops (numba) load when their owners are made, not when amc's modules are imported;
     the autopilot kernel's gravity is the autopilot's."""
@@ -493,7 +530,8 @@ def _step_python(lab, q_cmd, gripper_cmd: float = 0.02):
     lab.servos.step(q_cmd, lab._q, out=lab._ctrl_servos)
     half = 0.5 * min(max(float(gripper_cmd), 0.0), 0.05)
     lab._ctrl_fingers[:] = half
-    lab._drag_applied[:] = lab.wind.drag(lab._uav_pos, lab._uav_vel)
+    w = lab.wind                # WindField.drag with wind_at's Python form (sim/wind_kernel.py replaced it)
+    lab._drag_applied[:] = _drag_python(_wind_python(w, lab._uav_pos), lab._uav_vel, w.k_xy, w.k_z)
     mujoco.mj_step(lab.model, d, lab.cfg.substeps)
     lab.ticks += 1
     lab.t = lab.ticks * lab.dt
