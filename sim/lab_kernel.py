@@ -44,7 +44,6 @@ LAY = 13
 ROTOR_MAX, NOISE_A, MAX_STEP, KI_DT, COUNTS, RAD_PER_COUNT, K_XY, K_Z = range(8)
 PAR = 8
 
-_DBL_MIN = 2.2250738585072014e-308
 _SPLIT = 134217729.0          # 2**27 + 1, Veltkamp's splitter
 
 
@@ -97,8 +96,17 @@ def py_hypot(x: float, y: float) -> float:
         return math.nan
     if mx == 0.0:
         return mx
-    if math.frexp(mx)[1] < -1023:                # subnormal: CPython scales by DBL_MIN first (once is enough)
-        return _DBL_MIN * _norm2(a / _DBL_MIN, b / _DBL_MIN, mx / _DBL_MIN)
+    if math.frexp(mx)[1] < -1023:
+        # below 2**-1024 ldexp(1, -e) would overflow: CPython 3.11 divides by the maximum instead and
+        # sums the squares compensated from 1.0 (3.12 rescales by DBL_MIN; 3.11's bits are these)
+        csum, frac = 1.0, 0.0
+        for v in (a, b):
+            v = v / mx
+            v = v * v
+            old = csum
+            csum += v
+            frac += (old - csum) + v
+        return mx * math.sqrt(csum - 1.0 + frac)
     return _norm2(a, b, mx)
 
 

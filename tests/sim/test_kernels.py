@@ -501,6 +501,20 @@ def test_py_hypot_is_cpythons(x, y, near) -> None:
         assert _bits(py_hypot(x, y)) == _bits(math.hypot(x, y)), (x, y)
 
 
+def test_py_hypot_is_cpythons_below_2_to_the_minus_1024() -> None:
+    """Below 2**-1024 CPython 3.11 divides by the larger coordinate (it would overflow its scale):
+    a fixed sweep of such pairs, so no run depends on hypothesis drawing one (a DBL_MIN rescale, as
+    in CPython 3.12, differed in the last bit on about 1 % of them)."""
+    from amc.sim.lab_kernel import py_hypot
+
+    rng = np.random.default_rng(0)
+    big = np.ldexp(rng.uniform(0.5, 1.0, 20000), rng.integers(-1074, -1024, 20000))
+    small = big * rng.choice([1.0, 0.5, 1e-2, 1e-9, 0.0], 20000) * rng.uniform(0.0, 1.0, 20000)
+    pairs = [(2.225073858507203e-309, 1e-310), *zip(big.tolist(), small.tolist())]
+    bad = [(x, y) for x, y in pairs if _bits(py_hypot(x, y)) != _bits(math.hypot(x, y))]
+    assert not bad, (len(bad), bad[:3])
+
+
 def _lab_state(lab) -> list[bytes]:
     r = lab.readings
     d = lab.data
