@@ -244,7 +244,7 @@ def _small_blocks(r: Runner, rows: int = 256) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("stack", ["mpc-esn-rls-piqp", "peg-sequencer"])
+@pytest.mark.parametrize("stack", ["mpc-esn-rls-piqp", "peg-sequencer", "baseline2-wind"])
 def test_a_recorded_snapshot_flies_on_bit_for_bit(stack: str, tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Fly from a recording: the snapshot a recording stored at t, read into a new runner built from
     the snapshot's own mission text, flies on to the same telemetry as the recorded flight, bit for
