@@ -11,7 +11,7 @@ import numpy as np
 
 from amc.control.types import Measurement
 
-__all__ = ["MeasurementAdapter"]
+__all__ = ["MeasurementAdapter", "estimation_kernel"]
 
 
 class MeasurementAdapter:
@@ -27,8 +27,8 @@ class MeasurementAdapter:
         """The velocity filter: the last position [m], the filtered velocity [m/s], 1.0 once a
         position has been seen (control/estimation_kernel.py `measure`)."""
         # load the compiled tick now, not in the flight's first tick (numba), on scratch state
-        _measure_kernel()(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(7), 0.002, 0.5, 0.0,
-                          np.empty(3), np.empty((3, 3)), np.empty(3))
+        estimation_kernel().measure(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(7), 0.002, 0.5, 0.0,
+                                    np.empty(3), np.empty((3, 3)), np.empty(3))
 
     def __call__(self, r: Any) -> Measurement:
         """One tick's measurement from the raw readings `r` (amc.sim.sensors.Readings: mocap_pos [m],
@@ -40,21 +40,22 @@ class MeasurementAdapter:
         measurement owns them: runner, recorders and the sequencer keep measurements)."""
         p = r.mocap_pos
         vel, rot, rpy = _empty(3), _empty((3, 3)), _empty(3)
-        _measure_kernel()(p, r.mocap_quat, self._state, self.dt, self.alpha, r.mocap_yaw, vel, rot, rpy)
+        estimation_kernel().measure(p, r.mocap_quat, self._state, self.dt, self.alpha, r.mocap_yaw, vel, rot, rpy)
         return Measurement(r.t, p, vel, rot, rpy, r.gyro, r.q, r.qd, r.gripper)
 
 
 _empty = np.empty
 
-_measure: Any = None
-"""estimation_kernel.measure once `_measure_kernel` has loaded it."""
+_kernel: Any = None
+"""control/estimation_kernel.py once `estimation_kernel` has loaded it."""
 
 
-def _measure_kernel() -> Any:
-    """control/estimation_kernel.py's `measure`, imported on first use (it loads numba), then kept."""
-    global _measure
-    if _measure is None:
-        from amc.control.estimation_kernel import measure
+def estimation_kernel() -> Any:
+    """control/estimation_kernel.py (the adapter's tick and predictor `none`'s held forecast),
+    imported on first use (it loads numba), then kept."""
+    global _kernel
+    if _kernel is None:
+        from amc.control import estimation_kernel as k
 
-        _measure = measure
-    return _measure
+        _kernel = k
+    return _kernel

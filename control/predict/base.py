@@ -11,6 +11,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
+from amc.control.estimation import estimation_kernel
 from amc.control.types import Forecast, Measurement
 from amc.control.validate import ControlConfigError
 
@@ -64,7 +65,7 @@ class HoldPose:
         self.dt = ctx.dt
         self._meas: Measurement | None = None
         # load the compiled copy now, not in the flight's first tick (numba)
-        _hold_kernel()(np.zeros(3), np.eye(3), np.empty((MAX_HORIZON, 3)), np.empty((MAX_HORIZON, 3, 3)))
+        estimation_kernel().hold_poses(np.zeros(3), np.eye(3), np.empty((MAX_HORIZON, 3)), np.empty((MAX_HORIZON, 3, 3)))
 
     def reset(self, meas: Measurement) -> None:
         self._meas = meas
@@ -80,7 +81,7 @@ class HoldPose:
         # the pose copied into two new arrays of its dtypes (the forecast owns them: consumers keep
         # it) by control/estimation_kernel.py's loop, which refuses shapes other than (3,), (3, 3)
         fpos, frot = _empty((n, 3), pos.dtype), _empty((n, 3, 3), rot.dtype)
-        if not _hold_kernel()(pos, rot, fpos, frot):
+        if not estimation_kernel().hold_poses(pos, rot, fpos, frot):
             fpos, frot = pos[None].repeat(n, axis=0), rot[None].repeat(n, axis=0)
         return Forecast(m.t, self.dt, fpos, frot)
 
@@ -89,20 +90,6 @@ class HoldPose:
 
 
 _empty = np.empty
-
-_hold_poses: Any = None
-"""estimation_kernel.hold_poses once `_hold_kernel` has loaded it."""
-
-
-def _hold_kernel() -> Any:
-    """control/estimation_kernel.py's `hold_poses`, imported on first use (it loads numba), then kept."""
-    global _hold_poses
-    if _hold_poses is None:
-        from amc.control.estimation_kernel import hold_poses
-
-        _hold_poses = hold_poses
-    return _hold_poses
-
 
 @dataclass(frozen=True)
 class PredictorInfo:
