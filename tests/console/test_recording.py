@@ -208,7 +208,9 @@ def test_sigkill_mid_run_leaves_a_readable_prefix(tmp_path: Path, region) -> Non
     group) once a few flushes are on disk; the file reads, and its rows are exactly the first
     rows of the same flight run here."""
     rec_dir = tmp_path / "rec"
-    cmd = [sys.executable, "-m", "amc.console.cli", "run", "setpoint", "--duration", "30", "--quiet",
+    # 300 s of flight: killed after its first flushes, long before its end (a 30 s flight at 12x real
+    # time had finished between two of the polls below, its recording complete, not cut short)
+    cmd = [sys.executable, "-m", "amc.console.cli", "run", "setpoint", "--duration", "300", "--quiet",
            "--out", str(tmp_path / "out"), "--record", str(rec_dir)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     try:
@@ -231,7 +233,7 @@ def test_sigkill_mid_run_leaves_a_readable_prefix(tmp_path: Path, region) -> Non
     k = len(d["t"])
     assert d["truncated"] and k >= n >= 600
     m = load_mission(rec_dir / "mission.toml")
-    r = Runner(replace(m, duration=30.0), safe_region=region)
+    r = Runner(replace(m, duration=300.0), safe_region=region)
     for _ in range(k):
         r.tick()
     a = r.telemetry.trimmed()
